@@ -1,0 +1,60 @@
+//! `mpeds demo`: every env under random actions, returns beside JaxMARL's, and speed.
+//!
+//! The first thing a new user runs: it shows the port behaves like JaxMARL (the
+//! random-policy returns of mpe-spec.md §5) and how fast it steps.
+
+use std::time::Instant;
+
+use clap::Args as ClapArgs;
+
+use mpeds::env::vec::{random_policy_returns, run_random};
+use mpeds::env::EnvKind;
+
+/// Run each environment with uniform random actions and compare with JaxMARL 0.2.0.
+///
+/// Example: mpeds demo --episodes 4096
+#[derive(ClapArgs, Debug)]
+pub struct Args {
+    /// Episodes per environment.
+    #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    episodes: u64,
+    /// Seed of the reset and action streams.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// JaxMARL 0.2.0's random-policy episode returns, 4096 episodes (mpe-spec.md §5).
+fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
+    match kind {
+        EnvKind::Spread => Some((-27.6, 8.3)),
+        EnvKind::Reference => Some((-29.3, 10.7)),
+        EnvKind::TagRaw => Some((4.49, 10.9)),
+        EnvKind::Tag => None,
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    println!("random actions, {} episodes of 26 steps per env (seed {})", args.episodes, args.seed);
+    println!("{:<10} {:>20} {:>18} {:>16}", "env", "mpeds return", "JaxMARL 0.2.0", "env-steps/s");
+    for kind in EnvKind::ALL {
+        let returns = random_policy_returns(kind, args.episodes as usize, args.seed, 1024);
+        let (mean, std) = mean_std(&returns);
+        let jax = jaxmarl_random(kind).map(|(m, s)| format!("{m:+.2} ± {s:.1}")).unwrap_or_else(|| "(scripted prey)".into());
+        let mut env = kind.vec_env(1024, args.seed);
+        let mut actions = Vec::new();
+        run_random(env.as_mut(), 26, &mut actions);
+        let t = Instant::now();
+        let n = run_random(env.as_mut(), 26 * 20, &mut actions);
+        let rate = n as f64 / t.elapsed().as_secs_f64();
+        println!("{:<10} {:>20} {:>18} {:>14.2} M", kind.name(), format!("{mean:+.2} ± {std:.1}"), jax, rate / 1e6);
+    }
+    println!("returns: spread/reference mean over agents; tag, tag-raw: the adversaries'");
+    Ok(())
+}
+
+fn mean_std(xs: &[f32]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    let mean = xs.iter().map(|&x| x as f64).sum::<f64>() / n;
+    let var = xs.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}

@@ -1,0 +1,196 @@
+//! `mpeds env list | check | bench`: the environments themselves.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use clap::{Args, Subcommand};
+
+use mpeds::env::replay::{self, Report};
+use mpeds::env::{vec::run_random, EnvKind, EPISODE_LEN};
+
+#[derive(Subcommand, Debug)]
+pub enum EnvCommand {
+    /// List the environments: agents, observation dims, actions, episode length.
+    List(ListArgs),
+    /// Replay JaxMARL recordings through the port and report the worst deviation per field.
+    ///
+    /// Each FILE is a recording in the mpeds-jaxmarl-fixture/v1 format (see
+    /// tests/fixtures/jaxmarl/README.md; record new ones with JaxMARL itself). Every
+    /// step is replayed teacher-forced from the recorded state (tolerance 1e-5) and
+    /// freely from the initial state (1e-4, or 5e-4 for "chase" recordings); done,
+    /// step and goal must match exactly. Exits 0 only if every file passes.
+    ///
+    /// Example: mpeds env check tests/fixtures/jaxmarl/*.json tests/fixtures/jaxmarl/chase/*.json
+    Check(CheckArgs),
+    /// Measure env-steps/s with random actions and auto-reset; the last line is the rate.
+    ///
+    /// Example: mpeds env bench --env spread --batch 1024 --seconds 3
+    Bench(BenchArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ListArgs {
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    /// Recording files (JSON).
+    #[arg(required = true, value_name = "FILE")]
+    files: Vec<PathBuf>,
+    /// Print the reports as JSON (one array).
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Environment: spread, reference, tag, tag-raw.
+    #[arg(long, default_value = "spread")]
+    env: EnvKind,
+    /// Number of environments stepped together.
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    batch: u64,
+    /// How long to measure, after a short warm-up.
+    #[arg(long, default_value_t = 3.0)]
+    seconds: f64,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+    threads: Option<u64>,
+    /// Seed of the reset and action streams.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
+    match cmd {
+        EnvCommand::List(a) => list(a),
+        EnvCommand::Check(a) => check(a),
+        EnvCommand::Bench(a) => bench(a),
+    }
+}
+
+fn list(args: ListArgs) -> anyhow::Result<()> {
+    let specs: Vec<_> = EnvKind::ALL.iter().map(|k| k.scenario().spec().clone()).collect();
+    if args.json {
+        let rows: Vec<_> = specs
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "name": s.name, "jaxmarl_id": s.jaxmarl_id, "agents": s.agents,
+                    "obs_dims": s.obs_dims, "num_actions": s.num_actions,
+                    "episode_len": EPISODE_LEN, "summary": s.summary,
+                })
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+        return Ok(());
+    }
+    println!("{:<10} {:<22} {:>6} {:<14} {:>7} {:>7}  description", "env", "follows", "agents", "obs dims", "actions", "steps");
+    for s in &specs {
+        let dims = s.obs_dims.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(",");
+        println!(
+            "{:<10} {:<22} {:>6} {:<14} {:>7} {:>7}  {}",
+            s.name,
+            s.jaxmarl_id,
+            s.num_agents(),
+            dims,
+            s.num_actions,
+            EPISODE_LEN,
+            s.summary
+        );
+    }
+    Ok(())
+}
+
+fn check(args: CheckArgs) -> anyhow::Result<()> {
+    let mut reports = Vec::new();
+    for f in &args.files {
+        reports.push(replay::check_file(f)?);
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&reports)?);
+    } else {
+        for r in &reports {
+            print_report(r);
+        }
+    }
+    let failed = reports.iter().filter(|r| !r.passed()).count();
+    if failed > 0 {
+        bail!("{failed} of {} recordings deviate from JaxMARL beyond tolerance", reports.len());
+    }
+    if !args.json {
+        println!("all {} recordings within tolerance", reports.len());
+    }
+    Ok(())
+}
+
+fn print_report(r: &Report) {
+    let seed = r.seed.map(|s| s.to_string()).unwrap_or_else(|| "?".into());
+    println!(
+        "{}  ({}, policy {}, seed {}, {} episodes, {} steps)",
+        r.file.display(),
+        r.env,
+        r.policy,
+        seed,
+        r.episodes,
+        r.steps
+    );
+    println!("  {:<8} {:<8} {:>11} {:>9}  {:<4} worst at", "replay", "field", "worst |Δ|", "tol", "");
+    for d in &r.deviations {
+        let at = d.at.map(|(e, t, k)| format!("episode {e} t {t} [{k}]")).unwrap_or_default();
+        let verdict = if d.ok() { "ok" } else { "FAIL" };
+        println!("  {:<8} {:<8} {:>11.3e} {:>9.0e}  {:<4} {}", d.mode, d.field, d.worst, d.tolerance, verdict, at);
+    }
+    if r.mismatches.is_empty() {
+        println!("  exact    done, step, dones, goal, constants: ok");
+    } else {
+        for m in &r.mismatches {
+            println!("  exact    FAIL {m}");
+        }
+    }
+    println!("  {}", if r.passed() { "PASS" } else { "FAIL" });
+}
+
+fn bench(args: BenchArgs) -> anyhow::Result<()> {
+    if !(args.seconds > 0.0 && args.seconds.is_finite()) {
+        bail!("--seconds must be a positive number, got {}", args.seconds);
+    }
+    if let Some(t) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(t as usize).build_global().context("starting the thread pool")?;
+    }
+    let batch = args.batch as usize;
+    let mut env = args.env.vec_env(batch, args.seed);
+    let mut actions = Vec::new();
+    // Chunks of whole episodes keep the auto-reset share the same in every measurement.
+    let chunk = EPISODE_LEN.max(1 + 200_000 / batch);
+    run_random(env.as_mut(), chunk, &mut actions);
+    let budget = Duration::from_secs_f64(args.seconds);
+    let mut rates = Vec::new();
+    let start = Instant::now();
+    let mut total = 0u64;
+    while start.elapsed() < budget {
+        let t0 = Instant::now();
+        let n = run_random(env.as_mut(), chunk, &mut actions);
+        rates.push(n as f64 / t0.elapsed().as_secs_f64());
+        total += n;
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    rates.sort_by(|a, b| a.total_cmp(b));
+    let median = rates[rates.len() / 2];
+    println!(
+        "env {} batch {} threads {}: {} env-steps in {:.2} s over {} samples",
+        args.env,
+        batch,
+        rayon::current_num_threads(),
+        total,
+        elapsed,
+        rates.len()
+    );
+    println!("min {:.0}  median {:.0}  max {:.0} env-steps/s", rates[0], median, rates[rates.len() - 1]);
+    println!("{median:.0} env-steps/s");
+    Ok(())
+}

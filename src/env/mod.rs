@@ -1,0 +1,156 @@
+//! The Multi-Agent Particle Environment, ported from JaxMARL 0.2.0.
+//!
+//! One physics core ([`world`]), one file per scenario, and a batched stepper
+//! ([`vec`]). Knows nothing of datasets or training.
+
+pub mod reference;
+pub mod replay;
+pub mod spread;
+pub mod tag;
+pub mod vec;
+pub mod world;
+
+use crate::rng::Rng;
+pub use vec::{BatchEnv, VecEnv};
+pub use world::{State, World, EPISODE_LEN};
+
+/// What a user (or a dataset) needs to know about an environment.
+#[derive(Clone, Debug)]
+pub struct EnvSpec {
+    /// mpeds' short name: `spread`, `reference`, `tag`, `tag-raw`.
+    pub name: &'static str,
+    /// The JaxMARL registry id whose semantics this follows.
+    pub jaxmarl_id: &'static str,
+    /// The controlled agents, in JaxMARL order.
+    pub agents: Vec<&'static str>,
+    /// Observation length of each controlled agent.
+    pub obs_dims: Vec<usize>,
+    /// Discrete actions per agent (the same for every agent here).
+    pub num_actions: usize,
+    /// How the per-agent returns become the one episode return the paper reports.
+    pub team: TeamReturn,
+    pub summary: &'static str,
+}
+
+impl EnvSpec {
+    pub fn num_agents(&self) -> usize {
+        self.agents.len()
+    }
+    /// Floats in one env's observation: all controlled agents, concatenated.
+    pub fn obs_len(&self) -> usize {
+        self.obs_dims.iter().sum()
+    }
+    /// The widest agent observation (a rectangular [agents, obs] layout pads to it).
+    pub fn max_obs_dim(&self) -> usize {
+        self.obs_dims.iter().copied().max().unwrap_or(0)
+    }
+    /// The episode return (mpe-spec.md §5): per-agent returns → one number.
+    pub fn team_return(&self, per_agent: &[f32]) -> f32 {
+        let n = match self.team {
+            TeamReturn::MeanOverAgents => per_agent.len(),
+            TeamReturn::MeanOverFirst(n) => n,
+        };
+        per_agent[..n].iter().sum::<f32>() / n as f32
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TeamReturn {
+    /// spread, reference: the mean over all agents.
+    MeanOverAgents,
+    /// tag: the adversaries' (identical) return, the first n agents.
+    MeanOverFirst(usize),
+}
+
+/// A scenario: reset, observations and rewards over the shared [`World`].
+pub trait Scenario: Send + Sync {
+    fn spec(&self) -> &EnvSpec;
+    fn world(&self) -> &World;
+    /// A fresh initial state (the spec's distributions, drawn from `rng`).
+    fn reset(&self, rng: &mut Rng) -> State {
+        self.world().uniform_reset(rng)
+    }
+    /// One transition with the controlled agents' `actions` (each < `num_actions`);
+    /// writes their rewards, computed on the new state.
+    fn step(&self, s: &mut State, actions: &[u8], rewards: &mut [f32]);
+    /// The controlled agents' observations of `s`, concatenated (`obs_len` floats).
+    fn observe(&self, s: &State, obs: &mut [f32]);
+}
+
+/// The environments mpeds knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum EnvKind {
+    Spread,
+    Reference,
+    /// The paper's cooperative tag: 3 adversaries against the built-in evader.
+    Tag,
+    /// JaxMARL's 4-agent simple_tag, prey controlled too.
+    TagRaw,
+}
+
+impl EnvKind {
+    pub const ALL: [EnvKind; 4] = [EnvKind::Spread, EnvKind::Reference, EnvKind::Tag, EnvKind::TagRaw];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvKind::Spread => "spread",
+            EnvKind::Reference => "reference",
+            EnvKind::Tag => "tag",
+            EnvKind::TagRaw => "tag-raw",
+        }
+    }
+
+    pub fn scenario(self) -> Box<dyn Scenario> {
+        match self {
+            EnvKind::Spread => Box::new(spread::Spread::new()),
+            EnvKind::Reference => Box::new(reference::Reference::new()),
+            EnvKind::Tag => Box::new(tag::Tag::cooperative()),
+            EnvKind::TagRaw => Box::new(tag::Tag::raw()),
+        }
+    }
+
+    /// A batch of `batch` environments of this kind, monomorphised for speed.
+    pub fn vec_env(self, batch: usize, seed: u64) -> Box<dyn BatchEnv> {
+        match self {
+            EnvKind::Spread => Box::new(VecEnv::new(spread::Spread::new(), batch, seed)),
+            EnvKind::Reference => Box::new(VecEnv::new(reference::Reference::new(), batch, seed)),
+            EnvKind::Tag => Box::new(VecEnv::new(tag::Tag::cooperative(), batch, seed)),
+            EnvKind::TagRaw => Box::new(VecEnv::new(tag::Tag::raw(), batch, seed)),
+        }
+    }
+
+    /// The kind a JaxMARL recording's `scenario` field names (the raw game for tag).
+    pub fn from_jaxmarl_scenario(name: &str) -> Option<EnvKind> {
+        match name {
+            "simple_spread" => Some(EnvKind::Spread),
+            "simple_reference" => Some(EnvKind::Reference),
+            "simple_tag" => Some(EnvKind::TagRaw),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for EnvKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for EnvKind {
+    type Err = String;
+    /// Accepts mpeds names and JaxMARL's (`simple_spread`, `MPE_simple_spread_v3`).
+    fn from_str(s: &str) -> Result<EnvKind, String> {
+        let kind = match s {
+            "spread" | "simple_spread" | "MPE_simple_spread_v3" => EnvKind::Spread,
+            "reference" | "simple_reference" | "MPE_simple_reference_v3" => EnvKind::Reference,
+            "tag" => EnvKind::Tag,
+            "tag-raw" | "simple_tag" | "MPE_simple_tag_v3" => EnvKind::TagRaw,
+            _ => {
+                return Err(format!(
+                    "unknown env '{s}': expected one of spread, reference, tag, tag-raw"
+                ))
+            }
+        };
+        Ok(kind)
+    }
+}

@@ -1,0 +1,7 @@
+//! mpeds: offline multi-agent RL from human feedback on the Multi-Agent Particle
+//! Environment. Everything the `mpeds` binary does is usable from here.
+//!
+//! Dependencies point one way: `cli → train / data / policy → env`.
+
+pub mod env;
+pub mod rng;
