@@ -23,7 +23,8 @@ pub struct Args {
     seed: u64,
 }
 
-/// JaxMARL 0.2.0's random-policy episode returns, 4096 episodes (mpe-spec.md §5).
+/// JaxMARL 0.2.0's random-policy return of the first agent (agent_0 or adversary_0),
+/// mean and std over 4096 episodes (mpe-spec.md §5).
 fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
     match kind {
         EnvKind::Spread => Some((-27.6, 8.3)),
@@ -35,10 +36,18 @@ fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     println!("random actions, {} episodes of 26 steps per env (seed {})", args.episodes, args.seed);
-    println!("{:<10} {:>20} {:>18} {:>16}", "env", "mpeds return", "JaxMARL 0.2.0", "env-steps/s");
+    println!(
+        "{:<10} {:>16} {:>18} {:>18} {:>14}",
+        "env", "team return", "first agent's", "JaxMARL 0.2.0", "env-steps/s"
+    );
     for kind in EnvKind::ALL {
-        let returns = random_policy_returns(kind, args.episodes as usize, args.seed, 1024);
-        let (mean, std) = mean_std(&returns);
+        let spec = kind.scenario().spec().clone();
+        let na = spec.num_agents();
+        let per_agent = random_policy_returns(kind, args.episodes as usize, args.seed, 1024);
+        let team: Vec<f32> = per_agent.chunks_exact(na).map(|r| spec.team_return(r)).collect();
+        let first: Vec<f32> = per_agent.iter().step_by(na).copied().collect();
+        let (mean, std) = mean_std(&team);
+        let (mean0, std0) = mean_std(&first);
         let jax = jaxmarl_random(kind).map(|(m, s)| format!("{m:+.2} ± {s:.1}")).unwrap_or_else(|| "(scripted prey)".into());
         let mut env = kind.vec_env(1024, args.seed);
         let mut actions = Vec::new();
@@ -46,9 +55,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let t = Instant::now();
         let n = run_random(env.as_mut(), 26 * 20, &mut actions);
         let rate = n as f64 / t.elapsed().as_secs_f64();
-        println!("{:<10} {:>20} {:>18} {:>14.2} M", kind.name(), format!("{mean:+.2} ± {std:.1}"), jax, rate / 1e6);
+        println!(
+            "{:<10} {:>16} {:>18} {:>18} {:>12.2} M",
+            kind.name(),
+            format!("{mean:+.2} ± {std:.1}"),
+            format!("{mean0:+.2} ± {std0:.1}"),
+            jax,
+            rate / 1e6
+        );
     }
-    println!("returns: spread/reference mean over agents; tag, tag-raw: the adversaries'");
+    println!("team return: spread, reference: mean over agents; tag, tag-raw: the adversaries'.");
+    println!("first agent's: agent_0 (adversary_0 in tag), the number JaxMARL's reference values give.");
     Ok(())
 }
 

@@ -193,15 +193,16 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
     }
 }
 
-/// Episode (team) returns of `episodes` episodes under uniform random actions, run
-/// `batch` at a time; episode i is always the same episode of stream `seed`.
+/// Per-agent returns, `[episodes, num_agents]`, of `episodes` episodes under uniform
+/// random actions, run `batch` at a time; episode i is always the same episode of
+/// stream `seed`, whatever the batch.
 pub fn random_policy_returns(kind: super::EnvKind, episodes: usize, seed: u64, batch: usize) -> Vec<f32> {
     let batch = batch.clamp(1, episodes.max(1));
     let mut env = kind.vec_env(batch, seed);
     let na = env.spec().num_agents();
     let mut actions = vec![0u8; batch * na];
     let mut acc = vec![0.0f32; batch * na];
-    let mut returns = vec![0.0f32; episodes];
+    let mut returns = vec![0.0f32; episodes * na];
     let rounds = episodes.div_ceil(batch);
     for _ in 0..rounds * super::EPISODE_LEN {
         let episode_ids: Vec<u64> = env.episodes().to_vec();
@@ -214,7 +215,7 @@ pub fn random_policy_returns(kind: super::EnvKind, episodes: usize, seed: u64, b
             if env.dones()[b] {
                 let id = episode_ids[b] as usize;
                 if id < episodes {
-                    returns[id] = env.spec().team_return(&acc[b * na..(b + 1) * na]);
+                    returns[id * na..(id + 1) * na].copy_from_slice(&acc[b * na..(b + 1) * na]);
                 }
                 acc[b * na..(b + 1) * na].fill(0.0);
             }
