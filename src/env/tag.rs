@@ -88,8 +88,9 @@ const OBSTACLE_CLEARANCE: f32 = 0.05;
 /// The scripted evader's move (0..5): a greedy look-ahead, a pure function of the state.
 ///
 /// For each of the 5 moves it predicts where holding that move for 3 steps takes the
-/// prey (the env's own damping, acceleration and speed cap; contacts ignored) and
-/// where the adversaries will be if they keep their velocity, then scores the spot:
+/// prey (the env's damping and acceleration in closed form; contacts and the speed
+/// cap ignored) and where the adversaries will be if they keep their velocity, then
+/// scores the spot:
 /// − Σ_adversaries 1 / max(gap, 0.01)  (gap = distance − both radii: flee the
 ///   nearest chasers most)
 /// − 10 · (bound(|x|) + bound(|y|))    (the env's own boundary penalty: stay inside)
@@ -98,32 +99,32 @@ const OBSTACLE_CLEARANCE: f32 = 0.05;
 /// along the wall away from the chasers.
 pub fn evader_move(w: &World, s: &State) -> u8 {
     let horizon = LOOKAHEAD as f32 * w.dt;
-    let chasers: [[f32; 2]; ADVERSARIES] = std::array::from_fn(|a| {
-        [s.pos[a][0] + s.vel[a][0] * horizon, s.pos[a][1] + s.vel[a][1] * horizon]
-    });
+    let chasers: [[f32; 2]; ADVERSARIES] =
+        std::array::from_fn(|a| [s.pos[a][0] + s.vel[a][0] * horizon, s.pos[a][1] + s.vel[a][1] * horizon]);
+    // Holding force u for 3 steps from (p, v), with keep = 1 − damping and
+    // dv = u·dt/mass: p₃ = p + dt·(1 + keep + keep²)·v + dt·(2 + keep)·dv.
     let keep = 1.0 - w.damping;
-    let (accel, cap, r_prey) = (w.accel[PREY], w.max_speed[PREY], w.radius[PREY]);
+    let drift = w.dt * (1.0 + keep + keep * keep);
+    let push = w.dt * (2.0 + keep) * w.accel[PREY] * w.dt / w.mass[PREY];
+    let (p, v) = (s.pos[PREY], s.vel[PREY]);
+    let base = [p[0] + drift * v[0], p[1] + drift * v[1]];
+    let r_prey = w.radius[PREY];
     let mut best = (0u8, f32::NEG_INFINITY);
     for m in 0..5u8 {
         let [ux, uy] = move_direction(m);
-        let (mut p, mut v) = (s.pos[PREY], s.vel[PREY]);
-        for _ in 0..LOOKAHEAD {
-            p = [p[0] + v[0] * w.dt, p[1] + v[1] * w.dt];
-            v = [v[0] * keep + ux * accel * w.dt, v[1] * keep + uy * accel * w.dt];
-            let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
-            if speed > cap {
-                v = [v[0] / speed * cap, v[1] / speed * cap];
-            }
-        }
-        let mut score = 0.0f32;
+        let q = [base[0] + push * ux, base[1] + push * uy];
+        let mut score = -WALL_WEIGHT * (bound(q[0].abs()) + bound(q[1].abs()));
         for (a, c) in chasers.iter().enumerate() {
-            let gap = dist(p, *c) - w.radius[a] - r_prey;
+            let gap = dist(q, *c) - w.radius[a] - r_prey;
             score -= 1.0 / gap.max(0.01);
         }
-        score -= WALL_WEIGHT * (bound(p[0].abs()) + bound(p[1].abs()));
         for o in OBSTACLES {
-            let overlap = w.radius[o] + r_prey + OBSTACLE_CLEARANCE - dist(p, s.pos[o]);
-            score -= 20.0 * overlap.max(0.0);
+            let reach = w.radius[o] + r_prey + OBSTACLE_CLEARANCE;
+            let (dx, dy) = (q[0] - s.pos[o][0], q[1] - s.pos[o][1]);
+            let d2 = dx * dx + dy * dy;
+            if d2 < reach * reach {
+                score -= 20.0 * (reach - d2.sqrt());
+            }
         }
         if score > best.1 {
             best = (m, score);
