@@ -5,7 +5,12 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use mpeds::env::EnvKind;
 
 fn env_step(c: &mut Criterion) {
-    for kind in [EnvKind::Spread, EnvKind::Tag, EnvKind::TagRaw, EnvKind::Reference] {
+    for kind in [
+        EnvKind::Spread,
+        EnvKind::Tag,
+        EnvKind::TagRaw,
+        EnvKind::Reference,
+    ] {
         let mut group = c.benchmark_group(format!("env_step/{kind}"));
         for batch in [1usize, 64, 1024, 8192] {
             group.throughput(Throughput::Elements(batch as u64));

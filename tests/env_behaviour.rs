@@ -27,11 +27,27 @@ fn episodes_are_26_transitions_and_auto_reset_keeps_the_terminal_obs() {
             if done {
                 let mut o = vec![0.0; ol];
                 sc.observe(&manual, &mut o);
-                assert_eq!(&env.terminal_obs()[2 * ol..3 * ol], &o[..], "{kind}: terminal obs kept");
-                assert_eq!(env.states()[2].step, 0, "{kind}: reset after the 26th transition");
-                assert_eq!(env.episodes()[2], 2 + 5, "{kind}: env b's next episode is b + B");
+                assert_eq!(
+                    &env.terminal_obs()[2 * ol..3 * ol],
+                    &o[..],
+                    "{kind}: terminal obs kept"
+                );
+                assert_eq!(
+                    env.states()[2].step,
+                    0,
+                    "{kind}: reset after the 26th transition"
+                );
+                assert_eq!(
+                    env.episodes()[2],
+                    2 + 5,
+                    "{kind}: env b's next episode is b + B"
+                );
                 let fresh = sc.reset(&mut Rng::stream(11, 7));
-                assert_eq!(env.states()[2], fresh, "{kind}: reset depends only on (seed, episode)");
+                assert_eq!(
+                    env.states()[2],
+                    fresh,
+                    "{kind}: reset depends only on (seed, episode)"
+                );
             } else {
                 assert_eq!(env.states()[2], manual);
             }
@@ -43,7 +59,10 @@ fn episodes_are_26_transitions_and_auto_reset_keeps_the_terminal_obs() {
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| {
             let mut env = EnvKind::Tag.vec_env(1000, 3);
             let mut actions = vec![0u8; 1000 * 3];
@@ -90,9 +109,17 @@ fn bad_actions_are_errors_not_panics() {
     let mut env = EnvKind::Spread.vec_env(2, 0);
     assert_eq!(
         env.step(&[0, 1, 2, 3, 4, 5]),
-        Err(StepError::OutOfRange { env: 1, agent: 2, action: 5, num_actions: 5 })
+        Err(StepError::OutOfRange {
+            env: 1,
+            agent: 2,
+            action: 5,
+            num_actions: 5
+        })
     );
-    assert!(matches!(env.step(&[0, 1]), Err(StepError::WrongLength { .. })));
+    assert!(matches!(
+        env.step(&[0, 1]),
+        Err(StepError::WrongLength { .. })
+    ));
     assert_eq!(env.states()[0].step, 0, "a rejected step changes nothing");
 }
 
@@ -102,5 +129,53 @@ fn the_scripted_evader_escapes_random_chasers() {
     let raw = mpeds::env::vec::random_policy_returns(EnvKind::TagRaw, 2048, 9, 512);
     let coop = mpeds::env::vec::random_policy_returns(EnvKind::Tag, 2048, 9, 512);
     let mean = |v: &[f32], n: usize| v.iter().step_by(n).sum::<f32>() / 2048.0;
-    assert!(mean(&coop, 3) < 0.5 * mean(&raw, 4), "{} vs {}", mean(&coop, 3), mean(&raw, 4));
+    assert!(
+        mean(&coop, 3) < 0.5 * mean(&raw, 4),
+        "{} vs {}",
+        mean(&coop, 3),
+        mean(&raw, 4)
+    );
+}
+
+/// Chasers that head straight for the prey must beat random chasers against the
+/// evader: the cooperative task is learnable, not a wall of zeros.
+#[test]
+fn greedy_chasers_catch_the_evader_more_than_random_ones() {
+    let sc = EnvKind::Tag.scenario();
+    let (mut greedy, mut rng) = (0.0f32, Rng::new(4));
+    let mut rewards = [0.0f32; 3];
+    for _ in 0..500 {
+        let mut s = sc.reset(&mut rng);
+        for _ in 0..EPISODE_LEN {
+            let actions: Vec<u8> = (0..3)
+                .map(|a| {
+                    let (dx, dy) = (s.pos[3][0] - s.pos[a][0], s.pos[3][1] - s.pos[a][1]);
+                    if dx.abs() > dy.abs() {
+                        if dx > 0.0 {
+                            2
+                        } else {
+                            1
+                        }
+                    } else if dy > 0.0 {
+                        4
+                    } else {
+                        3
+                    }
+                })
+                .collect();
+            sc.step(&mut s, &actions, &mut rewards);
+            greedy += rewards[0];
+        }
+    }
+    let random = mpeds::env::vec::random_policy_returns(EnvKind::Tag, 500, 4, 100);
+    let random = random.iter().step_by(3).sum::<f32>();
+    assert!(
+        greedy > 2.0 * random + 100.0,
+        "greedy {greedy} vs random {random} over 500 episodes"
+    );
+    println!(
+        "greedy chasers: {:.2} per episode; random: {:.2}",
+        greedy / 500.0,
+        random / 500.0
+    );
 }

@@ -91,16 +91,20 @@ const OBSTACLE_CLEARANCE: f32 = 0.05;
 /// prey (the env's damping and acceleration in closed form; contacts and the speed
 /// cap ignored) and where the adversaries will be if they keep their velocity, then
 /// scores the spot:
-/// − Σ_adversaries 1 / max(gap, 0.01)  (gap = distance − both radii: flee the
-///   nearest chasers most)
+/// − 1 / max(gap, 0.01) for the nearest adversary there (gap = distance − both
+///   radii: flee the nearest chaser; two chasers can therefore trap it)
 /// − 10 · (bound(|x|) + bound(|y|))    (the env's own boundary penalty: stay inside)
 /// − 20 · Σ_obstacles overlap with a 0.05 clearance (steer off obstacles).
 /// It takes the best-scoring move, the lowest index on ties. Cornered, this slides
 /// along the wall away from the chasers.
 pub fn evader_move(w: &World, s: &State) -> u8 {
     let horizon = LOOKAHEAD as f32 * w.dt;
-    let chasers: [[f32; 2]; ADVERSARIES] =
-        std::array::from_fn(|a| [s.pos[a][0] + s.vel[a][0] * horizon, s.pos[a][1] + s.vel[a][1] * horizon]);
+    let chasers: [[f32; 2]; ADVERSARIES] = std::array::from_fn(|a| {
+        [
+            s.pos[a][0] + s.vel[a][0] * horizon,
+            s.pos[a][1] + s.vel[a][1] * horizon,
+        ]
+    });
     // Holding force u for 3 steps from (p, v), with keep = 1 − damping and
     // dv = u·dt/mass: p₃ = p + dt·(1 + keep + keep²)·v + dt·(2 + keep)·dv.
     let keep = 1.0 - w.damping;
@@ -114,10 +118,11 @@ pub fn evader_move(w: &World, s: &State) -> u8 {
         let [ux, uy] = move_direction(m);
         let q = [base[0] + push * ux, base[1] + push * uy];
         let mut score = -WALL_WEIGHT * (bound(q[0].abs()) + bound(q[1].abs()));
+        let mut nearest = f32::INFINITY;
         for (a, c) in chasers.iter().enumerate() {
-            let gap = dist(q, *c) - w.radius[a] - r_prey;
-            score -= 1.0 / gap.max(0.01);
+            nearest = nearest.min(dist(q, *c) - w.radius[a] - r_prey);
         }
+        score -= 1.0 / nearest.max(0.01);
         for o in OBSTACLES {
             let reach = w.radius[o] + r_prey + OBSTACLE_CLEARANCE;
             let (dx, dy) = (q[0] - s.pos[o][0], q[1] - s.pos[o][1]);
@@ -156,9 +161,15 @@ impl Scenario for Tag {
         let mut moves = [0u8; 4];
         moves[..ADVERSARIES].copy_from_slice(&actions[..ADVERSARIES]);
         // The scripted prey decides on the state before the step, as a policy would.
-        moves[PREY] = if self.scripted_prey { evader_move(&self.world, s) } else { actions[PREY] };
+        moves[PREY] = if self.scripted_prey {
+            evader_move(&self.world, s)
+        } else {
+            actions[PREY]
+        };
         self.world.step(s, &moves, &[]);
-        let hits = (0..ADVERSARIES).filter(|&a| self.world.is_collision(s, PREY, a)).count() as f32;
+        let hits = (0..ADVERSARIES)
+            .filter(|&a| self.world.is_collision(s, PREY, a))
+            .count() as f32;
         rewards[..ADVERSARIES].fill(HIT_REWARD * hits);
         if !self.scripted_prey {
             let [x, y] = s.pos[PREY];
@@ -213,7 +224,14 @@ mod tests {
     fn evader_runs_from_a_lone_chaser_and_turns_at_the_wall() {
         let w = Tag::world();
         let mut s = State::default();
-        s.pos = [[-0.3, 0.0], [-5.0, 5.0], [-5.0, -5.0], [0.0, 0.0], [5.0, 5.0], [5.0, -5.0]];
+        s.pos = [
+            [-0.3, 0.0],
+            [-5.0, 5.0],
+            [-5.0, -5.0],
+            [0.0, 0.0],
+            [5.0, 5.0],
+            [5.0, -5.0],
+        ];
         // chaser to the left (others far away): run right (+x)
         assert_eq!(evader_move(&w, &s), 2);
         // pinned against the right wall with the chaser behind: slide along the wall
