@@ -116,11 +116,36 @@ impl EnvKind {
 
     /// A batch of `batch` environments of this kind, monomorphised for speed.
     pub fn vec_env(self, batch: usize, seed: u64) -> Box<dyn BatchEnv> {
+        self.vec_env_at(batch, seed, 0)
+    }
+
+    /// As [`EnvKind::vec_env`], env b starting episode `first_episode + b` of stream `seed`.
+    pub fn vec_env_at(self, batch: usize, seed: u64, first_episode: u64) -> Box<dyn BatchEnv> {
         match self {
-            EnvKind::Spread => Box::new(VecEnv::new(spread::Spread::new(), batch, seed)),
-            EnvKind::Reference => Box::new(VecEnv::new(reference::Reference::new(), batch, seed)),
-            EnvKind::Tag => Box::new(VecEnv::new(tag::Tag::cooperative(), batch, seed)),
-            EnvKind::TagRaw => Box::new(VecEnv::new(tag::Tag::raw(), batch, seed)),
+            EnvKind::Spread => Box::new(VecEnv::starting_at(
+                spread::Spread::new(),
+                batch,
+                seed,
+                first_episode,
+            )),
+            EnvKind::Reference => Box::new(VecEnv::starting_at(
+                reference::Reference::new(),
+                batch,
+                seed,
+                first_episode,
+            )),
+            EnvKind::Tag => Box::new(VecEnv::starting_at(
+                tag::Tag::cooperative(),
+                batch,
+                seed,
+                first_episode,
+            )),
+            EnvKind::TagRaw => Box::new(VecEnv::starting_at(
+                tag::Tag::raw(),
+                batch,
+                seed,
+                first_episode,
+            )),
         }
     }
 

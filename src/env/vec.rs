@@ -72,12 +72,17 @@ pub struct VecEnv<S: Scenario> {
 impl<S: Scenario> VecEnv<S> {
     /// `batch` envs, env b starting episode b of the stream `seed`.
     pub fn new(scenario: S, batch: usize, seed: u64) -> Self {
+        Self::starting_at(scenario, batch, seed, 0)
+    }
+
+    /// `batch` envs, env b starting episode `first_episode + b`.
+    pub fn starting_at(scenario: S, batch: usize, seed: u64, first_episode: u64) -> Self {
         let spec = scenario.spec();
         let (ol, na) = (spec.obs_len(), spec.num_agents());
         let mut env = VecEnv {
             seed,
             states: Vec::with_capacity(batch),
-            episodes: (0..batch as u64).collect(),
+            episodes: (first_episode..first_episode + batch as u64).collect(),
             obs: vec![0.0; batch * ol],
             terminal_obs: vec![0.0; batch * ol],
             rewards: vec![0.0; batch * na],
@@ -88,7 +93,9 @@ impl<S: Scenario> VecEnv<S> {
             scenario,
         };
         for b in 0..batch {
-            let s = env.scenario.reset(&mut Rng::stream(seed, b as u64));
+            let s = env
+                .scenario
+                .reset(&mut Rng::stream(seed, first_episode + b as u64));
             env.scenario.observe(&s, &mut env.obs[b * ol..(b + 1) * ol]);
             env.states.push(s);
         }

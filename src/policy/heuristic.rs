@@ -1,0 +1,108 @@
+//! Scripted, observation-only policies: a competent but imperfect baseline for each
+//! env, useful as a data source before any network is trained, and as a sanity
+//! check that a learner beats something better than random.
+//!
+//! - spread: agent i heads for landmark i (no coordination beyond the fixed
+//!   assignment, no collision avoidance);
+//! - reference: say the partner's goal (its colour is observed), walk toward the
+//!   landmark the partner names;
+//! - tag, tag-raw: adversaries head for the prey; tag-raw's prey runs from the
+//!   nearest adversary.
+
+use crate::env::EnvKind;
+use crate::rng::Rng;
+
+use super::Policy;
+
+pub struct Heuristic {
+    kind: EnvKind,
+    agents: usize,
+    obs_dim: usize,
+}
+
+impl Heuristic {
+    pub fn new(kind: EnvKind) -> Self {
+        let spec = kind.scenario().spec().clone();
+        Heuristic {
+            kind,
+            agents: spec.num_agents(),
+            obs_dim: spec.max_obs_dim(),
+        }
+    }
+}
+
+/// The move (0..5) that accelerates along the larger component of `(dx, dy)`,
+/// braking with the velocity so agents settle instead of orbiting.
+fn toward(dx: f32, dy: f32, vx: f32, vy: f32) -> u8 {
+    // Aim at where we would stop: damping 0.25 and dt 0.1 coast v·dt/0.25 further.
+    let (ax, ay) = (dx - 0.4 * vx, dy - 0.4 * vy);
+    if ax.abs().max(ay.abs()) < 0.02 {
+        0
+    } else if ax.abs() > ay.abs() {
+        if ax > 0.0 {
+            2
+        } else {
+            1
+        }
+    } else if ay > 0.0 {
+        4
+    } else {
+        3
+    }
+}
+
+fn argmax(xs: &[f32]) -> Option<usize> {
+    let (mut best, mut at) = (0.0f32, None);
+    for (i, &x) in xs.iter().enumerate() {
+        if x > best {
+            best = x;
+            at = Some(i);
+        }
+    }
+    at
+}
+
+impl Policy for Heuristic {
+    fn name(&self) -> String {
+        "heuristic".into()
+    }
+
+    fn act(&mut self, obs: &[f32], _starts: &[bool], _rngs: &mut [Rng], out: &mut [u8]) {
+        let d = self.obs_dim;
+        for (env_obs, acts) in obs
+            .chunks_exact(self.agents * d)
+            .zip(out.chunks_exact_mut(self.agents))
+        {
+            for (i, a) in acts.iter_mut().enumerate() {
+                let o = &env_obs[i * d..(i + 1) * d];
+                *a = match self.kind {
+                    // o = vel(2) pos(2) landmarks(6) ...: landmark i at o[4 + 2i]
+                    EnvKind::Spread => toward(o[4 + 2 * i], o[5 + 2 * i], o[0], o[1]),
+                    // o = vel(2) landmarks(6) partner-goal colour(3) partner comm(10)
+                    EnvKind::Reference => {
+                        let word = argmax(&o[8..11]).unwrap_or(0) as u8;
+                        let mv = match argmax(&o[11..21]) {
+                            Some(l) if l < 3 => toward(o[2 + 2 * l], o[3 + 2 * l], o[0], o[1]),
+                            _ => 0,
+                        };
+                        mv + 5 * word
+                    }
+                    // adversary o = vel(2) pos(2) obstacles(4) others(6, prey last) prey vel(2)
+                    EnvKind::Tag | EnvKind::TagRaw if i < 3 => {
+                        toward(o[12] + 0.2 * o[14], o[13] + 0.2 * o[15], 0.0, 0.0)
+                    }
+                    // tag-raw prey o = vel(2) pos(2) obstacles(4) adversaries(6)
+                    _ => {
+                        let nearest = (0..3)
+                            .min_by(|&x, &y| {
+                                let n = |k: usize| o[8 + 2 * k].hypot(o[9 + 2 * k]);
+                                n(x).total_cmp(&n(y))
+                            })
+                            .unwrap_or(0);
+                        toward(-o[8 + 2 * nearest], -o[9 + 2 * nearest], 0.0, 0.0)
+                    }
+                };
+            }
+        }
+    }
+}

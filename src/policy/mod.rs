@@ -1,0 +1,177 @@
+//! Policies that act in the environments: the [`Policy`] trait, uniform random,
+//! scripted heuristics, ε-noise and the "unilateral" composition.
+//!
+//! A policy sees what a dataset stores: each env's observations as an
+//! `[agents, obs_dim]` block (agents with shorter observations zero-padded), and
+//! returns one action per agent. Trained checkpoints implement the same trait.
+
+pub mod heuristic;
+pub mod rollout;
+
+use crate::env::{EnvKind, EnvSpec};
+use crate::rng::Rng;
+
+/// Acts for a batch of envs at once (batched inference is what makes networks fast).
+pub trait Policy: Send {
+    /// A short description recorded in the dataset (e.g. `random`, a checkpoint path).
+    fn name(&self) -> String;
+    /// `obs`: `[B, agents, obs_dim]`; `starts[b]`: env b is at the first step of an
+    /// episode (recurrent policies reset their state); `rngs[b]`: env b's own stream,
+    /// so sampling never depends on the batch split; `out`: `[B, agents]`.
+    fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]);
+}
+
+/// Uniform over the env's actions: the paper's "trivial" policy.
+pub struct RandomPolicy {
+    agents: usize,
+    num_actions: u32,
+}
+
+impl RandomPolicy {
+    pub fn new(spec: &EnvSpec) -> Self {
+        RandomPolicy {
+            agents: spec.num_agents(),
+            num_actions: spec.num_actions as u32,
+        }
+    }
+}
+
+impl Policy for RandomPolicy {
+    fn name(&self) -> String {
+        "random".into()
+    }
+    fn act(&mut self, _obs: &[f32], _starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
+        for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(self.agents)) {
+            for a in row {
+                *a = rng.below(self.num_actions) as u8;
+            }
+        }
+    }
+}
+
+/// With probability ε per agent and step, a uniform random action instead
+/// (the reference code's collection noise, ε = 0.05). Agents listed in `exempt`
+/// never get noise (the deviating agent of unilateral data acts greedily).
+pub struct EpsilonNoise<P> {
+    pub inner: P,
+    pub epsilon: f64,
+    pub exempt: Option<usize>,
+    agents: usize,
+    num_actions: u32,
+}
+
+impl<P: Policy> EpsilonNoise<P> {
+    pub fn new(inner: P, spec: &EnvSpec, epsilon: f64, exempt: Option<usize>) -> Self {
+        EpsilonNoise {
+            inner,
+            epsilon,
+            exempt,
+            agents: spec.num_agents(),
+            num_actions: spec.num_actions as u32,
+        }
+    }
+}
+
+impl<P: Policy> Policy for EpsilonNoise<P> {
+    fn name(&self) -> String {
+        format!("{}+eps{}", self.inner.name(), self.epsilon)
+    }
+    fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
+        self.inner.act(obs, starts, rngs, out);
+        if self.epsilon <= 0.0 {
+            return;
+        }
+        // Compare 53-bit uniforms with ε exactly as f64.
+        for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(self.agents)) {
+            for (i, a) in row.iter_mut().enumerate() {
+                let u = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+                let r = rng.below(self.num_actions) as u8;
+                if u < self.epsilon && self.exempt != Some(i) {
+                    *a = r;
+                }
+            }
+        }
+    }
+}
+
+/// Every agent follows `main` except `agent`, which follows `deviator`: the paper's
+/// "unilateral" (mixed) joint policy.
+pub struct Unilateral {
+    pub main: Box<dyn Policy>,
+    pub deviator: Box<dyn Policy>,
+    pub agent: usize,
+    agents: usize,
+    scratch: Vec<u8>,
+}
+
+impl Unilateral {
+    pub fn new(
+        main: Box<dyn Policy>,
+        deviator: Box<dyn Policy>,
+        agent: usize,
+        spec: &EnvSpec,
+    ) -> Self {
+        Unilateral {
+            main,
+            deviator,
+            agent,
+            agents: spec.num_agents(),
+            scratch: Vec::new(),
+        }
+    }
+}
+
+impl Policy for Unilateral {
+    fn name(&self) -> String {
+        format!(
+            "{} with agent {} = {}",
+            self.main.name(),
+            self.agent,
+            self.deviator.name()
+        )
+    }
+    fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
+        self.main.act(obs, starts, rngs, out);
+        self.scratch.resize(out.len(), 0);
+        self.deviator.act(obs, starts, rngs, &mut self.scratch);
+        for (row, dev) in out
+            .chunks_exact_mut(self.agents)
+            .zip(self.scratch.chunks_exact(self.agents))
+        {
+            row[self.agent] = dev[self.agent];
+        }
+    }
+}
+
+/// The built-in policies by name: `random` or `heuristic`.
+pub fn builtin(name: &str, kind: EnvKind) -> Option<Box<dyn Policy>> {
+    let spec = kind.scenario().spec().clone();
+    match name {
+        "random" => Some(Box::new(RandomPolicy::new(&spec))),
+        "heuristic" => Some(Box::new(heuristic::Heuristic::new(kind))),
+        _ => None,
+    }
+}
+
+/// Resolve `--policy`: a built-in name, or (with the trainers) a checkpoint directory.
+pub fn load(spec: &str, kind: EnvKind) -> Result<Box<dyn Policy>, String> {
+    if let Some(p) = builtin(spec, kind) {
+        return Ok(p);
+    }
+    let path = std::path::Path::new(spec);
+    if !path.exists() {
+        return Err(format!(
+            "unknown policy '{spec}': expected random, heuristic or a checkpoint directory"
+        ));
+    }
+    Err(format!("{spec}: loading trained checkpoints needs the VDN/BC trainers, which this build does not have yet"))
+}
+
+impl Policy for Box<dyn Policy> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+    fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
+        (**self).act(obs, starts, rngs, out)
+    }
+}
