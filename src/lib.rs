@@ -1,8 +1,9 @@
 //! mpeds: offline multi-agent RL from human feedback on the Multi-Agent Particle
 //! Environment. Everything the `mpeds` binary does is usable from here.
 //!
-//! Dependencies point one way: `cli → train / data / policy → env`.
+//! Dependencies point one way: `cli → data / policy → env`.
 
+pub mod data;
 pub mod env;
 pub mod policy;
 pub mod rng;

@@ -3,6 +3,11 @@
 
 pub mod demo;
 pub mod env;
+pub mod export;
+pub mod generate;
+pub mod inspect;
+pub mod mix;
+pub mod verify;
 
 use clap::{Parser, Subcommand};
 
@@ -24,11 +29,46 @@ pub enum Command {
     /// The MPE environments: list them, check them against JaxMARL, benchmark them.
     #[command(subcommand)]
     Env(env::EnvCommand),
+    /// Roll a policy out for N episodes into a new dataset.
+    Generate(generate::Args),
+    /// Mix source datasets in given proportions (the paper's Table 1 recipes).
+    Mix(mix::Args),
+    /// Summarise a dataset per source: returns, steps, sizes.
+    Inspect(inspect::Args),
+    /// Check a dataset's hashes and invariants.
+    Verify(verify::Args),
+    /// Export a dataset's tables as CSV, JSON Lines or Arrow IPC.
+    Export(export::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(a) => demo::run(a),
         Command::Env(c) => env::run(c),
+        Command::Generate(a) => generate::run(a),
+        Command::Mix(a) => mix::run(a),
+        Command::Inspect(a) => inspect::run(a),
+        Command::Verify(a) => verify::run(a),
+        Command::Export(a) => export::run(a),
     }
+}
+
+/// The command line as typed (without the program name), for the lineage.
+pub fn command_line() -> Vec<String> {
+    std::env::args().skip(1).collect()
+}
+
+/// A progress bar on stderr when it is a terminal; none when piped.
+pub fn progress_bar(len: u64, what: &str) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    let style = indicatif::ProgressStyle::with_template(&format!(
+        "{{bar:40}} {{pos}}/{{len}} {what} {{per_sec}} eta {{eta}}"
+    ))
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style);
+    Some(bar)
 }

@@ -1,0 +1,134 @@
+//! `mpeds generate`: roll a policy out into a new dataset.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::Args as ClapArgs;
+
+use mpeds::data::generate::{generate, GenerateConfig};
+use mpeds::env::EnvKind;
+use mpeds::policy::{self, EpsilonNoise, Policy, Unilateral};
+
+/// Roll a policy out for N episodes and write them as a new dataset directory.
+///
+/// The dataset holds episodes.parquet, steps.parquet and manifest.json. Episode e's
+/// initial state and the policy's sampling depend only on (--seed, e), so the same
+/// command gives byte-identical files on any machine and thread count.
+///
+/// Policies: `random` (uniform; the paper's "trivial"), `heuristic` (a scripted
+/// baseline per env), or a trained checkpoint directory.
+///
+/// Examples:
+///   mpeds generate --env spread --policy random --episodes 38400 --seed 1 -o ds/spread/trivial
+///   mpeds generate --env spread --policy heuristic --epsilon 0.05 --deviate 0=random \
+///       --source unilateral --episodes 9600 --seed 2 -o ds/spread/unilateral
+#[derive(ClapArgs, Debug)]
+#[command(verbatim_doc_comment)]
+pub struct Args {
+    /// Environment: spread, reference, tag, tag-raw.
+    #[arg(long)]
+    env: EnvKind,
+    /// The policy every agent follows.
+    #[arg(long, default_value = "random")]
+    policy: String,
+    /// Number of episodes (26 steps each).
+    #[arg(long)]
+    episodes: u64,
+    /// Seed of the reset and sampling streams.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Probability of a uniform random action per agent and step (the deviating agent is exempt).
+    #[arg(long, default_value_t = 0.0)]
+    epsilon: f64,
+    /// AGENT=POLICY: that agent follows POLICY instead (unilateral data), greedily.
+    #[arg(long, value_name = "AGENT=POLICY")]
+    deviate: Option<String>,
+    /// The `source` label of the episodes (default: the policy's name, or `unilateral` with --deviate).
+    #[arg(long)]
+    source: Option<String>,
+    /// Output dataset directory.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Replace the output if it exists.
+    #[arg(long)]
+    force: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(0.0..=1.0).contains(&args.epsilon) {
+        bail!("--epsilon must be in [0, 1], got {}", args.epsilon);
+    }
+    let kind = args.env;
+    let spec = kind.scenario().spec().clone();
+    let main = policy::load(&args.policy, kind).map_err(anyhow::Error::msg)?;
+    let deviator = match &args.deviate {
+        None => None,
+        Some(d) => {
+            let (agent, p) = d
+                .split_once('=')
+                .context(format!("--deviate '{d}' is not AGENT=POLICY"))?;
+            let agent: usize = agent
+                .trim()
+                .parse()
+                .context(format!("--deviate '{d}': agent is not a number"))?;
+            if agent >= spec.num_agents() {
+                bail!(
+                    "--deviate '{d}': {} has agents 0..{}",
+                    spec.name,
+                    spec.num_agents() - 1
+                );
+            }
+            Some((agent, policy::load(p, kind).map_err(anyhow::Error::msg)?))
+        }
+    };
+    let exempt = deviator.as_ref().map(|(a, _)| *a);
+    let main: Box<dyn Policy> = Box::new(EpsilonNoise::new(main, &spec, args.epsilon, exempt));
+    let dev_info = deviator.as_ref().map(|(a, p)| (*a as u8, p.name()));
+    let mut policy: Box<dyn Policy> = match deviator {
+        Some((agent, p)) => Box::new(Unilateral::new(main, p, agent, &spec)),
+        None => main,
+    };
+    let source = args.source.clone().unwrap_or_else(|| {
+        if dev_info.is_some() {
+            "unilateral".into()
+        } else {
+            args.policy.clone()
+        }
+    });
+    let cfg = GenerateConfig {
+        env: kind,
+        episodes: args.episodes,
+        seed: args.seed,
+        source,
+        deviator: dev_info,
+        args: super::command_line(),
+        force: args.force,
+    };
+    let bar = super::progress_bar(args.episodes, "episodes");
+    let summary = generate(&args.output, &cfg, policy.as_mut(), &mut |done| {
+        if let Some(b) = &bar {
+            b.set_position(done)
+        }
+    })?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!(
+            "generated {} episodes ({} steps) of {} into {} in {:.2} s: mean return {:.2}, steps.parquet {:.1} MB",
+            summary.episodes,
+            summary.steps,
+            summary.env,
+            summary.path,
+            summary.seconds,
+            summary.mean_return,
+            summary.steps_bytes as f64 / 1e6
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,38 @@
+//! `mpeds verify`: recompute hashes and check a dataset's invariants.
+
+use std::path::PathBuf;
+
+use clap::Args as ClapArgs;
+
+use mpeds::data::{verify::verify, Dataset};
+
+/// Check a dataset: table hashes against the manifest, schemas, episode ids unique,
+/// t = 0..25 in order without gaps, 26 steps per episode, every step row in an
+/// episode, actions in range, and sum of true_reward = true_return per episode.
+///
+/// Example: mpeds verify ds/spread/diversified
+#[derive(ClapArgs, Debug)]
+pub struct Args {
+    /// Dataset directories.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Print the reports as JSON lines.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    for dir in &args.dirs {
+        let r = verify(&Dataset::open(dir)?)?;
+        if args.json {
+            println!("{}", serde_json::to_string(&r)?);
+        } else {
+            let pairs = r.pairs.map(|p| format!(", {p} pairs")).unwrap_or_default();
+            println!(
+                "{}: ok ({}, {} episodes, {} steps{pairs}; hashes match)",
+                r.path, r.env, r.episodes, r.steps
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,146 @@
+//! `export`: a dataset's tables as CSV, JSON Lines or Arrow IPC files.
+//!
+//! CSV has no list type, so list columns become one column per element
+//! (`obs_0_0` … `obs_{agent}_{k}`, `action_0` …); JSON Lines and Arrow keep lists.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow::array::{Array, ArrayRef, AsArray, FixedSizeListArray, RecordBatch};
+use arrow::compute::kernels::take::take;
+use arrow::datatypes::{DataType, Field, Schema};
+
+use super::schema::META_SHAPE;
+use super::{At, Dataset, OutputDir, Result, EPISODES_FILE, PAIRS_FILE, STEPS_FILE};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Csv,
+    Jsonl,
+    Arrow,
+}
+
+impl std::str::FromStr for Format {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Format, String> {
+        match s {
+            "csv" => Ok(Format::Csv),
+            "jsonl" => Ok(Format::Jsonl),
+            "arrow" => Ok(Format::Arrow),
+            _ => Err(format!(
+                "unknown format '{s}': expected csv, jsonl or arrow"
+            )),
+        }
+    }
+}
+
+impl Format {
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::Jsonl => "jsonl",
+            Format::Arrow => "arrow",
+        }
+    }
+}
+
+/// Split every fixed-size-list column into one scalar column per element.
+pub fn flatten_lists(batch: &RecordBatch) -> RecordBatch {
+    let mut fields = Vec::new();
+    let mut columns: Vec<ArrayRef> = Vec::new();
+    for (f, c) in batch.schema().fields().iter().zip(batch.columns()) {
+        match f.data_type() {
+            DataType::FixedSizeList(inner, size) => {
+                let list: &FixedSizeListArray = c.as_fixed_size_list();
+                let size = *size as usize;
+                // A [agents, k] list becomes name_agent_k, any other list name_j.
+                let row_len = match shape(f) {
+                    Some(dims) if dims.len() == 2 => dims[1],
+                    _ => size,
+                };
+                for j in 0..size {
+                    let idx = arrow::array::UInt32Array::from_iter_values(
+                        (0..list.len()).map(|r| (r * size + j) as u32),
+                    );
+                    let name = if row_len == size {
+                        format!("{}_{j}", f.name())
+                    } else {
+                        format!("{}_{}_{}", f.name(), j / row_len, j % row_len)
+                    };
+                    fields.push(Field::new(name, inner.data_type().clone(), f.is_nullable()));
+                    columns
+                        .push(take(list.values().as_ref(), &idx, None).expect("indices in range"));
+                }
+            }
+            _ => {
+                fields.push(f.as_ref().clone());
+                columns.push(c.clone());
+            }
+        }
+    }
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), columns)
+        .expect("flattened columns are consistent")
+}
+
+/// The `[a, b]` shape recorded in a list column's metadata.
+fn shape(f: &Field) -> Option<Vec<usize>> {
+    let s = f.metadata().get(META_SHAPE)?;
+    s.trim_matches(['[', ']'])
+        .split(',')
+        .map(|x| x.trim().parse().ok())
+        .collect()
+}
+
+/// Write each table of `ds` to `out/<table>.<ext>`; returns the files written.
+pub fn export(ds: &Dataset, format: Format, out: &Path, force: bool) -> Result<Vec<String>> {
+    let dir = OutputDir::create(out, force)?;
+    let mut written = Vec::new();
+    let mut tables = vec![EPISODES_FILE, STEPS_FILE];
+    if ds.has_pairs() {
+        tables.push(PAIRS_FILE);
+    }
+    for table in tables {
+        let stem = table.trim_end_matches(".parquet");
+        let name = format!("{stem}.{}", format.extension());
+        let path = dir.file(&name);
+        let file = BufWriter::new(File::create(&path).at(&path)?);
+        let mut batches = ds.batches(table, None)?;
+        match format {
+            Format::Csv => {
+                let mut w = arrow::csv::WriterBuilder::new()
+                    .with_header(true)
+                    .build(file);
+                for b in &mut batches {
+                    w.write(&flatten_lists(&b?)).at(&path)?;
+                }
+            }
+            Format::Jsonl => {
+                let mut w = arrow::json::LineDelimitedWriter::new(file);
+                for b in &mut batches {
+                    w.write(&b?).at(&path)?;
+                }
+                w.finish().at(&path)?;
+            }
+            Format::Arrow => {
+                let mut first = batches.next().transpose()?;
+                let schema = match &first {
+                    Some(b) => b.schema(),
+                    None => continue,
+                };
+                let mut w = arrow::ipc::writer::FileWriter::try_new(file, &schema).at(&path)?;
+                if let Some(b) = first.take() {
+                    w.write(&b).at(&path)?;
+                }
+                for b in batches {
+                    w.write(&b?).at(&path)?;
+                }
+                w.finish().at(&path)?;
+            }
+        }
+        written.push(name);
+    }
+    dir.commit()?;
+    Ok(written)
+}

@@ -1,0 +1,225 @@
+//! manifest.json: the dataset card. Schema version, env, counts, composition by
+//! source, lineage (every verb that shaped the data, with its arguments, seeds and
+//! parents' hashes) and the sha256 of each table.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::schema::{Dims, SCHEMA_VERSION};
+use super::{atomic_write, At, DataError, Result};
+use crate::env::{EnvKind, EnvSpec, EPISODE_LEN};
+
+pub const FORMAT: &str = "mpeds-dataset";
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Manifest {
+    pub format: String,
+    pub schema_version: u32,
+    pub mpeds_version: String,
+    pub env: EnvInfo,
+    pub counts: Counts,
+    /// Episodes per source name.
+    pub composition: BTreeMap<String, u64>,
+    /// Oldest first: the verb that made the data, then each verb that changed it.
+    pub lineage: Vec<LineageStep>,
+    /// File name → rows, bytes, sha256.
+    pub tables: BTreeMap<String, TableInfo>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct EnvInfo {
+    pub name: String,
+    pub jaxmarl_id: String,
+    pub agents: Vec<String>,
+    /// Each agent's own observation length; `obs` rows are padded to `obs_dim`.
+    pub obs_dims: Vec<usize>,
+    pub obs_dim: usize,
+    pub num_actions: usize,
+    pub episode_len: usize,
+}
+
+impl EnvInfo {
+    pub fn of(spec: &EnvSpec) -> EnvInfo {
+        EnvInfo {
+            name: spec.name.into(),
+            jaxmarl_id: spec.jaxmarl_id.into(),
+            agents: spec.agents.iter().map(|a| a.to_string()).collect(),
+            obs_dims: spec.obs_dims.clone(),
+            obs_dim: spec.max_obs_dim(),
+            num_actions: spec.num_actions,
+            episode_len: EPISODE_LEN,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Counts {
+    pub episodes: u64,
+    pub steps: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pairs: Option<u64>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct LineageStep {
+    pub verb: String,
+    pub args: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    pub mpeds_version: String,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub parents: Vec<Parent>,
+}
+
+impl LineageStep {
+    pub fn new(verb: &str, args: &[String], seed: Option<u64>, parents: Vec<Parent>) -> Self {
+        LineageStep {
+            verb: verb.into(),
+            args: args.to_vec(),
+            seed,
+            mpeds_version: env!("CARGO_PKG_VERSION").into(),
+            parents,
+        }
+    }
+}
+
+/// An input of a verb: a dataset (its manifest's hash) or a model (its weights' hash).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Parent {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    pub path: String,
+    pub sha256: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct TableInfo {
+    pub rows: u64,
+    pub bytes: u64,
+    pub sha256: String,
+}
+
+impl Manifest {
+    pub fn new(spec: &EnvSpec) -> Manifest {
+        Manifest {
+            format: FORMAT.into(),
+            schema_version: SCHEMA_VERSION,
+            mpeds_version: env!("CARGO_PKG_VERSION").into(),
+            env: EnvInfo::of(spec),
+            counts: Counts {
+                episodes: 0,
+                steps: 0,
+                pairs: None,
+            },
+            composition: BTreeMap::new(),
+            lineage: Vec::new(),
+            tables: BTreeMap::new(),
+        }
+    }
+
+    pub fn read(path: &Path) -> Result<Manifest> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            DataError::new(
+                path,
+                if e.kind() == std::io::ErrorKind::NotFound {
+                    "missing manifest".to_string()
+                } else {
+                    e.to_string()
+                },
+            )
+        })?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| DataError::new(path, format!("not valid JSON: {e}")))?;
+        if value.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
+            return Err(DataError::new(
+                path,
+                format!("not an mpeds dataset manifest (format should be \"{FORMAT}\")"),
+            ));
+        }
+        match value.get("schema_version").and_then(|v| v.as_u64()) {
+            Some(v) if v == SCHEMA_VERSION as u64 => {}
+            Some(v) => {
+                return Err(DataError::new(
+                    path,
+                    format!("schema version {v} is not supported (this mpeds reads version {SCHEMA_VERSION})"),
+                ))
+            }
+            None => return Err(DataError::new(path, "missing schema_version")),
+        }
+        let m: Manifest = serde_json::from_value(value)
+            .map_err(|e| DataError::new(path, format!("malformed manifest: {e}")))?;
+        let kind = m.env_kind().map_err(|e| DataError::new(path, e))?;
+        if EnvInfo::of(kind.scenario().spec()) != m.env {
+            return Err(DataError::new(
+                path,
+                format!("env description does not match mpeds' '{}'", m.env.name),
+            ));
+        }
+        Ok(m)
+    }
+
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let mut text = serde_json::to_string_pretty(self).expect("manifest serialises");
+        text.push('\n');
+        atomic_write(path, text.as_bytes())
+    }
+
+    pub fn env_kind(&self) -> std::result::Result<EnvKind, String> {
+        self.env.name.parse()
+    }
+
+    pub fn dims(&self) -> Dims {
+        Dims {
+            agents: self.env.agents.len(),
+            obs_dim: self.env.obs_dim,
+        }
+    }
+
+    /// Record a table's row count, size and hash (after it is written).
+    pub fn record_table(&mut self, dir: &Path, name: &str, rows: u64) -> Result<()> {
+        let path = dir.join(name);
+        let bytes = std::fs::metadata(&path).at(&path)?.len();
+        self.tables.insert(
+            name.into(),
+            TableInfo {
+                rows,
+                bytes,
+                sha256: sha256_file(&path)?,
+            },
+        );
+        Ok(())
+    }
+}
+
+pub fn sha256_file(path: &Path) -> Result<String> {
+    let mut f = std::fs::File::open(path).at(path)?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf).at(path)?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buf[..n]);
+    }
+    Ok(hex(&hasher.finalize()))
+}
+
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// A parent entry for a dataset directory: its manifest's hash, which covers the
+/// hashes of all its tables.
+pub fn dataset_parent(name: Option<&str>, dir: &Path) -> Result<Parent> {
+    let m = dir.join(super::MANIFEST_FILE);
+    Ok(Parent {
+        name: name.map(String::from),
+        path: dir.display().to_string(),
+        sha256: sha256_file(&m)?,
+    })
+}

@@ -1,0 +1,290 @@
+//! Datasets: a directory of Parquet tables plus a manifest (design.md, schemas/).
+//!
+//! `episodes.parquet` (one row per episode), `steps.parquet` (one row per episode
+//! and t, sorted by both), `pairs.parquet` (after `label`) and `manifest.json`.
+//! Storage goes through arrow-rs + parquet; queries (inspect, selections) through
+//! polars in [`query`]. Knows nothing of training.
+
+pub mod export;
+pub mod generate;
+pub mod manifest;
+pub mod mix;
+pub mod query;
+pub mod schema;
+pub mod tensor;
+pub mod verify;
+
+use std::fmt::Display;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use arrow::array::RecordBatch;
+use arrow::datatypes::SchemaRef;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::properties::WriterProperties;
+
+use crate::env::EnvKind;
+pub use manifest::Manifest;
+use schema::Dims;
+
+pub const EPISODES_FILE: &str = "episodes.parquet";
+pub const STEPS_FILE: &str = "steps.parquet";
+pub const PAIRS_FILE: &str = "pairs.parquet";
+pub const MANIFEST_FILE: &str = "manifest.json";
+
+/// Rows per Parquet row group in steps.parquet: ~1,000 episodes of 26 steps, a few
+/// MB each, so readers stream without holding a whole table.
+pub const STEPS_ROW_GROUP: usize = 26 * 1024;
+pub const EPISODES_ROW_GROUP: usize = 64 * 1024;
+
+/// Every data error names the file (or directory) it is about: one line for the user.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {msg}", path.display())]
+pub struct DataError {
+    pub path: PathBuf,
+    pub msg: String,
+}
+
+impl DataError {
+    pub fn new(path: impl Into<PathBuf>, msg: impl Display) -> Self {
+        DataError {
+            path: path.into(),
+            msg: msg.to_string(),
+        }
+    }
+}
+
+pub type Result<T, E = DataError> = std::result::Result<T, E>;
+
+/// Attach a path to any error.
+pub trait At<T> {
+    fn at(self, path: &Path) -> Result<T>;
+}
+
+impl<T, E: Display> At<T> for std::result::Result<T, E> {
+    fn at(self, path: &Path) -> Result<T> {
+        self.map_err(|e| DataError::new(path, e))
+    }
+}
+
+/// An open dataset directory whose manifest has been read and checked.
+#[derive(Clone, Debug)]
+pub struct Dataset {
+    pub dir: PathBuf,
+    pub manifest: Manifest,
+}
+
+impl Dataset {
+    pub fn open(dir: &Path) -> Result<Dataset> {
+        if !dir.is_dir() {
+            return Err(DataError::new(
+                dir,
+                "not a dataset directory (it does not exist or is not a directory)",
+            ));
+        }
+        let manifest = Manifest::read(&dir.join(MANIFEST_FILE))?;
+        for table in [EPISODES_FILE, STEPS_FILE] {
+            if !dir.join(table).is_file() {
+                return Err(DataError::new(dir.join(table), "missing table"));
+            }
+        }
+        Ok(Dataset {
+            dir: dir.to_path_buf(),
+            manifest,
+        })
+    }
+
+    pub fn env(&self) -> EnvKind {
+        self.manifest
+            .env_kind()
+            .expect("checked when the manifest was read")
+    }
+    pub fn dims(&self) -> Dims {
+        self.manifest.dims()
+    }
+    pub fn path(&self, table: &str) -> PathBuf {
+        self.dir.join(table)
+    }
+    pub fn has_pairs(&self) -> bool {
+        self.manifest.tables.contains_key(PAIRS_FILE)
+    }
+
+    /// All of a (small) table, as one batch per row group.
+    pub fn read_all(&self, table: &str) -> Result<Vec<RecordBatch>> {
+        self.batches(table, None)?.collect()
+    }
+
+    /// Stream a table's row groups, optionally only some columns (projection pushdown).
+    pub fn batches(
+        &self,
+        table: &str,
+        columns: Option<&[&str]>,
+    ) -> Result<impl Iterator<Item = Result<RecordBatch>>> {
+        let path = self.path(table);
+        let expected = match table {
+            EPISODES_FILE => schema::EPISODES,
+            STEPS_FILE => schema::STEPS,
+            _ => schema::PAIRS,
+        };
+        read_parquet(&path, expected, self.dims(), columns)
+    }
+}
+
+/// Open a Parquet table, check its columns against the schema, stream its batches.
+pub fn read_parquet(
+    path: &Path,
+    expected: &[schema::Column],
+    dims: Dims,
+    columns: Option<&[&str]>,
+) -> Result<impl Iterator<Item = Result<RecordBatch>>> {
+    let file = File::open(path).at(path)?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| {
+        DataError::new(
+            path,
+            format!("not a readable Parquet file (truncated or corrupt?): {e}"),
+        )
+    })?;
+    schema::check_schema(builder.schema(), expected, dims).at(path)?;
+    let builder = match columns {
+        Some(cols) => {
+            let parquet_schema = builder.parquet_schema();
+            let roots: Vec<usize> = cols
+                .iter()
+                .map(|c| {
+                    builder
+                        .schema()
+                        .index_of(c)
+                        .map_err(|_| DataError::new(path, format!("no column '{c}'")))
+                })
+                .collect::<Result<_>>()?;
+            let mask = parquet::arrow::ProjectionMask::roots(parquet_schema, roots);
+            builder.with_projection(mask)
+        }
+        None => builder,
+    };
+    let reader = builder.with_batch_size(STEPS_ROW_GROUP).build().at(path)?;
+    let path = path.to_path_buf();
+    Ok(reader.map(move |b| b.map_err(|e| DataError::new(&path, format!("corrupt data: {e}")))))
+}
+
+/// Parquet writer with the project's settings: zstd, fixed row groups, and a fixed
+/// `created_by`, so that the same data always gives the same bytes.
+pub struct TableWriter {
+    path: PathBuf,
+    writer: ArrowWriter<File>,
+    rows: u64,
+}
+
+impl TableWriter {
+    pub fn create(path: &Path, schema: SchemaRef, row_group: usize) -> Result<TableWriter> {
+        let props = WriterProperties::builder()
+            .set_compression(Compression::ZSTD(
+                ZstdLevel::try_new(1).expect("valid level"),
+            ))
+            .set_max_row_group_row_count(Some(row_group))
+            .set_created_by(format!("mpeds {}", env!("CARGO_PKG_VERSION")))
+            .build();
+        let file = File::create(path).at(path)?;
+        let writer = ArrowWriter::try_new(file, schema, Some(props)).at(path)?;
+        Ok(TableWriter {
+            path: path.to_path_buf(),
+            writer,
+            rows: 0,
+        })
+    }
+
+    pub fn write(&mut self, batch: &RecordBatch) -> Result<()> {
+        self.rows += batch.num_rows() as u64;
+        self.writer.write(batch).at(&self.path)
+    }
+
+    /// Close the file; returns the rows written.
+    pub fn finish(self) -> Result<u64> {
+        self.writer.close().at(&self.path)?;
+        Ok(self.rows)
+    }
+}
+
+/// A new output directory, built under a temporary name beside its destination and
+/// renamed into place by [`OutputDir::commit`]; dropped uncommitted, it vanishes.
+pub struct OutputDir {
+    pub tmp: PathBuf,
+    dest: PathBuf,
+    force: bool,
+    committed: bool,
+}
+
+impl OutputDir {
+    /// Fails at once if `dest` exists and `force` is off, before any work is done.
+    pub fn create(dest: &Path, force: bool) -> Result<OutputDir> {
+        if dest.exists() && !force {
+            return Err(DataError::new(
+                dest,
+                "output already exists (use --force to replace it)",
+            ));
+        }
+        let name = dest
+            .file_name()
+            .ok_or_else(|| DataError::new(dest, "not a valid output directory name"))?;
+        let parent = match dest.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        std::fs::create_dir_all(&parent).at(&parent)?;
+        let tmp = parent.join(format!(
+            ".{}.tmp-{}",
+            name.to_string_lossy(),
+            std::process::id()
+        ));
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).at(&tmp)?;
+        }
+        std::fs::create_dir(&tmp).at(&tmp)?;
+        Ok(OutputDir {
+            tmp,
+            dest: dest.to_path_buf(),
+            force,
+            committed: false,
+        })
+    }
+
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.tmp.join(name)
+    }
+
+    pub fn commit(mut self) -> Result<PathBuf> {
+        if self.dest.exists() {
+            if !self.force {
+                return Err(DataError::new(
+                    &self.dest,
+                    "output appeared while working (use --force to replace it)",
+                ));
+            }
+            let old = self.tmp.with_extension("old");
+            std::fs::rename(&self.dest, &old).at(&self.dest)?;
+            std::fs::rename(&self.tmp, &self.dest).at(&self.dest)?;
+            let _ = std::fs::remove_dir_all(&old);
+        } else {
+            std::fs::rename(&self.tmp, &self.dest).at(&self.dest)?;
+        }
+        self.committed = true;
+        Ok(self.dest.clone())
+    }
+}
+
+impl Drop for OutputDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.tmp);
+        }
+    }
+}
+
+/// Replace one file atomically: write `name` under a temporary name, then rename.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).at(&tmp)?;
+    std::fs::rename(&tmp, path).at(path)
+}

@@ -1,0 +1,135 @@
+//! Queries over dataset tables, through polars' lazy engine (projection pushdown:
+//! only the columns a query names are read). polars stays behind this module.
+
+use std::path::Path;
+
+use polars::prelude::*;
+
+use super::schema as col;
+use super::{DataError, Dataset, Result, EPISODES_FILE};
+
+fn scan(path: &Path) -> Result<LazyFrame> {
+    let p = path
+        .to_str()
+        .ok_or_else(|| DataError::new(path, "path is not valid UTF-8"))?;
+    LazyFrame::scan_parquet(PlRefPath::new(p), ScanArgsParquet::default())
+        .map_err(|e| DataError::new(path, e))
+}
+
+/// Return statistics of one group of episodes.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReturnStats {
+    pub source: String,
+    pub episodes: u64,
+    pub steps: u64,
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub q25: f64,
+    pub median: f64,
+    pub q75: f64,
+    pub max: f64,
+    /// Mean predicted return, once the dataset has been scored.
+    pub pred_mean: Option<f64>,
+}
+
+fn stats_exprs() -> Vec<Expr> {
+    let r = || col(col::TRUE_RETURN).cast(DataType::Float64);
+    vec![
+        len().cast(DataType::UInt64).alias("episodes"),
+        col(col::LENGTH).cast(DataType::UInt64).sum().alias("steps"),
+        r().mean().alias("mean"),
+        r().std(0).alias("std"),
+        r().min().alias("min"),
+        r().quantile(lit(0.25), QuantileMethod::Linear).alias("q25"),
+        r().median().alias("median"),
+        r().quantile(lit(0.75), QuantileMethod::Linear).alias("q75"),
+        r().max().alias("max"),
+        col(col::PRED_RETURN)
+            .cast(DataType::Float64)
+            .mean()
+            .alias("pred_mean"),
+    ]
+}
+
+fn rows(df: &DataFrame, all: bool) -> PolarsResult<Vec<ReturnStats>> {
+    let f = |name: &str| -> PolarsResult<Vec<Option<f64>>> {
+        Ok(df
+            .column(name)?
+            .cast(&DataType::Float64)?
+            .f64()?
+            .iter()
+            .collect())
+    };
+    let (eps, steps) = (f("episodes")?, f("steps")?);
+    let (mean, std, min, q25, med, q75, max, pred) = (
+        f("mean")?,
+        f("std")?,
+        f("min")?,
+        f("q25")?,
+        f("median")?,
+        f("q75")?,
+        f("max")?,
+        f("pred_mean")?,
+    );
+    let sources: Vec<String> = if all {
+        vec!["(all)".to_string(); df.height()]
+    } else {
+        df.column(col::SOURCE)?
+            .str()?
+            .iter()
+            .map(|s| s.unwrap_or("").to_string())
+            .collect()
+    };
+    let g = |v: &Vec<Option<f64>>, i: usize| v[i].unwrap_or(f64::NAN);
+    Ok((0..df.height())
+        .map(|i| ReturnStats {
+            source: sources[i].clone(),
+            episodes: g(&eps, i) as u64,
+            steps: g(&steps, i) as u64,
+            mean: g(&mean, i),
+            std: g(&std, i),
+            min: g(&min, i),
+            q25: g(&q25, i),
+            median: g(&med, i),
+            q75: g(&q75, i),
+            max: g(&max, i),
+            pred_mean: pred[i],
+        })
+        .collect())
+}
+
+/// Per-source return statistics, plus one row over all episodes (last).
+pub fn return_stats(ds: &Dataset) -> Result<Vec<ReturnStats>> {
+    let path = ds.path(EPISODES_FILE);
+    let err = |e: PolarsError| DataError::new(&path, e);
+    let per = scan(&path)?
+        .group_by([col(col::SOURCE)])
+        .agg(stats_exprs())
+        .sort([col::SOURCE], SortMultipleOptions::default())
+        .collect()
+        .map_err(err)?;
+    let all = scan(&path)?.select(stats_exprs()).collect().map_err(err)?;
+    let mut out = rows(&per, false).map_err(err)?;
+    out.extend(rows(&all, true).map_err(err)?);
+    Ok(out)
+}
+
+/// One f32 column of the episodes table, in table order.
+pub fn episode_column(ds: &Dataset, name: &str) -> Result<Vec<f32>> {
+    let path = ds.path(EPISODES_FILE);
+    let err = |e: PolarsError| DataError::new(&path, e);
+    let df = scan(&path)?
+        .select([col(name).cast(DataType::Float32)])
+        .collect()
+        .map_err(err)?;
+    let values = df
+        .column(name)
+        .map_err(err)?
+        .f32()
+        .map_err(err)?
+        .iter()
+        .map(|v| v.unwrap_or(f32::NAN))
+        .collect();
+    Ok(values)
+}

@@ -1,0 +1,215 @@
+//! The tables' columns, defined once. Every other module names columns through the
+//! constants here; schemas/*.md documents the same tables for humans, and a test
+//! keeps the two in step.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use arrow::datatypes::{DataType, Field, Schema};
+
+/// Bumped whenever a column changes meaning or type.
+pub const SCHEMA_VERSION: u32 = 1;
+
+pub const EPISODE: &str = "episode";
+pub const SOURCE: &str = "source";
+pub const POLICY: &str = "policy";
+pub const DEVIATOR: &str = "deviator";
+pub const DEVIATOR_POLICY: &str = "deviator_policy";
+pub const SEED: &str = "seed";
+pub const STREAM_EPISODE: &str = "stream_episode";
+pub const ORIGIN_EPISODE: &str = "origin_episode";
+pub const LENGTH: &str = "length";
+pub const TRUE_RETURN: &str = "true_return";
+pub const TRUE_AGENT_RETURN: &str = "true_agent_return";
+pub const PRED_RETURN: &str = "pred_return";
+pub const FINAL_OBS: &str = "final_obs";
+
+pub const T: &str = "t";
+pub const OBS: &str = "obs";
+pub const ACTION: &str = "action";
+pub const TRUE_REWARD: &str = "true_reward";
+pub const TRUE_AGENT_REWARD: &str = "true_agent_reward";
+pub const PRED_REWARD: &str = "pred_reward";
+
+pub const PAIR: &str = "pair";
+pub const A: &str = "a";
+pub const B: &str = "b";
+pub const AGENT: &str = "agent";
+pub const Y: &str = "y";
+pub const P: &str = "p";
+pub const STEEPNESS: &str = "steepness";
+
+/// Field-metadata keys carrying the shape of flattened per-agent columns.
+pub const META_SHAPE: &str = "mpeds.shape";
+
+/// A column's type, with list lengths named symbolically so that one definition
+/// serves every env (and the docs can say `f32[agents*obs_dim]`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ty {
+    U8,
+    U16,
+    U32,
+    U64,
+    F32,
+    Str,
+    /// f32 list of `agents` values.
+    F32PerAgent,
+    /// u8 list of `agents` values.
+    U8PerAgent,
+    /// f32 list of `agents * obs_dim` values, row-major `[agent][k]`.
+    F32Obs,
+}
+
+impl Ty {
+    /// The label schemas/*.md uses.
+    pub fn label(self) -> &'static str {
+        match self {
+            Ty::U8 => "u8",
+            Ty::U16 => "u16",
+            Ty::U32 => "u32",
+            Ty::U64 => "u64",
+            Ty::F32 => "f32",
+            Ty::Str => "string",
+            Ty::F32PerAgent => "f32[agents]",
+            Ty::U8PerAgent => "u8[agents]",
+            Ty::F32Obs => "f32[agents*obs_dim]",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Column {
+    pub name: &'static str,
+    pub ty: Ty,
+    pub nullable: bool,
+}
+
+const fn col(name: &'static str, ty: Ty, nullable: bool) -> Column {
+    Column { name, ty, nullable }
+}
+
+pub const EPISODES: &[Column] = &[
+    col(EPISODE, Ty::U32, false),
+    col(SOURCE, Ty::Str, false),
+    col(POLICY, Ty::Str, false),
+    col(DEVIATOR, Ty::U8, true),
+    col(DEVIATOR_POLICY, Ty::Str, true),
+    col(SEED, Ty::U64, false),
+    col(STREAM_EPISODE, Ty::U64, false),
+    col(ORIGIN_EPISODE, Ty::U32, false),
+    col(LENGTH, Ty::U16, false),
+    col(TRUE_RETURN, Ty::F32, false),
+    col(TRUE_AGENT_RETURN, Ty::F32PerAgent, false),
+    col(PRED_RETURN, Ty::F32, true),
+    col(FINAL_OBS, Ty::F32Obs, false),
+];
+
+pub const STEPS: &[Column] = &[
+    col(EPISODE, Ty::U32, false),
+    col(T, Ty::U16, false),
+    col(OBS, Ty::F32Obs, false),
+    col(ACTION, Ty::U8PerAgent, false),
+    col(TRUE_REWARD, Ty::F32, false),
+    col(TRUE_AGENT_REWARD, Ty::F32PerAgent, false),
+    col(PRED_REWARD, Ty::F32, true),
+];
+
+pub const PAIRS: &[Column] = &[
+    col(PAIR, Ty::U32, false),
+    col(A, Ty::U32, false),
+    col(B, Ty::U32, false),
+    col(AGENT, Ty::U8, true),
+    col(Y, Ty::U8, false),
+    col(P, Ty::F32, false),
+    col(STEEPNESS, Ty::F32, false),
+];
+
+/// The per-env sizes that fix list lengths.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Dims {
+    pub agents: usize,
+    pub obs_dim: usize,
+}
+
+fn arrow_field(c: &Column, dims: Dims) -> Field {
+    let list = |inner: DataType, n: usize| {
+        DataType::FixedSizeList(Arc::new(Field::new("item", inner, false)), n as i32)
+    };
+    let dt = match c.ty {
+        Ty::U8 => DataType::UInt8,
+        Ty::U16 => DataType::UInt16,
+        Ty::U32 => DataType::UInt32,
+        Ty::U64 => DataType::UInt64,
+        Ty::F32 => DataType::Float32,
+        Ty::Str => DataType::Utf8,
+        Ty::F32PerAgent => list(DataType::Float32, dims.agents),
+        Ty::U8PerAgent => list(DataType::UInt8, dims.agents),
+        Ty::F32Obs => list(DataType::Float32, dims.agents * dims.obs_dim),
+    };
+    let f = Field::new(c.name, dt, c.nullable);
+    match c.ty {
+        Ty::F32Obs => f.with_metadata(HashMap::from([(
+            META_SHAPE.to_string(),
+            format!("[{},{}]", dims.agents, dims.obs_dim),
+        )])),
+        Ty::F32PerAgent | Ty::U8PerAgent => f.with_metadata(HashMap::from([(
+            META_SHAPE.to_string(),
+            format!("[{}]", dims.agents),
+        )])),
+        _ => f,
+    }
+}
+
+pub fn arrow_schema(columns: &[Column], dims: Dims) -> Arc<Schema> {
+    Arc::new(Schema::new(
+        columns
+            .iter()
+            .map(|c| arrow_field(c, dims))
+            .collect::<Vec<_>>(),
+    ))
+}
+
+/// Does a schema read back from a file carry exactly these columns and types?
+/// (Metadata is not compared: other writers drop it.) Returns what differs.
+pub fn check_schema(found: &Schema, columns: &[Column], dims: Dims) -> Result<(), String> {
+    let want = arrow_schema(columns, dims);
+    if found.fields().len() != want.fields().len() {
+        let names: Vec<&str> = found.fields().iter().map(|f| f.name().as_str()).collect();
+        return Err(format!(
+            "expected columns {:?}, found {:?}",
+            columns.iter().map(|c| c.name).collect::<Vec<_>>(),
+            names
+        ));
+    }
+    for (f, w) in found.fields().iter().zip(want.fields()) {
+        if f.name() != w.name() || !same_type(f.data_type(), w.data_type()) {
+            return Err(format!(
+                "column '{}' should be {} ({}), found '{}' {}",
+                w.name(),
+                w.data_type(),
+                column_label(columns, w.name()),
+                f.name(),
+                f.data_type()
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn same_type(a: &DataType, b: &DataType) -> bool {
+    match (a, b) {
+        (DataType::FixedSizeList(fa, na), DataType::FixedSizeList(fb, nb)) => {
+            na == nb && fa.data_type() == fb.data_type()
+        }
+        (DataType::LargeUtf8 | DataType::Utf8View, DataType::Utf8) => true,
+        _ => a == b,
+    }
+}
+
+fn column_label(columns: &[Column], name: &str) -> &'static str {
+    columns
+        .iter()
+        .find(|c| c.name == name)
+        .map(|c| c.ty.label())
+        .unwrap_or("?")
+}
