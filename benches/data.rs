@@ -35,7 +35,9 @@ fn data(c: &mut Criterion) {
         })
     });
     let ds = Dataset::open(&tmp.path().join("gen")).unwrap();
-    group.bench_function("load_steps_spread_9600_episodes", |b| b.iter(|| load_steps(&ds, false).unwrap()));
+    group.bench_function("load_steps_spread_9600_episodes", |b| {
+        b.iter(|| load_steps(&ds, false).unwrap())
+    });
     group.finish();
 }
 

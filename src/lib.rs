@@ -6,4 +6,5 @@
 pub mod data;
 pub mod env;
 pub mod policy;
+pub mod prefs;
 pub mod rng;

@@ -4,8 +4,10 @@
 pub mod demo;
 pub mod env;
 pub mod export;
+pub mod filter;
 pub mod generate;
 pub mod inspect;
+pub mod label;
 pub mod mix;
 pub mod verify;
 
@@ -35,6 +37,10 @@ pub enum Command {
     Mix(mix::Args),
     /// Summarise a dataset per source: returns, steps, sizes.
     Inspect(inspect::Args),
+    /// Simulate preference labels over pairs of episodes (reads true returns).
+    Label(label::Args),
+    /// Keep the episodes with the highest predicted return.
+    Filter(filter::Args),
     /// Check a dataset's hashes and invariants.
     Verify(verify::Args),
     /// Export a dataset's tables as CSV, JSON Lines or Arrow IPC.
@@ -48,6 +54,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Generate(a) => generate::run(a),
         Command::Mix(a) => mix::run(a),
         Command::Inspect(a) => inspect::run(a),
+        Command::Label(a) => label::run(a),
+        Command::Filter(a) => filter::run(a),
         Command::Verify(a) => verify::run(a),
         Command::Export(a) => export::run(a),
     }

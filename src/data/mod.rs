@@ -7,10 +7,12 @@
 
 pub mod export;
 pub mod generate;
+pub mod label;
 pub mod manifest;
 pub mod mix;
 pub mod query;
 pub mod schema;
+pub mod subset;
 pub mod tensor;
 pub mod verify;
 

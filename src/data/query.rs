@@ -133,3 +133,65 @@ pub fn episode_column(ds: &Dataset, name: &str) -> Result<Vec<f32>> {
         .collect();
     Ok(values)
 }
+
+/// The `k` episode ids with the highest `by` (ties: lower id first), via polars:
+/// sort + limit over two projected columns. Errors if `by` has nulls.
+pub fn top_episodes(ds: &Dataset, by: &str, k: usize) -> Result<Vec<u32>> {
+    let path = ds.path(EPISODES_FILE);
+    let err = |e: PolarsError| DataError::new(&path, e);
+    let lf = scan(&path)?;
+    let schema = lf.clone().collect_schema().map_err(err)?;
+    match schema.get(by) {
+        None => return Err(DataError::new(&path, format!("no episode column '{by}'"))),
+        Some(dt) if !dt.is_primitive_numeric() => {
+            return Err(DataError::new(
+                &path,
+                format!("column '{by}' is {dt}, not a number"),
+            ))
+        }
+        _ => {}
+    }
+    let nulls = lf
+        .clone()
+        .select([col(by).null_count()])
+        .collect()
+        .map_err(err)?;
+    let n_null = nulls
+        .column(by)
+        .map_err(err)?
+        .cast(&DataType::UInt64)
+        .map_err(err)?
+        .u64()
+        .map_err(err)?
+        .get(0)
+        .unwrap_or(0);
+    if n_null > 0 {
+        let hint = if by == col::PRED_RETURN {
+            ": run `mpeds score --model MODEL DIR` first"
+        } else {
+            ""
+        };
+        return Err(DataError::new(
+            &path,
+            format!("'{by}' is missing for {n_null} episodes{hint}"),
+        ));
+    }
+    let top = lf
+        .select([col(col::EPISODE), col(by)])
+        .sort_by_exprs(
+            [col(by), col(col::EPISODE)],
+            SortMultipleOptions::default().with_order_descending_multi([true, false]),
+        )
+        .limit(k as IdxSize)
+        .select([col(col::EPISODE)])
+        .collect()
+        .map_err(err)?;
+    Ok(top
+        .column(col::EPISODE)
+        .map_err(err)?
+        .u32()
+        .map_err(err)?
+        .iter()
+        .flatten()
+        .collect())
+}

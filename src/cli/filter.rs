@@ -1,0 +1,61 @@
+//! `mpeds filter`: keep the episodes with the highest predicted return.
+
+use std::collections::HashSet;
+use std::path::PathBuf;
+
+use anyhow::bail;
+use clap::Args as ClapArgs;
+
+use mpeds::data::manifest::LineageStep;
+use mpeds::data::query::top_episodes;
+use mpeds::data::subset::write_subset;
+use mpeds::data::{schema, Dataset};
+
+/// Keep the round(R * N) episodes with the highest predicted return (ties: lower id).
+///
+/// Steps follow their episodes; pairs are kept where both episodes survive; ids
+/// are unchanged. The dataset must be scored first (mpeds score). --by filters on
+/// another numeric episode column instead.
+///
+/// Example: mpeds filter --ratio 0.6 ds/spread/diversified -o ds/spread/diversified-0.6
+#[derive(ClapArgs, Debug)]
+#[command(verbatim_doc_comment)]
+pub struct Args {
+    /// Share of episodes to keep, in (0, 1].
+    #[arg(long)]
+    ratio: f64,
+    /// The dataset directory.
+    dir: PathBuf,
+    /// Output dataset directory.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// The episode column to rank by.
+    #[arg(long, default_value = schema::PRED_RETURN)]
+    by: String,
+    #[arg(long)]
+    force: bool,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.ratio > 0.0 && args.ratio <= 1.0) {
+        bail!("--ratio must be in (0, 1], got {}", args.ratio);
+    }
+    let ds = Dataset::open(&args.dir)?;
+    let n = ds.manifest.counts.episodes;
+    let k = ((args.ratio * n as f64).round() as usize).max(1);
+    let keep: HashSet<u32> = top_episodes(&ds, &args.by, k)?.into_iter().collect();
+    let step = LineageStep::new("filter", &super::command_line(), None, Vec::new());
+    let s = write_subset(&ds, &keep, &args.output, step, args.force)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&s)?);
+    } else {
+        let pairs = s.pairs.map(|p| format!(", {p} pairs")).unwrap_or_default();
+        println!(
+            "kept {} of {n} episodes by {} into {} ({} steps{pairs})",
+            s.episodes, args.by, s.path, s.steps
+        );
+    }
+    Ok(())
+}
