@@ -3,6 +3,7 @@
 
 pub mod demo;
 pub mod env;
+pub mod eval;
 pub mod export;
 pub mod filter;
 pub mod generate;
@@ -41,6 +42,8 @@ pub enum Command {
     Label(label::Args),
     /// Keep the episodes with the highest predicted return.
     Filter(filter::Args),
+    /// A policy's ground-truth test return (mean ± std over fresh episodes).
+    Eval(eval::Args),
     /// Check a dataset's hashes and invariants.
     Verify(verify::Args),
     /// Export a dataset's tables as CSV, JSON Lines or Arrow IPC.
@@ -56,6 +59,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(a) => inspect::run(a),
         Command::Label(a) => label::run(a),
         Command::Filter(a) => filter::run(a),
+        Command::Eval(a) => eval::run(a),
         Command::Verify(a) => verify::run(a),
         Command::Export(a) => export::run(a),
     }

@@ -7,7 +7,7 @@
 //! - reference: say the partner's goal (its colour is observed), walk toward the
 //!   landmark the partner names;
 //! - tag, tag-raw: adversaries head for the prey; tag-raw's prey runs from the
-//!   nearest adversary.
+//!   nearest adversary and turns back before the boundary.
 
 use crate::env::EnvKind;
 use crate::rng::Rng;
@@ -99,7 +99,17 @@ impl Policy for Heuristic {
                                 n(x).total_cmp(&n(y))
                             })
                             .unwrap_or(0);
-                        toward(-o[8 + 2 * nearest], -o[9 + 2 * nearest], 0.0, 0.0)
+                        // away from it, turning back inside before the 0.9 penalty line
+                        let inward = |x: f32| {
+                            if x.abs() > 0.7 {
+                                -x.signum() * 4.0 * (x.abs() - 0.7)
+                            } else {
+                                0.0
+                            }
+                        };
+                        let (dx, dy) = (-o[8 + 2 * nearest], -o[9 + 2 * nearest]);
+                        let r = dx.hypot(dy).max(1e-3);
+                        toward(dx / r + inward(o[2]), dy / r + inward(o[3]), 0.0, 0.0)
                     }
                 };
             }

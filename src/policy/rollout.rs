@@ -104,3 +104,20 @@ pub fn rollout(
     pad_obs(&spec, env.terminal_obs(), &mut ep.final_obs);
     ep
 }
+
+/// Ground-truth returns of `episodes` episodes of `policy`: `[episodes, agents]`,
+/// run in blocks of up to 1024 envs. Evaluation uses its own seed stream, so a
+/// policy is never scored on the episodes it was trained on.
+pub fn evaluate(kind: EnvKind, policy: &mut dyn Policy, episodes: usize, seed: u64) -> Vec<f32> {
+    let mut out = Vec::with_capacity(episodes * kind.scenario().spec().num_agents());
+    let mut done = 0;
+    while done < episodes {
+        let count = 1024.min(episodes - done);
+        let block = rollout(kind, policy, seed, done as u64, count);
+        for k in 0..count {
+            out.extend(block.agent_returns(k));
+        }
+        done += count;
+    }
+    out
+}
