@@ -4,4 +4,5 @@
 //! Dependencies point one way: `cli → train / data / policy → env`.
 
 pub mod env;
+pub mod nn;
 pub mod rng;

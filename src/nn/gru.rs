@@ -1,0 +1,619 @@
+//! Single-layer GRU with the equations and tensor layout of `torch.nn.GRU`:
+//!
+//! ```text
+//! r  = σ(W_ir x + b_ir + W_hr h + b_hr)
+//! z  = σ(W_iz x + b_iz + W_hz h + b_hz)
+//! n  = tanh(W_in x + b_in + r ⊙ (W_hn h + b_hn))
+//! h' = (1 − z) ⊙ n + z ⊙ h
+//! ```
+//!
+//! Sequences are time-major `[T, B, in]` and start from h = 0 (episodes start fresh). The
+//! input projections of all T steps are one matrix product; each step then costs one
+//! `[B, H]·[H, 3H]` product and one fused loop over (B, H) for the gates. Backward (BPTT)
+//! mirrors it: a fused loop per step, one product per step for ∂h, and the weight
+//! gradients as three large products after the loop.
+
+use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3};
+
+use super::linear::add_column_sums;
+use super::math::{gemm, multiversion, sigmoid, tanh};
+use super::mlp::ensure_shape;
+use super::{Params, Tensor, TensorMut};
+use crate::rng::Rng;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gru {
+    /// `[3H, in]`, row blocks r | z | n (`weight_ih_l0`).
+    pub weight_ih: Array2<f32>,
+    /// `[3H, H]` (`weight_hh_l0`).
+    pub weight_hh: Array2<f32>,
+    /// `[3H]` (`bias_ih_l0`).
+    pub bias_ih: Array1<f32>,
+    /// `[3H]` (`bias_hh_l0`); its n block sits inside r ⊙ (…), so it is not just added.
+    pub bias_hh: Array1<f32>,
+}
+
+/// What a training forward keeps for BPTT. Reuse it across steps.
+#[derive(Clone, Debug, Default)]
+pub struct GruTape {
+    steps: usize,
+    batch: usize,
+    /// A copy of the input, `[T·B, in]` (empty when the owner keeps the input).
+    input: Array2<f32>,
+    /// `x·W_ihᵀ + b_ih` for all steps, `[T·B, 3H]`.
+    gates_input: Array2<f32>,
+    /// This step's `h·W_hhᵀ`, `[B, 3H]`.
+    gates_hidden: Array2<f32>,
+    /// Gate activations and `W_hn h + b_hn`, each `[T·B, H]`.
+    reset: Array2<f32>,
+    update: Array2<f32>,
+    candidate: Array2<f32>,
+    hidden_candidate: Array2<f32>,
+    /// The outputs h_1..h_T, `[T·B, H]`.
+    hidden: Array2<f32>,
+    // Backward scratch.
+    d_gates_input: Array2<f32>,
+    d_gates_hidden: Array2<f32>,
+    d_hidden_carry: Array2<f32>,
+    d_input: Array2<f32>,
+}
+
+/// Hidden state carried between single-step calls (rollouts), with the step's scratch.
+#[derive(Clone, Debug)]
+pub struct GruState {
+    /// `[B, H]`.
+    pub hidden: Array2<f32>,
+    gates_input: Array2<f32>,
+    gates_hidden: Array2<f32>,
+    scratch: [Array2<f32>; 4],
+}
+
+impl Gru {
+    /// PyTorch's init: every tensor ~ U(±1/√H), in the order weight_ih, weight_hh,
+    /// bias_ih, bias_hh.
+    pub fn new(inputs: usize, hidden: usize, rng: &mut Rng) -> Self {
+        let bound = 1.0 / (hidden as f32).sqrt();
+        let mut u = || rng.uniform_f32(-bound, bound);
+        let weight_ih = Array2::from_shape_simple_fn((3 * hidden, inputs), &mut u);
+        let weight_hh = Array2::from_shape_simple_fn((3 * hidden, hidden), &mut u);
+        let bias_ih = Array1::from_shape_simple_fn(3 * hidden, &mut u);
+        let bias_hh = Array1::from_shape_simple_fn(3 * hidden, &mut u);
+        Gru {
+            weight_ih,
+            weight_hh,
+            bias_ih,
+            bias_hh,
+        }
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.weight_ih.ncols()
+    }
+
+    pub fn hidden_size(&self) -> usize {
+        self.weight_hh.ncols()
+    }
+
+    /// Training forward over `x: [T, B, in]` from h = 0; read the outputs with
+    /// [`GruTape::output`] (`[T, B, H]`).
+    pub fn forward_train(&self, x: ArrayView3<f32>, tape: &mut GruTape) {
+        let (steps, batch, inputs) = x.dim();
+        let rows = x
+            .to_shape((steps * batch, inputs))
+            .expect("reshape [T,B,in]");
+        ensure_shape(&mut tape.input, steps * batch, inputs);
+        tape.input.assign(&rows);
+        self.forward_rows(rows.view(), steps, tape);
+    }
+
+    /// BPTT for the last [`Gru::forward_train`]: `d_out` is ∂L/∂h_t for every step
+    /// (`[T, B, H]`); adds parameter gradients to `grads`.
+    pub fn backward(&self, tape: &mut GruTape, d_out: ArrayView3<f32>, grads: &mut Gru) {
+        let input = std::mem::take(&mut tape.input);
+        self.backward_rows(input.view(), tape, flatten(d_out).view(), grads, false);
+        tape.input = input;
+    }
+
+    /// As [`Gru::backward`], and returns ∂L/∂x (`[T, B, in]`, a view into the tape).
+    pub fn backward_with_input_grad<'t>(
+        &self,
+        tape: &'t mut GruTape,
+        d_out: ArrayView3<f32>,
+        grads: &mut Gru,
+    ) -> ArrayView3<'t, f32> {
+        let input = std::mem::take(&mut tape.input);
+        self.backward_rows(input.view(), tape, flatten(d_out).view(), grads, true);
+        tape.input = input;
+        let (steps, batch, inputs) = (tape.steps, tape.batch, self.inputs());
+        tape.d_input
+            .view()
+            .into_shape_with_order((steps, batch, inputs))
+            .expect("contiguous")
+    }
+
+    /// Forward over time-major rows `x: [T·B, in]` without keeping a copy of `x`.
+    pub(crate) fn forward_rows(&self, x: ArrayView2<f32>, steps: usize, tape: &mut GruTape) {
+        let h = self.hidden_size();
+        assert_eq!(x.ncols(), self.inputs(), "GRU input width");
+        assert!(steps > 0 && x.nrows() % steps == 0, "GRU rows must be T·B");
+        let batch = x.nrows() / steps;
+        let rows = steps * batch;
+        tape.steps = steps;
+        tape.batch = batch;
+        ensure_shape(&mut tape.gates_input, rows, 3 * h);
+        ensure_shape(&mut tape.gates_hidden, batch, 3 * h);
+        for a in [
+            &mut tape.reset,
+            &mut tape.update,
+            &mut tape.candidate,
+            &mut tape.hidden_candidate,
+            &mut tape.hidden,
+        ] {
+            ensure_shape(a, rows, h);
+        }
+
+        for mut row in tape.gates_input.rows_mut() {
+            row.assign(&self.bias_ih);
+        }
+        gemm(
+            1.0,
+            x,
+            self.weight_ih.t(),
+            1.0,
+            &mut tape.gates_input.view_mut(),
+        );
+
+        let b_hh = self.bias_hh.as_slice().expect("contiguous");
+        for t in 0..steps {
+            let now = t * batch..(t + 1) * batch;
+            if t == 0 {
+                tape.gates_hidden.fill(0.0);
+                tape.hidden.slice_mut(s![now.clone(), ..]).fill(0.0);
+            } else {
+                let before = (t - 1) * batch..t * batch;
+                let (done, mut current) =
+                    tape.hidden.view_mut().split_at(ndarray::Axis(0), t * batch);
+                let previous = done.slice(s![before, ..]);
+                gemm(
+                    1.0,
+                    previous.view(),
+                    self.weight_hh.t(),
+                    0.0,
+                    &mut tape.gates_hidden.view_mut(),
+                );
+                current.slice_mut(s![..batch, ..]).assign(&previous);
+            }
+            gates_forward(
+                rows_of(&tape.gates_input, now.clone()),
+                slice_of(&tape.gates_hidden),
+                b_hh,
+                rows_of_mut(&mut tape.reset, now.clone()),
+                rows_of_mut(&mut tape.update, now.clone()),
+                rows_of_mut(&mut tape.candidate, now.clone()),
+                rows_of_mut(&mut tape.hidden_candidate, now.clone()),
+                rows_of_mut(&mut tape.hidden, now),
+                h,
+            );
+        }
+    }
+
+    /// BPTT given the forward's input rows `x`. Leaves ∂L/∂x in `tape.d_input` when asked.
+    pub(crate) fn backward_rows(
+        &self,
+        x: ArrayView2<f32>,
+        tape: &mut GruTape,
+        d_out: ArrayView2<f32>,
+        grads: &mut Gru,
+        want_input_grad: bool,
+    ) {
+        let h = self.hidden_size();
+        let (steps, batch) = (tape.steps, tape.batch);
+        let rows = steps * batch;
+        assert_eq!(tape.hidden.nrows(), rows, "backward without forward");
+        assert_eq!(x.dim(), (rows, self.inputs()), "GRU backward input shape");
+        assert_eq!(d_out.dim(), (rows, h), "GRU d_out shape");
+        let d_out = d_out.as_standard_layout();
+        let d_out = d_out.as_slice().expect("standard layout");
+        ensure_shape(&mut tape.d_gates_input, rows, 3 * h);
+        ensure_shape(&mut tape.d_gates_hidden, rows, 3 * h);
+        ensure_shape(&mut tape.d_hidden_carry, batch, h);
+        tape.d_hidden_carry.fill(0.0);
+
+        for t in (0..steps).rev() {
+            let now = t * batch..(t + 1) * batch;
+            // h_{t-1}; at t = 0 it is the zero start state.
+            let previous = if t == 0 {
+                None
+            } else {
+                Some(rows_of(&tape.hidden, (t - 1) * batch..t * batch))
+            };
+            gates_backward(
+                &d_out[now.start * h..now.end * h],
+                previous,
+                rows_of(&tape.reset, now.clone()),
+                rows_of(&tape.update, now.clone()),
+                rows_of(&tape.candidate, now.clone()),
+                rows_of(&tape.hidden_candidate, now.clone()),
+                slice_of_mut(&mut tape.d_hidden_carry),
+                rows_of_mut(&mut tape.d_gates_input, now.clone()),
+                rows_of_mut(&mut tape.d_gates_hidden, now.clone()),
+                h,
+            );
+            if t > 0 {
+                // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
+                let d_gh = tape.d_gates_hidden.slice(s![now, ..]);
+                gemm(
+                    1.0,
+                    d_gh,
+                    self.weight_hh.view(),
+                    1.0,
+                    &mut tape.d_hidden_carry.view_mut(),
+                );
+            }
+        }
+
+        gemm(
+            1.0,
+            tape.d_gates_input.t(),
+            x,
+            1.0,
+            &mut grads.weight_ih.view_mut(),
+        );
+        add_column_sums(
+            tape.d_gates_input.view(),
+            grads.bias_ih.as_slice_mut().expect("contiguous"),
+        );
+        if steps > 1 {
+            // h_0 = 0 contributes nothing, so pair steps 1..T with h_1..h_{T-1}.
+            let d_gh_later = tape.d_gates_hidden.slice(s![batch.., ..]);
+            let h_earlier = tape.hidden.slice(s![..rows - batch, ..]);
+            gemm(
+                1.0,
+                d_gh_later.t(),
+                h_earlier,
+                1.0,
+                &mut grads.weight_hh.view_mut(),
+            );
+        }
+        add_column_sums(
+            tape.d_gates_hidden.view(),
+            grads.bias_hh.as_slice_mut().expect("contiguous"),
+        );
+        if want_input_grad {
+            ensure_shape(&mut tape.d_input, rows, self.inputs());
+            gemm(
+                1.0,
+                tape.d_gates_input.view(),
+                self.weight_ih.view(),
+                0.0,
+                &mut tape.d_input.view_mut(),
+            );
+        }
+    }
+
+    /// A zero hidden state for `batch` parallel sequences.
+    pub fn state(&self, batch: usize) -> GruState {
+        let h = self.hidden_size();
+        GruState {
+            hidden: Array2::zeros((batch, h)),
+            gates_input: Array2::zeros((batch, 3 * h)),
+            gates_hidden: Array2::zeros((batch, 3 * h)),
+            scratch: std::array::from_fn(|_| Array2::zeros((batch, h))),
+        }
+    }
+
+    /// One step for inference: `state.hidden ← GRU(x, state.hidden)`; returns the new
+    /// hidden state. Call [`GruState::reset`] first for rows whose episode starts now.
+    pub fn step<'s>(&self, x: ArrayView2<f32>, state: &'s mut GruState) -> ArrayView2<'s, f32> {
+        let h = self.hidden_size();
+        assert_eq!(
+            x.dim(),
+            (state.hidden.nrows(), self.inputs()),
+            "GRU step input shape"
+        );
+        for mut row in state.gates_input.rows_mut() {
+            row.assign(&self.bias_ih);
+        }
+        gemm(
+            1.0,
+            x,
+            self.weight_ih.t(),
+            1.0,
+            &mut state.gates_input.view_mut(),
+        );
+        gemm(
+            1.0,
+            state.hidden.view(),
+            self.weight_hh.t(),
+            0.0,
+            &mut state.gates_hidden.view_mut(),
+        );
+        let [r, z, n, hn] = &mut state.scratch;
+        gates_forward(
+            slice_of(&state.gates_input),
+            slice_of(&state.gates_hidden),
+            self.bias_hh.as_slice().expect("contiguous"),
+            slice_of_mut(r),
+            slice_of_mut(z),
+            slice_of_mut(n),
+            slice_of_mut(hn),
+            slice_of_mut(&mut state.hidden),
+            h,
+        );
+        state.hidden.view()
+    }
+}
+
+impl GruState {
+    /// Zeroes the hidden state of the rows where `starts[row]` (a new episode begins).
+    pub fn reset(&mut self, starts: &[bool]) {
+        assert_eq!(starts.len(), self.hidden.nrows(), "one flag per row");
+        for (mut row, &start) in self.hidden.rows_mut().into_iter().zip(starts) {
+            if start {
+                row.fill(0.0);
+            }
+        }
+    }
+}
+
+impl GruTape {
+    /// Outputs h_1..h_T of the last training forward, `[T, B, H]`.
+    pub fn output(&self) -> ArrayView3<'_, f32> {
+        let h = self.hidden.ncols();
+        self.hidden
+            .view()
+            .into_shape_with_order((self.steps, self.batch, h))
+            .expect("contiguous")
+    }
+
+    /// The same outputs as rows `[T·B, H]`.
+    pub(crate) fn output_rows(&self) -> ArrayView2<'_, f32> {
+        self.hidden.view()
+    }
+
+    /// ∂L/∂input rows of the last backward that asked for it (the owner may mask it in place).
+    pub(crate) fn input_grad_rows_mut(&mut self) -> ndarray::ArrayViewMut2<'_, f32> {
+        self.d_input.view_mut()
+    }
+}
+
+impl Params for Gru {
+    fn params(&self) -> Vec<Tensor<'_>> {
+        fn t<'a, D: ndarray::Dimension>(name: &str, a: &'a ndarray::Array<f32, D>) -> Tensor<'a> {
+            Tensor {
+                name: name.into(),
+                shape: a.shape().to_vec(),
+                data: a.as_slice().expect("contiguous"),
+            }
+        }
+        vec![
+            t("weight_ih_l0", &self.weight_ih),
+            t("weight_hh_l0", &self.weight_hh),
+            t("bias_ih_l0", &self.bias_ih),
+            t("bias_hh_l0", &self.bias_hh),
+        ]
+    }
+
+    fn params_mut(&mut self) -> Vec<TensorMut<'_>> {
+        fn t<'a, D: ndarray::Dimension>(
+            name: &str,
+            a: &'a mut ndarray::Array<f32, D>,
+        ) -> TensorMut<'a> {
+            let shape = a.shape().to_vec();
+            TensorMut {
+                name: name.into(),
+                shape,
+                data: a.as_slice_mut().expect("contiguous"),
+            }
+        }
+        vec![
+            t("weight_ih_l0", &mut self.weight_ih),
+            t("weight_hh_l0", &mut self.weight_hh),
+            t("bias_ih_l0", &mut self.bias_ih),
+            t("bias_hh_l0", &mut self.bias_hh),
+        ]
+    }
+}
+
+fn flatten(a: ArrayView3<f32>) -> Array2<f32> {
+    let (t, b, f) = a.dim();
+    a.to_shape((t * b, f)).expect("reshape").into_owned()
+}
+
+fn slice_of(a: &Array2<f32>) -> &[f32] {
+    a.as_slice().expect("tape arrays are contiguous")
+}
+
+fn slice_of_mut(a: &mut Array2<f32>) -> &mut [f32] {
+    a.as_slice_mut().expect("tape arrays are contiguous")
+}
+
+fn rows_of(a: &Array2<f32>, rows: std::ops::Range<usize>) -> &[f32] {
+    let w = a.ncols();
+    &slice_of(a)[rows.start * w..rows.end * w]
+}
+
+fn rows_of_mut(a: &mut Array2<f32>, rows: std::ops::Range<usize>) -> &mut [f32] {
+    let w = a.ncols();
+    &mut slice_of_mut(a)[rows.start * w..rows.end * w]
+}
+
+multiversion! {
+    /// The fused gate loop of one step over all B rows. `hidden` holds h_{t-1} on entry
+    /// and h_t on exit; `gates_input` = x·W_ihᵀ + b_ih, `gates_hidden` = h·W_hhᵀ (no bias).
+    #[allow(clippy::too_many_arguments)]
+    fn gates_forward(
+        gates_input: &[f32],
+        gates_hidden: &[f32],
+        bias_hh: &[f32],
+        reset: &mut [f32],
+        update: &mut [f32],
+        candidate: &mut [f32],
+        hidden_candidate: &mut [f32],
+        hidden: &mut [f32],
+        h: usize,
+    ) {
+        let (b_r, b_z, b_n) = (&bias_hh[..h], &bias_hh[h..2 * h], &bias_hh[2 * h..3 * h]);
+        let rows = hidden.len() / h;
+        for b in 0..rows {
+            let gi = &gates_input[b * 3 * h..(b + 1) * 3 * h];
+            let gh = &gates_hidden[b * 3 * h..(b + 1) * 3 * h];
+            let (gi_r, gi_z, gi_n) = (&gi[..h], &gi[h..2 * h], &gi[2 * h..3 * h]);
+            let (gh_r, gh_z, gh_n) = (&gh[..h], &gh[h..2 * h], &gh[2 * h..3 * h]);
+            let span = b * h..(b + 1) * h;
+            let r_out = &mut reset[span.clone()];
+            let z_out = &mut update[span.clone()];
+            let n_out = &mut candidate[span.clone()];
+            let hn_out = &mut hidden_candidate[span.clone()];
+            let h_io = &mut hidden[span];
+            for j in 0..h {
+                let r = sigmoid(gi_r[j] + gh_r[j] + b_r[j]);
+                let z = sigmoid(gi_z[j] + gh_z[j] + b_z[j]);
+                let hn = gh_n[j] + b_n[j];
+                let n = tanh(gi_n[j] + r * hn);
+                let previous = h_io[j];
+                r_out[j] = r;
+                z_out[j] = z;
+                n_out[j] = n;
+                hn_out[j] = hn;
+                h_io[j] = n + z * (previous - n);
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// The fused backward of one step. `d_carry` holds ∂L/∂h_t from step t+1 on entry and
+    /// the direct part z ⊙ ∂h_t of ∂L/∂h_{t-1} on exit; `d_gates_*` get ∂L/∂(pre-activations).
+    #[allow(clippy::too_many_arguments)]
+    fn gates_backward(
+        d_out: &[f32],
+        previous: Option<&[f32]>,
+        reset: &[f32],
+        update: &[f32],
+        candidate: &[f32],
+        hidden_candidate: &[f32],
+        d_carry: &mut [f32],
+        d_gates_input: &mut [f32],
+        d_gates_hidden: &mut [f32],
+        h: usize,
+    ) {
+        let rows = d_carry.len() / h;
+        for b in 0..rows {
+            let span = b * h..(b + 1) * h;
+            let d_out = &d_out[span.clone()];
+            let prev = previous.map(|p| &p[span.clone()]);
+            let (r, z, n, hn) = (&reset[span.clone()], &update[span.clone()], &candidate[span.clone()], &hidden_candidate[span.clone()]);
+            let carry = &mut d_carry[span];
+            let dgi = &mut d_gates_input[b * 3 * h..(b + 1) * 3 * h];
+            let (dgi_r, rest) = dgi.split_at_mut(h);
+            let (dgi_z, dgi_n) = rest.split_at_mut(h);
+            let dgh = &mut d_gates_hidden[b * 3 * h..(b + 1) * 3 * h];
+            let (dgh_r, rest) = dgh.split_at_mut(h);
+            let (dgh_z, dgh_n) = rest.split_at_mut(h);
+            for j in 0..h {
+                let dh = d_out[j] + carry[j];
+                let hp = match prev {
+                    Some(p) => p[j],
+                    None => 0.0,
+                };
+                let (r, z, n) = (r[j], z[j], n[j]);
+                let dn_pre = dh * (1.0 - z) * (1.0 - n * n);
+                let dz_pre = dh * (hp - n) * z * (1.0 - z);
+                let dr_pre = dn_pre * hn[j] * r * (1.0 - r);
+                dgi_r[j] = dr_pre;
+                dgi_z[j] = dz_pre;
+                dgi_n[j] = dn_pre;
+                dgh_r[j] = dr_pre;
+                dgh_z[j] = dz_pre;
+                dgh_n[j] = dn_pre * r;
+                carry[j] = dh * z;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::gradcheck::{
+        assert_grads_match, assert_input_grad_matches, params_f64, random_array, reference_gru,
+        to_f64,
+    };
+    use ndarray::Array3;
+
+    #[test]
+    fn forward_matches_torch_equations() {
+        let mut rng = Rng::new(21);
+        let gru = Gru::new(3, 5, &mut rng);
+        let x = random_array((4, 2, 3), &mut rng) * 2.0;
+        let mut tape = GruTape::default();
+        gru.forward_train(x.view(), &mut tape);
+        let reference = reference_gru(&to_f64(&x), &params_f64(&gru));
+        let worst = (tape.output().mapv(|v| v as f64) - &reference)
+            .iter()
+            .fold(0.0f64, |m, d| m.max(d.abs()));
+        assert!(worst < 2e-6, "max deviation {worst}");
+    }
+
+    #[test]
+    fn bptt_gradients_match_finite_differences() {
+        let mut rng = Rng::new(22);
+        let gru = Gru::new(3, 4, &mut rng);
+        let (steps, batch) = (5, 3);
+        let x = random_array((steps, batch, 3), &mut rng);
+        // A loss on every step's output, so gradients flow both out and through time.
+        let probe = random_array((steps, batch, 4), &mut rng);
+        let probe64 = to_f64(&probe);
+        let loss = |t: &[Vec<f64>], x: &Array3<f64>| (reference_gru(x, t) * &probe64).sum();
+        let point = params_f64(&gru);
+        let mut tape = GruTape::default();
+        gru.forward_train(x.view(), &mut tape);
+        let mut grads = gru.zeros_like();
+        let d_x = gru
+            .backward_with_input_grad(&mut tape, probe.view(), &mut grads)
+            .to_owned();
+        for name in ["weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0"] {
+            let norm: f32 = grads
+                .params()
+                .iter()
+                .filter(|t| t.name == name)
+                .flat_map(|t| t.data.iter())
+                .map(|g| g * g)
+                .sum();
+            assert!(norm > 1e-4, "{name} got no gradient");
+        }
+        assert_grads_match(&gru, &grads, |t| loss(t, &to_f64(&x)));
+        assert_input_grad_matches(&x, &d_x, |x| loss(&point, x));
+
+        // A loss on the last step only: everything must flow back through time.
+        let mut last_only = Array3::zeros((steps, batch, 4));
+        last_only
+            .slice_mut(s![steps - 1, .., ..])
+            .assign(&probe.slice(s![0, .., ..]));
+        let last_only64 = to_f64(&last_only);
+        let loss_last = |t: &[Vec<f64>]| (reference_gru(&to_f64(&x), t) * &last_only64).sum();
+        let mut grads = gru.zeros_like();
+        gru.backward(&mut tape, last_only.view(), &mut grads);
+        assert_grads_match(&gru, &grads, loss_last);
+    }
+
+    #[test]
+    fn single_steps_reproduce_the_sequence_and_reset_rows() {
+        let mut rng = Rng::new(23);
+        let gru = Gru::new(3, 4, &mut rng);
+        let x = random_array((6, 2, 3), &mut rng);
+        let mut tape = GruTape::default();
+        gru.forward_train(x.view(), &mut tape);
+        let mut state = gru.state(2);
+        for t in 0..6 {
+            let h = gru.step(x.slice(s![t, .., ..]), &mut state);
+            assert_eq!(h, tape.output().slice(s![t, .., ..]));
+        }
+        // Row 1 starts a new episode: it must equal a fresh sequence's first step.
+        state.reset(&[false, true]);
+        let h = gru.step(x.slice(s![0, .., ..]), &mut state).to_owned();
+        assert_eq!(h.row(1), tape.output().slice(s![0, 1, ..]));
+        assert_ne!(h.row(0), tape.output().slice(s![0, 0, ..]));
+    }
+}

@@ -1,0 +1,222 @@
+//! Fully connected layer `y = x·Wᵀ + b` (PyTorch layout, W is `[out, in]`) and ReLU.
+
+use ndarray::{Array1, Array2, ArrayView2, ArrayViewMut2};
+
+use super::math::{gemm, multiversion};
+use super::{Params, Tensor, TensorMut};
+use crate::rng::Rng;
+
+/// `y = x·Wᵀ + b`. As a gradient holder it holds ∂L/∂W and ∂L/∂b.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Linear {
+    /// `[out, in]`.
+    pub weight: Array2<f32>,
+    /// `[out]`.
+    pub bias: Array1<f32>,
+}
+
+impl Linear {
+    /// PyTorch's default init: weight and bias ~ U(±1/√in), weight drawn first, row-major.
+    pub fn new(inputs: usize, outputs: usize, rng: &mut Rng) -> Self {
+        let bound = 1.0 / (inputs as f32).sqrt();
+        let weight =
+            Array2::from_shape_simple_fn((outputs, inputs), || rng.uniform_f32(-bound, bound));
+        let bias = Array1::from_shape_simple_fn(outputs, || rng.uniform_f32(-bound, bound));
+        Linear { weight, bias }
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.weight.ncols()
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.weight.nrows()
+    }
+
+    /// `out = x·Wᵀ + b` (overwrites `out`, `[rows, outputs]`).
+    pub fn forward_into(&self, x: ArrayView2<f32>, mut out: ArrayViewMut2<f32>) {
+        assert_eq!(x.ncols(), self.inputs(), "Linear input width");
+        assert_eq!(
+            out.dim(),
+            (x.nrows(), self.outputs()),
+            "Linear output shape"
+        );
+        // Start from the bias and let the product accumulate onto it: one pass, no add loop.
+        for mut row in out.rows_mut() {
+            row.assign(&self.bias);
+        }
+        gemm(1.0, x, self.weight.t(), 1.0, &mut out);
+    }
+
+    pub fn forward(&self, x: ArrayView2<f32>) -> Array2<f32> {
+        let mut out = Array2::zeros((x.nrows(), self.outputs()));
+        self.forward_into(x, out.view_mut());
+        out
+    }
+
+    /// Adds this batch's ∂L/∂W = d_outᵀ·x and ∂L/∂b = Σ_rows d_out to `grads`.
+    pub fn accumulate_grads(&self, x: ArrayView2<f32>, d_out: ArrayView2<f32>, grads: &mut Linear) {
+        assert_eq!(
+            d_out.dim(),
+            (x.nrows(), self.outputs()),
+            "Linear d_out shape"
+        );
+        gemm(1.0, d_out.t(), x, 1.0, &mut grads.weight.view_mut());
+        add_column_sums(
+            d_out,
+            grads.bias.as_slice_mut().expect("bias is contiguous"),
+        );
+    }
+
+    /// `d_x = d_out·W` (overwrites `d_x`, `[rows, inputs]`).
+    pub fn input_grad_into(&self, d_out: ArrayView2<f32>, mut d_x: ArrayViewMut2<f32>) {
+        assert_eq!(
+            d_x.dim(),
+            (d_out.nrows(), self.inputs()),
+            "Linear d_x shape"
+        );
+        gemm(1.0, d_out, self.weight.view(), 0.0, &mut d_x);
+    }
+
+    /// Both halves of the backward pass; returns ∂L/∂x.
+    pub fn backward(
+        &self,
+        x: ArrayView2<f32>,
+        d_out: ArrayView2<f32>,
+        grads: &mut Linear,
+    ) -> Array2<f32> {
+        self.accumulate_grads(x, d_out, grads);
+        let mut d_x = Array2::zeros((d_out.nrows(), self.inputs()));
+        self.input_grad_into(d_out, d_x.view_mut());
+        d_x
+    }
+}
+
+impl Params for Linear {
+    fn params(&self) -> Vec<Tensor<'_>> {
+        vec![
+            Tensor {
+                name: "weight".into(),
+                shape: self.weight.shape().to_vec(),
+                data: self.weight.as_slice().expect("weight is contiguous"),
+            },
+            Tensor {
+                name: "bias".into(),
+                shape: self.bias.shape().to_vec(),
+                data: self.bias.as_slice().expect("bias is contiguous"),
+            },
+        ]
+    }
+
+    fn params_mut(&mut self) -> Vec<TensorMut<'_>> {
+        let weight_shape = self.weight.shape().to_vec();
+        let bias_shape = self.bias.shape().to_vec();
+        vec![
+            TensorMut {
+                name: "weight".into(),
+                shape: weight_shape,
+                data: self.weight.as_slice_mut().expect("weight is contiguous"),
+            },
+            TensorMut {
+                name: "bias".into(),
+                shape: bias_shape,
+                data: self.bias.as_slice_mut().expect("bias is contiguous"),
+            },
+        ]
+    }
+}
+
+/// `out[j] += Σ_i a[i, j]`, row by row so the inner loop is contiguous and vectorises.
+pub(crate) fn add_column_sums(a: ArrayView2<f32>, out: &mut [f32]) {
+    assert_eq!(a.ncols(), out.len());
+    for row in a.rows() {
+        match row.as_slice() {
+            Some(row) => add_slice(out, row),
+            None => out.iter_mut().zip(row.iter()).for_each(|(o, x)| *o += x),
+        }
+    }
+}
+
+multiversion! {
+    fn add_slice(dst: &mut [f32], src: &[f32]) {
+        dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
+    }
+}
+
+multiversion! {
+    fn relu_slice(x: &mut [f32]) {
+        x.iter_mut().for_each(|v| *v = v.max(0.0));
+    }
+}
+
+multiversion! {
+    fn relu_backward_slice(d: &mut [f32], y: &[f32]) {
+        d.iter_mut().zip(y).for_each(|(d, &y)| {
+            if y <= 0.0 {
+                *d = 0.0;
+            }
+        });
+    }
+}
+
+/// `x ← max(x, 0)`.
+pub fn relu_inplace(mut x: ArrayViewMut2<f32>) {
+    match x.as_slice_mut() {
+        Some(s) => relu_slice(s),
+        None => x.mapv_inplace(|v| v.max(0.0)),
+    }
+}
+
+/// Backward of ReLU given its *output* `y`: `d ← d · [y > 0]` (the subgradient at 0 is 0,
+/// as in PyTorch).
+pub fn relu_backward_inplace(mut d: ArrayViewMut2<f32>, y: ArrayView2<f32>) {
+    assert_eq!(d.dim(), y.dim(), "ReLU backward shapes");
+    match (d.as_slice_mut(), y.as_slice()) {
+        (Some(d), Some(y)) => relu_backward_slice(d, y),
+        (_, _) => d.zip_mut_with(&y, |d, &y| {
+            if y <= 0.0 {
+                *d = 0.0;
+            }
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::gradcheck::{
+        assert_grads_match, assert_input_grad_matches, params_f64, random_array, reference_linear,
+        to_f64,
+    };
+
+    #[test]
+    fn linear_gradients_match_finite_differences() {
+        let mut rng = Rng::new(11);
+        let layer = Linear::new(4, 3, &mut rng);
+        let x = random_array((5, 4), &mut rng);
+        let probe = random_array((5, 3), &mut rng);
+        let probe64 = to_f64(&probe);
+        // L = Σ probe ⊙ (x·Wᵀ + b): a loss whose gradient reaches every output.
+        let loss =
+            |t: &[Vec<f64>], x: &Array2<f64>| (reference_linear(x, &t[0], &t[1]) * &probe64).sum();
+        let worst = (to_f64(&layer.forward(x.view()))
+            - reference_linear(&to_f64(&x), &params_f64(&layer)[0], &params_f64(&layer)[1]))
+        .fold(0.0f64, |m, d| m.max(d.abs()));
+        assert!(worst < 1e-6, "forward deviates by {worst}");
+        let mut grads = layer.zeros_like();
+        let d_x = layer.backward(x.view(), probe.view(), &mut grads);
+        assert_grads_match(&layer, &grads, |t| loss(t, &to_f64(&x)));
+        let point = params_f64(&layer);
+        assert_input_grad_matches(&x, &d_x, |x| loss(&point, x));
+    }
+
+    #[test]
+    fn relu_backward_masks_by_output() {
+        let mut y = Array2::from_shape_vec((1, 4), vec![-1.0, 0.0, 2.0, 3.0]).unwrap();
+        relu_inplace(y.view_mut());
+        assert_eq!(y.as_slice().unwrap(), &[0.0, 0.0, 2.0, 3.0]);
+        let mut d = Array2::from_elem((1, 4), 5.0);
+        relu_backward_inplace(d.view_mut(), y.view());
+        assert_eq!(d.as_slice().unwrap(), &[0.0, 0.0, 5.0, 5.0]);
+    }
+}
