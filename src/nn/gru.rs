@@ -15,8 +15,9 @@
 
 use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3};
 
+use super::kernels::{matmul, matmul_at_b, with_packed, Epilogue, Init, Layout};
 use super::linear::add_column_sums;
-use super::math::{gemm, multiversion, sigmoid, tanh};
+use super::math::{multiversion, sigmoid, tanh};
 use super::mlp::ensure_shape;
 use super::{Params, Tensor, TensorMut};
 use crate::rng::Rng;
@@ -110,7 +111,7 @@ impl Gru {
     /// (`[T, B, H]`); adds parameter gradients to `grads`.
     pub fn backward(&self, tape: &mut GruTape, d_out: ArrayView3<f32>, grads: &mut Gru) {
         let input = std::mem::take(&mut tape.input);
-        self.backward_rows(input.view(), tape, flatten(d_out).view(), grads, false);
+        self.backward_rows(input.view(), tape, flatten(d_out).view(), grads, None);
         tape.input = input;
     }
 
@@ -122,7 +123,7 @@ impl Gru {
         grads: &mut Gru,
     ) -> ArrayView3<'t, f32> {
         let input = std::mem::take(&mut tape.input);
-        self.backward_rows(input.view(), tape, flatten(d_out).view(), grads, true);
+        self.backward_rows(input.view(), tape, flatten(d_out).view(), grads, Some(None));
         tape.input = input;
         let (steps, batch, inputs) = (tape.steps, tape.batch, self.inputs());
         tape.d_input
@@ -152,59 +153,59 @@ impl Gru {
             ensure_shape(a, rows, h);
         }
 
-        for mut row in tape.gates_input.rows_mut() {
-            row.assign(&self.bias_ih);
-        }
-        gemm(
-            1.0,
-            x,
-            self.weight_ih.t(),
-            1.0,
-            &mut tape.gates_input.view_mut(),
-        );
+        let b_ih = self.bias_ih.as_slice().expect("contiguous");
+        with_packed(self.weight_ih.view(), Layout::Transposed, |w_ih_t| {
+            matmul(
+                x,
+                w_ih_t,
+                tape.gates_input.view_mut(),
+                Init::Bias(b_ih),
+                Epilogue::None,
+            )
+        });
 
         let b_hh = self.bias_hh.as_slice().expect("contiguous");
-        for t in 0..steps {
-            let now = t * batch..(t + 1) * batch;
-            if t == 0 {
-                tape.gates_hidden.fill(0.0);
-                tape.hidden.slice_mut(s![now.clone(), ..]).fill(0.0);
-            } else {
-                let before = (t - 1) * batch..t * batch;
-                let (done, mut current) =
-                    tape.hidden.view_mut().split_at(ndarray::Axis(0), t * batch);
-                let previous = done.slice(s![before, ..]);
-                gemm(
-                    1.0,
-                    previous.view(),
-                    self.weight_hh.t(),
-                    0.0,
-                    &mut tape.gates_hidden.view_mut(),
+        with_packed(self.weight_hh.view(), Layout::Transposed, |w_hh_t| {
+            for t in 0..steps {
+                let now = t * batch..(t + 1) * batch;
+                if t == 0 {
+                    tape.gates_hidden.fill(0.0);
+                    tape.hidden.slice_mut(s![now.clone(), ..]).fill(0.0);
+                } else {
+                    let before = (t - 1) * batch..t * batch;
+                    let (done, mut current) =
+                        tape.hidden.view_mut().split_at(ndarray::Axis(0), t * batch);
+                    let previous = done.slice(s![before, ..]);
+                    let gh = tape.gates_hidden.view_mut();
+                    matmul(previous.view(), w_hh_t, gh, Init::Zero, Epilogue::None);
+                    // h_t starts as h_{t-1}; the gate loop updates it in place.
+                    current.slice_mut(s![..batch, ..]).assign(&previous);
+                }
+                gates_forward(
+                    rows_of(&tape.gates_input, now.clone()),
+                    slice_of(&tape.gates_hidden),
+                    b_hh,
+                    rows_of_mut(&mut tape.reset, now.clone()),
+                    rows_of_mut(&mut tape.update, now.clone()),
+                    rows_of_mut(&mut tape.candidate, now.clone()),
+                    rows_of_mut(&mut tape.hidden_candidate, now.clone()),
+                    rows_of_mut(&mut tape.hidden, now),
+                    h,
                 );
-                current.slice_mut(s![..batch, ..]).assign(&previous);
             }
-            gates_forward(
-                rows_of(&tape.gates_input, now.clone()),
-                slice_of(&tape.gates_hidden),
-                b_hh,
-                rows_of_mut(&mut tape.reset, now.clone()),
-                rows_of_mut(&mut tape.update, now.clone()),
-                rows_of_mut(&mut tape.candidate, now.clone()),
-                rows_of_mut(&mut tape.hidden_candidate, now.clone()),
-                rows_of_mut(&mut tape.hidden, now),
-                h,
-            );
-        }
+        });
     }
 
-    /// BPTT given the forward's input rows `x`. Leaves ∂L/∂x in `tape.d_input` when asked.
+    /// BPTT given the forward's input rows `x`. Leaves ∂L/∂x in `tape.d_input` when
+    /// `input_grad` asks for it: `Some(None)` as is, `Some(Some(y))` already multiplied by
+    /// [y > 0] (for an input that came out of a ReLU with output `y`).
     pub(crate) fn backward_rows(
         &self,
         x: ArrayView2<f32>,
         tape: &mut GruTape,
         d_out: ArrayView2<f32>,
         grads: &mut Gru,
-        want_input_grad: bool,
+        input_grad: Option<Option<ArrayView2<f32>>>,
     ) {
         let h = self.hidden_size();
         let (steps, batch) = (tape.steps, tape.batch);
@@ -219,75 +220,61 @@ impl Gru {
         ensure_shape(&mut tape.d_hidden_carry, batch, h);
         tape.d_hidden_carry.fill(0.0);
 
-        for t in (0..steps).rev() {
-            let now = t * batch..(t + 1) * batch;
-            // h_{t-1}; at t = 0 it is the zero start state.
-            let previous = if t == 0 {
-                None
-            } else {
-                Some(rows_of(&tape.hidden, (t - 1) * batch..t * batch))
-            };
-            gates_backward(
-                &d_out[now.start * h..now.end * h],
-                previous,
-                rows_of(&tape.reset, now.clone()),
-                rows_of(&tape.update, now.clone()),
-                rows_of(&tape.candidate, now.clone()),
-                rows_of(&tape.hidden_candidate, now.clone()),
-                slice_of_mut(&mut tape.d_hidden_carry),
-                rows_of_mut(&mut tape.d_gates_input, now.clone()),
-                rows_of_mut(&mut tape.d_gates_hidden, now.clone()),
-                h,
-            );
-            if t > 0 {
-                // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
-                let d_gh = tape.d_gates_hidden.slice(s![now, ..]);
-                gemm(
-                    1.0,
-                    d_gh,
-                    self.weight_hh.view(),
-                    1.0,
-                    &mut tape.d_hidden_carry.view_mut(),
+        with_packed(self.weight_hh.view(), Layout::AsIs, |w_hh| {
+            for t in (0..steps).rev() {
+                let now = t * batch..(t + 1) * batch;
+                // h_{t-1}; at t = 0 it is the zero start state.
+                let previous = if t == 0 {
+                    None
+                } else {
+                    Some(rows_of(&tape.hidden, (t - 1) * batch..t * batch))
+                };
+                gates_backward(
+                    &d_out[now.start * h..now.end * h],
+                    previous,
+                    rows_of(&tape.reset, now.clone()),
+                    rows_of(&tape.update, now.clone()),
+                    rows_of(&tape.candidate, now.clone()),
+                    rows_of(&tape.hidden_candidate, now.clone()),
+                    slice_of_mut(&mut tape.d_hidden_carry),
+                    rows_of_mut(&mut tape.d_gates_input, now.clone()),
+                    rows_of_mut(&mut tape.d_gates_hidden, now.clone()),
+                    h,
                 );
+                if t > 0 {
+                    // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
+                    let d_gh = tape.d_gates_hidden.slice(s![now, ..]);
+                    let carry = tape.d_hidden_carry.view_mut();
+                    matmul(d_gh, w_hh, carry, Init::Accumulate, Epilogue::None);
+                }
             }
-        }
+        });
 
-        gemm(
-            1.0,
-            tape.d_gates_input.t(),
-            x,
-            1.0,
-            &mut grads.weight_ih.view_mut(),
-        );
-        add_column_sums(
+        let b_ih = grads.bias_ih.as_slice_mut().expect("contiguous");
+        matmul_at_b(
             tape.d_gates_input.view(),
-            grads.bias_ih.as_slice_mut().expect("contiguous"),
+            x,
+            grads.weight_ih.view_mut(),
+            Some(b_ih),
         );
         if steps > 1 {
             // h_0 = 0 contributes nothing, so pair steps 1..T with h_1..h_{T-1}.
             let d_gh_later = tape.d_gates_hidden.slice(s![batch.., ..]);
             let h_earlier = tape.hidden.slice(s![..rows - batch, ..]);
-            gemm(
-                1.0,
-                d_gh_later.t(),
-                h_earlier,
-                1.0,
-                &mut grads.weight_hh.view_mut(),
-            );
+            matmul_at_b(d_gh_later, h_earlier, grads.weight_hh.view_mut(), None);
         }
         add_column_sums(
             tape.d_gates_hidden.view(),
             grads.bias_hh.as_slice_mut().expect("contiguous"),
         );
-        if want_input_grad {
+        if let Some(mask) = input_grad {
             ensure_shape(&mut tape.d_input, rows, self.inputs());
-            gemm(
-                1.0,
-                tape.d_gates_input.view(),
-                self.weight_ih.view(),
-                0.0,
-                &mut tape.d_input.view_mut(),
-            );
+            let epilogue = mask.map_or(Epilogue::None, Epilogue::ReluMask);
+            let d_gi = tape.d_gates_input.view();
+            let d_input = tape.d_input.view_mut();
+            with_packed(self.weight_ih.view(), Layout::AsIs, |w_ih| {
+                matmul(d_gi, w_ih, d_input, Init::Zero, epilogue)
+            });
         }
     }
 
@@ -311,23 +298,20 @@ impl Gru {
             (state.hidden.nrows(), self.inputs()),
             "GRU step input shape"
         );
-        for mut row in state.gates_input.rows_mut() {
-            row.assign(&self.bias_ih);
-        }
-        gemm(
-            1.0,
-            x,
-            self.weight_ih.t(),
-            1.0,
-            &mut state.gates_input.view_mut(),
-        );
-        gemm(
-            1.0,
-            state.hidden.view(),
-            self.weight_hh.t(),
-            0.0,
-            &mut state.gates_hidden.view_mut(),
-        );
+        let b_ih = self.bias_ih.as_slice().expect("contiguous");
+        with_packed(self.weight_ih.view(), Layout::Transposed, |w_t| {
+            matmul(
+                x,
+                w_t,
+                state.gates_input.view_mut(),
+                Init::Bias(b_ih),
+                Epilogue::None,
+            )
+        });
+        with_packed(self.weight_hh.view(), Layout::Transposed, |w_t| {
+            let gh = state.gates_hidden.view_mut();
+            matmul(state.hidden.view(), w_t, gh, Init::Zero, Epilogue::None)
+        });
         let [r, z, n, hn] = &mut state.scratch;
         gates_forward(
             slice_of(&state.gates_input),
@@ -371,9 +355,9 @@ impl GruTape {
         self.hidden.view()
     }
 
-    /// ∂L/∂input rows of the last backward that asked for it (the owner may mask it in place).
-    pub(crate) fn input_grad_rows_mut(&mut self) -> ndarray::ArrayViewMut2<'_, f32> {
-        self.d_input.view_mut()
+    /// ∂L/∂input rows of the last backward that asked for it.
+    pub(crate) fn input_grad_rows(&self) -> ArrayView2<'_, f32> {
+        self.d_input.view()
     }
 }
 

@@ -5,7 +5,7 @@
 use ndarray::{Array2, ArrayView2, ArrayView3};
 
 use super::gru::{Gru, GruState, GruTape};
-use super::linear::{relu_backward_inplace, relu_inplace, Linear};
+use super::linear::Linear;
 use super::mlp::{ensure_shape, Mlp, MlpTape, MlpWorkspace};
 use super::{Params, Tensor, TensorMut};
 use crate::rng::Rng;
@@ -69,9 +69,9 @@ impl GruNet {
         tape.input
             .assign(&x.to_shape((rows, inputs)).expect("reshape [T,B,in]"));
         ensure_shape(&mut tape.embedded, rows, self.encoder.outputs());
+        let embedded = tape.embedded.view_mut();
         self.encoder
-            .forward_into(tape.input.view(), tape.embedded.view_mut());
-        relu_inplace(tape.embedded.view_mut());
+            .forward_fused(tape.input.view(), embedded, true);
         self.gru
             .forward_rows(tape.embedded.view(), steps, &mut tape.gru);
         self.head
@@ -100,12 +100,12 @@ impl GruNet {
             .backward_from(gru.output_rows(), head, d_out, &mut grads.head, true)
             .expect("input grad");
         let d_hidden = Mlp::scratch_view(head, slot);
+        // The GRU's input gradient comes back already masked by the encoder's ReLU.
+        let through_relu = Some(Some(embedded.view()));
         self.gru
-            .backward_rows(embedded.view(), gru, d_hidden, &mut grads.gru, true);
-        let mut d_embedded = gru.input_grad_rows_mut();
-        relu_backward_inplace(d_embedded.view_mut(), embedded.view());
+            .backward_rows(embedded.view(), gru, d_hidden, &mut grads.gru, through_relu);
         self.encoder
-            .accumulate_grads(input.view(), d_embedded.view(), &mut grads.encoder);
+            .accumulate_grads(input.view(), gru.input_grad_rows(), &mut grads.encoder);
     }
 
     /// A zero recurrent state for `batch` rows.
@@ -119,8 +119,8 @@ impl GruNet {
 
     /// One inference step `x: [B, in]` → `[B, out]`, carrying the hidden state.
     pub fn step<'s>(&self, x: ArrayView2<f32>, state: &'s mut GruNetState) -> ArrayView2<'s, f32> {
-        self.encoder.forward_into(x, state.embedded.view_mut());
-        relu_inplace(state.embedded.view_mut());
+        self.encoder
+            .forward_fused(x, state.embedded.view_mut(), true);
         let hidden = self.gru.step(state.embedded.view(), &mut state.gru);
         self.head.infer(hidden, &mut state.head)
     }

@@ -2,7 +2,8 @@
 
 use ndarray::{Array1, Array2, ArrayView2, ArrayViewMut2};
 
-use super::math::{gemm, multiversion};
+use super::kernels::{matmul, matmul_at_b, with_packed, Epilogue, Init, Layout};
+use super::math::multiversion;
 use super::{Params, Tensor, TensorMut};
 use crate::rng::Rng;
 
@@ -34,18 +35,23 @@ impl Linear {
     }
 
     /// `out = x·Wᵀ + b` (overwrites `out`, `[rows, outputs]`).
-    pub fn forward_into(&self, x: ArrayView2<f32>, mut out: ArrayViewMut2<f32>) {
+    pub fn forward_into(&self, x: ArrayView2<f32>, out: ArrayViewMut2<f32>) {
+        self.forward_fused(x, out, false);
+    }
+
+    /// `out = x·Wᵀ + b`, then ReLU if `relu` (fused into the product's store).
+    pub(crate) fn forward_fused(&self, x: ArrayView2<f32>, out: ArrayViewMut2<f32>, relu: bool) {
         assert_eq!(x.ncols(), self.inputs(), "Linear input width");
         assert_eq!(
             out.dim(),
             (x.nrows(), self.outputs()),
             "Linear output shape"
         );
-        // Start from the bias and let the product accumulate onto it: one pass, no add loop.
-        for mut row in out.rows_mut() {
-            row.assign(&self.bias);
-        }
-        gemm(1.0, x, self.weight.t(), 1.0, &mut out);
+        let bias = self.bias.as_slice().expect("bias is contiguous");
+        let epilogue = if relu { Epilogue::Relu } else { Epilogue::None };
+        with_packed(self.weight.view(), Layout::Transposed, |w_t| {
+            matmul(x, w_t, out, Init::Bias(bias), epilogue)
+        });
     }
 
     pub fn forward(&self, x: ArrayView2<f32>) -> Array2<f32> {
@@ -61,21 +67,39 @@ impl Linear {
             (x.nrows(), self.outputs()),
             "Linear d_out shape"
         );
-        gemm(1.0, d_out.t(), x, 1.0, &mut grads.weight.view_mut());
-        add_column_sums(
-            d_out,
-            grads.bias.as_slice_mut().expect("bias is contiguous"),
-        );
+        let bias = grads.bias.as_slice_mut().expect("bias is contiguous");
+        matmul_at_b(d_out, x, grads.weight.view_mut(), Some(bias));
     }
 
     /// `d_x = d_out·W` (overwrites `d_x`, `[rows, inputs]`).
-    pub fn input_grad_into(&self, d_out: ArrayView2<f32>, mut d_x: ArrayViewMut2<f32>) {
+    pub fn input_grad_into(&self, d_out: ArrayView2<f32>, d_x: ArrayViewMut2<f32>) {
         assert_eq!(
             d_x.dim(),
             (d_out.nrows(), self.inputs()),
             "Linear d_x shape"
         );
-        gemm(1.0, d_out, self.weight.view(), 0.0, &mut d_x);
+        with_packed(self.weight.view(), Layout::AsIs, |w| {
+            matmul(d_out, w, d_x, Init::Zero, Epilogue::None)
+        });
+    }
+
+    /// `d_x = (d_out·W) · [input > 0]`: the input gradient through the ReLU that produced
+    /// this layer's input `relu_output`, in one pass.
+    pub(crate) fn input_grad_through_relu(
+        &self,
+        d_out: ArrayView2<f32>,
+        d_x: ArrayViewMut2<f32>,
+        relu_output: ArrayView2<f32>,
+    ) {
+        assert_eq!(
+            d_x.dim(),
+            (d_out.nrows(), self.inputs()),
+            "Linear d_x shape"
+        );
+        let epilogue = Epilogue::ReluMask(relu_output);
+        with_packed(self.weight.view(), Layout::AsIs, |w| {
+            matmul(d_out, w, d_x, Init::Zero, epilogue)
+        });
     }
 
     /// Both halves of the backward pass; returns ∂L/∂x.

@@ -47,12 +47,14 @@
 mod gru;
 mod gru_net;
 mod io;
+mod kernels;
 mod linear;
 mod loss;
 pub(crate) mod math;
 mod mlp;
 mod optim;
 mod shard;
+pub mod workloads;
 
 #[cfg(test)]
 mod gradcheck;

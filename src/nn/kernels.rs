@@ -1,0 +1,693 @@
+//! Matrix products for the shapes of these networks: many rows times a small weight
+//! matrix (K, N ≤ a few hundred), and weight gradients that reduce over many rows.
+//!
+//! On AVX-512 CPUs they run hand-blocked kernels: a tile of up to 12 rows × 64 columns
+//! lives in 24 zmm registers while the K loop streams one row of the small matrix, so the
+//! large operand is read once, unpacked (a general GEMM such as matrixmultiply copies it
+//! into panels first, which cost ~20 % of a training step here), and the bias, ReLU and
+//! ReLU-mask passes are folded into the tile's load and store. Elsewhere the same
+//! functions fall back to ndarray/matrixmultiply plus plain loops. The result of a call
+//! depends only on the shapes and the CPU, never on threads.
+
+use std::cell::RefCell;
+
+use ndarray::{ArrayView2, ArrayViewMut2, Axis};
+
+use super::math::gemm;
+
+/// What the output starts from before `a·b` is added.
+#[derive(Clone, Copy)]
+pub(crate) enum Init<'a> {
+    /// `c = a·b`.
+    Zero,
+    /// `c = bias + a·b`, the bias broadcast over rows.
+    Bias(&'a [f32]),
+    /// `c += a·b`.
+    Accumulate,
+}
+
+/// What is applied to the finished output.
+#[derive(Clone, Copy)]
+pub(crate) enum Epilogue<'a> {
+    None,
+    /// `c = max(c, 0)` (a hidden layer's forward).
+    Relu,
+    /// `c = c · [act > 0]` for `act` of c's shape (ReLU backward, by the ReLU's output).
+    ReluMask(ArrayView2<'a, f32>),
+}
+
+fn have_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+fn rows_contiguous(a: &ArrayView2<f32>) -> bool {
+    a.ncols() <= 1 || a.strides()[1] == 1
+}
+
+/// The small operand of [`matmul`], `[K, N]`: a view of it for the portable path and, on
+/// AVX-512, a copy packed into column panels of at most 64, each `[K, width]` contiguous
+/// with the width rounded up to 16 (zero-filled). Contiguous panels keep the K loop on
+/// consecutive cache lines; a weight row stride of 512 B would map a 128-wide operand onto
+/// half of L1's sets.
+pub(crate) struct Packed<'a> {
+    view: ArrayView2<'a, f32>,
+    panels: Option<&'a [f32]>,
+}
+
+/// How [`with_packed`] reads a weight matrix.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Layout {
+    /// Use `w` as `[K, N]`.
+    AsIs,
+    /// Use `wᵀ` (the forward product `x·Wᵀ` with PyTorch's `[out, in]` weights).
+    Transposed,
+}
+
+const PANEL: usize = 64;
+
+fn panel_width(n: usize, start: usize) -> usize {
+    (n - start).min(PANEL).div_ceil(16) * 16
+}
+
+thread_local! {
+    /// Scratch for packed operands: a stack, so nested uses each get their own buffer.
+    static PACK_BUFFERS: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` with `w` (or `wᵀ`) ready for [`matmul`]. The packing buffer is thread-local and
+/// reused, so this allocates nothing once warmed up; the copy is K·N floats, small next to
+/// the product it serves.
+pub(crate) fn with_packed<R>(
+    w: ArrayView2<f32>,
+    layout: Layout,
+    f: impl FnOnce(&Packed) -> R,
+) -> R {
+    let view = if layout == Layout::Transposed {
+        w.reversed_axes()
+    } else {
+        w
+    };
+    if !have_avx512() {
+        return f(&Packed { view, panels: None });
+    }
+    let (k, n) = view.dim();
+    let mut buffer = PACK_BUFFERS
+        .with(|b| b.borrow_mut().pop())
+        .unwrap_or_default();
+    let padded: usize = (0..n)
+        .step_by(PANEL)
+        .map(|start| k * panel_width(n, start))
+        .sum();
+    buffer.clear();
+    buffer.resize(padded, 0.0);
+    let mut offset = 0;
+    for start in (0..n).step_by(PANEL) {
+        let width = panel_width(n, start);
+        let columns = (n - start).min(PANEL);
+        let panel = &mut buffer[offset..offset + k * width];
+        match layout {
+            Layout::AsIs => {
+                for (kk, row) in view.rows().into_iter().enumerate() {
+                    let dst = &mut panel[kk * width..kk * width + columns];
+                    match row.as_slice() {
+                        Some(src) => dst.copy_from_slice(&src[start..start + columns]),
+                        None => dst
+                            .iter_mut()
+                            .zip(row.iter().skip(start))
+                            .for_each(|(d, &s)| *d = s),
+                    }
+                }
+            }
+            Layout::Transposed => {
+                // Column j of the panel is row start + j of w: read w's rows contiguously.
+                for j in 0..columns {
+                    let row = w.row(start + j);
+                    for (kk, &v) in row.iter().enumerate() {
+                        panel[kk * width + j] = v;
+                    }
+                }
+            }
+        }
+        offset += k * width;
+    }
+    let result = f(&Packed {
+        view: view.view(),
+        panels: Some(&buffer),
+    });
+    PACK_BUFFERS.with(|b| b.borrow_mut().push(buffer));
+    result
+}
+
+/// `c = epilogue(init + a·b)` with `a: [M, K]`, `b: [K, N]`, `c: [M, N]`.
+pub(crate) fn matmul(
+    a: ArrayView2<f32>,
+    b: &Packed,
+    mut c: ArrayViewMut2<f32>,
+    init: Init,
+    epilogue: Epilogue,
+) {
+    let (m, k) = a.dim();
+    let n = b.view.ncols();
+    assert_eq!(b.view.nrows(), k, "inner dimensions");
+    assert_eq!(c.dim(), (m, n), "output shape");
+    if let Init::Bias(bias) = init {
+        assert_eq!(bias.len(), n, "bias length");
+    }
+    if let Epilogue::ReluMask(act) = epilogue {
+        assert_eq!(act.dim(), (m, n), "mask shape");
+    }
+    if m == 0 || n == 0 {
+        return;
+    }
+    let fast = rows_contiguous(&a)
+        && rows_contiguous(&c.view())
+        && match epilogue {
+            Epilogue::ReluMask(act) => rows_contiguous(&act),
+            _ => true,
+        };
+    #[cfg(target_arch = "x86_64")]
+    if let (true, Some(panels)) = (fast, b.panels) {
+        let act = match epilogue {
+            Epilogue::ReluMask(act) => Some((act.as_ptr(), act.strides()[0].max(0) as usize)),
+            _ => None,
+        };
+        let bias = match init {
+            Init::Bias(bias) => Some(bias.as_ptr()),
+            _ => None,
+        };
+        let mode = Mode {
+            zero: matches!(init, Init::Zero),
+            bias,
+            relu: matches!(epilogue, Epilogue::Relu),
+            act,
+        };
+        let (lda, ldc) = (
+            a.strides()[0].max(0) as usize,
+            c.strides()[0].max(0) as usize,
+        );
+        // SAFETY: `with_packed` packed only if AVX-512F is present; the pointers, strides and
+        // sizes describe the views checked above, which outlive the call.
+        unsafe {
+            avx512::matmul(
+                m,
+                k,
+                n,
+                a.as_ptr(),
+                lda,
+                panels.as_ptr(),
+                c.as_mut_ptr(),
+                ldc,
+                mode,
+            );
+        }
+        return;
+    }
+    let _ = fast;
+    matmul_portable(a, b.view, c.view_mut(), init, epilogue);
+}
+
+/// The reference path: ndarray's GEMM and separate passes.
+pub(crate) fn matmul_portable(
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    mut c: ArrayViewMut2<f32>,
+    init: Init,
+    epilogue: Epilogue,
+) {
+    let beta = match init {
+        Init::Zero => 0.0,
+        Init::Bias(bias) => {
+            for mut row in c.rows_mut() {
+                row.iter_mut().zip(bias).for_each(|(c, &b)| *c = b);
+            }
+            1.0
+        }
+        Init::Accumulate => 1.0,
+    };
+    gemm(1.0, a, b, beta, &mut c);
+    match epilogue {
+        Epilogue::None => {}
+        Epilogue::Relu => c.mapv_inplace(|v| v.max(0.0)),
+        Epilogue::ReluMask(act) => c.zip_mut_with(&act, |c, &y| {
+            if y <= 0.0 {
+                *c = 0.0;
+            }
+        }),
+    }
+}
+
+/// Rows per block of the weight-gradient reduction: both operands' blocks stay in L2.
+const REDUCTION_BLOCK: usize = 512;
+
+/// Weight gradients: `c += aᵀ·b` and, if given, `col_sums += Σ_rows a`, with
+/// `a: [M, O]` (∂L/∂output), `b: [M, I]` (the layer input), `c: [O, I]`.
+pub(crate) fn matmul_at_b(
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    mut c: ArrayViewMut2<f32>,
+    mut col_sums: Option<&mut [f32]>,
+) {
+    let (m, o) = a.dim();
+    let i = b.ncols();
+    assert_eq!(b.nrows(), m, "row counts");
+    assert_eq!(c.dim(), (o, i), "gradient shape");
+    if let Some(sums) = &col_sums {
+        assert_eq!(sums.len(), o, "bias gradient length");
+    }
+    let fast =
+        have_avx512() && rows_contiguous(&a) && rows_contiguous(&b) && c.is_standard_layout();
+    let mut start = 0;
+    while start < m {
+        let end = (start + REDUCTION_BLOCK).min(m);
+        let a_block = a.slice_axis(Axis(0), (start..end).into());
+        let b_block = b.slice_axis(Axis(0), (start..end).into());
+        #[cfg(target_arch = "x86_64")]
+        if fast {
+            // SAFETY: AVX-512F detected; pointers and strides describe the checked views.
+            unsafe {
+                avx512::matmul_at_b(
+                    end - start,
+                    o,
+                    i,
+                    a_block.as_ptr(),
+                    a.strides()[0].max(0) as usize,
+                    b_block.as_ptr(),
+                    b.strides()[0].max(0) as usize,
+                    c.as_mut_ptr(),
+                    i,
+                );
+            }
+        }
+        if !fast {
+            gemm(1.0, a_block.t(), b_block, 1.0, &mut c);
+        }
+        if let Some(sums) = col_sums.as_deref_mut() {
+            super::linear::add_column_sums(a_block, sums);
+        }
+        start = end;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// Init and epilogue as raw pointers; `act` is (pointer, row stride) of the mask.
+    #[derive(Clone, Copy)]
+    pub(super) struct Mode {
+        pub zero: bool,
+        pub bias: Option<*const f32>,
+        pub relu: bool,
+        pub act: Option<(*const f32, usize)>,
+    }
+
+    /// Column panels of 64 (4 zmm); rows per tile chosen so a tile fills ~24 registers.
+    /// `b` holds the packed panels (see `with_packed`), zero-padded to whole registers.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn matmul(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        c: *mut f32,
+        ldc: usize,
+        mode: Mode,
+    ) {
+        let mut n0 = 0;
+        let mut panel = b;
+        while n0 < n {
+            let width = (n - n0).min(64);
+            let registers = width.div_ceil(16);
+            let last = lane_mask(width - 16 * (registers - 1));
+            let chunk = Mode {
+                bias: mode.bias.map(|p| p.add(n0)),
+                act: mode.act.map(|(p, ld)| (p.add(n0), ld)),
+                ..mode
+            };
+            let (ldb, c) = (16 * registers, c.add(n0));
+            match registers {
+                4 => row_tiles::<4, 6>(m, k, a, lda, panel, ldb, c, ldc, last, chunk),
+                3 => row_tiles::<3, 8>(m, k, a, lda, panel, ldb, c, ldc, last, chunk),
+                2 => row_tiles::<2, 12>(m, k, a, lda, panel, ldb, c, ldc, last, chunk),
+                _ => row_tiles::<1, 12>(m, k, a, lda, panel, ldb, c, ldc, last, chunk),
+            }
+            panel = panel.add(k * ldb);
+            n0 += 64;
+        }
+    }
+
+    /// `c[O, I] += Σ_m a[m, o]·b[m, i]`: the same tiles with the roles of the strides
+    /// swapped (tile rows walk a's columns, the K loop walks its rows).
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn matmul_at_b(
+        m: usize,
+        o: usize,
+        i: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+    ) {
+        let accumulate = Mode {
+            zero: false,
+            bias: None,
+            relu: false,
+            act: None,
+        };
+        let mut i0 = 0;
+        while i0 < i {
+            let width = (i - i0).min(64);
+            let registers = width.div_ceil(16);
+            let last = lane_mask(width - 16 * (registers - 1));
+            let (b, c) = (b.add(i0), c.add(i0));
+            let mut o0 = 0;
+            macro_rules! tiles {
+                ($z:literal, $r:literal) => {{
+                    while o0 + $r <= o {
+                        tile::<$z, $r>(
+                            m,
+                            a.add(o0),
+                            1,
+                            lda,
+                            b,
+                            ldb,
+                            c.add(o0 * ldc),
+                            ldc,
+                            last,
+                            accumulate,
+                        );
+                        o0 += $r;
+                    }
+                    while o0 < o {
+                        tile::<$z, 1>(
+                            m,
+                            a.add(o0),
+                            1,
+                            lda,
+                            b,
+                            ldb,
+                            c.add(o0 * ldc),
+                            ldc,
+                            last,
+                            accumulate,
+                        );
+                        o0 += 1;
+                    }
+                }};
+            }
+            match registers {
+                4 => tiles!(4, 6),
+                3 => tiles!(3, 8),
+                2 => tiles!(2, 12),
+                _ => tiles!(1, 12),
+            }
+            i0 += 64;
+        }
+    }
+
+    #[inline(always)]
+    fn lane_mask(lanes: usize) -> __mmask16 {
+        if lanes >= 16 {
+            0xFFFF
+        } else {
+            ((1u32 << lanes) - 1) as __mmask16
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn row_tiles<const Z: usize, const R: usize>(
+        m: usize,
+        k: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        last: __mmask16,
+        mode: Mode,
+    ) {
+        let mut m0 = 0;
+        let at = |mode: Mode, m0: usize| Mode {
+            act: mode.act.map(|(p, ld)| (p.add(m0 * ld), ld)),
+            ..mode
+        };
+        while m0 + R <= m {
+            tile::<Z, R>(
+                k,
+                a.add(m0 * lda),
+                lda,
+                1,
+                b,
+                ldb,
+                c.add(m0 * ldc),
+                ldc,
+                last,
+                at(mode, m0),
+            );
+            m0 += R;
+        }
+        while m0 < m {
+            tile::<Z, 1>(
+                k,
+                a.add(m0 * lda),
+                lda,
+                1,
+                b,
+                ldb,
+                c.add(m0 * ldc),
+                ldc,
+                last,
+                at(mode, m0),
+            );
+            m0 += 1;
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn load(p: *const f32, is_last: bool, last: __mmask16) -> __m512 {
+        if is_last {
+            _mm512_maskz_loadu_ps(last, p)
+        } else {
+            _mm512_loadu_ps(p)
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn store(p: *mut f32, v: __m512, is_last: bool, last: __mmask16) {
+        if is_last {
+            _mm512_mask_storeu_ps(p, last, v)
+        } else {
+            _mm512_storeu_ps(p, v)
+        }
+    }
+
+    /// One R × (16·Z) tile of `c = epilogue(init + Σ_k a(r, k)·b[k, :])`, where
+    /// a(r, k) = `a[r·a_row + k·a_k]`. The last register column is masked to `last`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn tile<const Z: usize, const R: usize>(
+        k: usize,
+        a: *const f32,
+        a_row: usize,
+        a_k: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        last: __mmask16,
+        mode: Mode,
+    ) {
+        let mut acc = [[_mm512_setzero_ps(); Z]; R];
+        if let Some(bias) = mode.bias {
+            for z in 0..Z {
+                let v = load(bias.add(16 * z), z + 1 == Z, last);
+                for row in acc.iter_mut() {
+                    row[z] = v;
+                }
+            }
+        } else if !mode.zero {
+            for (r, row) in acc.iter_mut().enumerate() {
+                for (z, v) in row.iter_mut().enumerate() {
+                    *v = load(c.add(r * ldc + 16 * z), z + 1 == Z, last);
+                }
+            }
+        }
+        for kk in 0..k {
+            let bp = b.add(kk * ldb);
+            let mut bv = [_mm512_setzero_ps(); Z];
+            for (z, v) in bv.iter_mut().enumerate() {
+                *v = load(bp.add(16 * z), z + 1 == Z, last);
+            }
+            let ap = a.add(kk * a_k);
+            for (r, row) in acc.iter_mut().enumerate() {
+                let av = _mm512_set1_ps(*ap.add(r * a_row));
+                for z in 0..Z {
+                    row[z] = _mm512_fmadd_ps(av, bv[z], row[z]);
+                }
+            }
+        }
+        let zero = _mm512_setzero_ps();
+        for (r, row) in acc.iter_mut().enumerate() {
+            for (z, v) in row.iter_mut().enumerate() {
+                let is_last = z + 1 == Z;
+                if mode.relu {
+                    *v = _mm512_max_ps(*v, zero);
+                }
+                if let Some((act, ld)) = mode.act {
+                    let y = load(act.add(r * ld + 16 * z), is_last, last);
+                    let positive = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(y, zero);
+                    *v = _mm512_maskz_mov_ps(positive, *v);
+                }
+                store(c.add(r * ldc + 16 * z), *v, is_last, last);
+            }
+        }
+    }
+}
+#[cfg(target_arch = "x86_64")]
+use avx512::Mode;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use ndarray::Array2;
+
+    fn random(rows: usize, cols: usize, rng: &mut Rng) -> Array2<f32> {
+        Array2::from_shape_simple_fn((rows, cols), || rng.uniform_f32(-1.0, 1.0))
+    }
+
+    fn naive(a: &Array2<f32>, b: &Array2<f32>) -> Array2<f64> {
+        Array2::from_shape_fn((a.nrows(), b.ncols()), |(i, j)| {
+            (0..a.ncols())
+                .map(|k| a[[i, k]] as f64 * b[[k, j]] as f64)
+                .sum()
+        })
+    }
+
+    fn close(x: &Array2<f32>, y: &Array2<f64>) -> bool {
+        x.iter()
+            .zip(y.iter())
+            .all(|(&x, &y)| (x as f64 - y).abs() <= 1e-5 * (1.0 + y.abs()))
+    }
+
+    #[test]
+    fn matmul_modes_match_a_naive_product() {
+        let mut rng = Rng::new(71);
+        for &(m, k, n) in &[
+            (1, 1, 1),
+            (7, 3, 5),
+            (13, 21, 64),
+            (25, 64, 70),
+            (50, 23, 128),
+            (19, 128, 1),
+            (30, 64, 192),
+            (6, 5, 200),
+        ] {
+            let a = random(m, k, &mut rng);
+            let b = random(k, n, &mut rng);
+            let bias: Vec<f32> = (0..n).map(|_| rng.uniform_f32(-1.0, 1.0)).collect();
+            let start = random(m, n, &mut rng);
+            let act = random(m, n, &mut rng);
+            let product = naive(&a, &b);
+            for fast in [true, false] {
+                let run = |init: Init, epilogue: Epilogue| {
+                    let mut c = start.clone();
+                    if fast {
+                        // Packed from b and from bᵀ must agree.
+                        let bt = b.t().to_owned();
+                        let mut c2 = start.clone();
+                        with_packed(b.view(), Layout::AsIs, |p| {
+                            matmul(a.view(), p, c.view_mut(), init, epilogue)
+                        });
+                        with_packed(bt.view(), Layout::Transposed, |p| {
+                            matmul(a.view(), p, c2.view_mut(), init, epilogue)
+                        });
+                        assert_eq!(c, c2);
+                    } else {
+                        matmul_portable(a.view(), b.view(), c.view_mut(), init, epilogue);
+                    }
+                    c
+                };
+                assert!(
+                    close(&run(Init::Zero, Epilogue::None), &product),
+                    "{m}x{k}x{n}"
+                );
+                let with_bias =
+                    &product + &ndarray::Array1::from_iter(bias.iter().map(|&v| v as f64));
+                assert!(close(&run(Init::Bias(&bias), Epilogue::None), &with_bias));
+                assert!(close(
+                    &run(Init::Bias(&bias), Epilogue::Relu),
+                    &with_bias.mapv(|v| v.max(0.0))
+                ));
+                let accumulated = &product + &start.mapv(|v| v as f64);
+                let masked = Array2::from_shape_fn((m, n), |(i, j)| {
+                    if act[[i, j]] > 0.0 {
+                        accumulated[[i, j]]
+                    } else {
+                        0.0
+                    }
+                });
+                assert!(close(
+                    &run(Init::Accumulate, Epilogue::ReluMask(act.view())),
+                    &masked
+                ));
+            }
+        }
+    }
+
+    #[test]
+    fn weight_gradient_product_matches_a_naive_one() {
+        let mut rng = Rng::new(72);
+        for &(m, o, i) in &[(700, 5, 21), (1030, 128, 23), (33, 192, 64), (3, 1, 128)] {
+            let a = random(m, o, &mut rng);
+            let b = random(m, i, &mut rng);
+            let start = random(o, i, &mut rng);
+            let expected = naive(&a.t().to_owned(), &b) + start.mapv(|v| v as f64);
+            let mut c = start.clone();
+            let mut sums = vec![1.0; o];
+            matmul_at_b(a.view(), b.view(), c.view_mut(), Some(&mut sums));
+            let worst = c
+                .iter()
+                .zip(expected.iter())
+                .map(|(&x, &y)| (x as f64 - y).abs())
+                .fold(0.0, f64::max);
+            // f32 sums of m terms: allow rounding that grows with m (a bug gives O(1) errors).
+            assert!(worst < 1e-7 * m as f64 + 1e-5, "{m}x{o}x{i}: worst {worst}");
+            for (j, s) in sums.iter().enumerate() {
+                let direct: f64 = 1.0 + a.column(j).iter().map(|&v| v as f64).sum::<f64>();
+                assert!((*s as f64 - direct).abs() < 1e-4, "{s} vs {direct}");
+            }
+        }
+    }
+
+    #[test]
+    fn packed_operands_nest() {
+        let mut rng = Rng::new(73);
+        let (w1, w2) = (random(5, 3, &mut rng), random(40, 70, &mut rng));
+        let x = random(4, 5, &mut rng);
+        let y = random(4, 70, &mut rng);
+        with_packed(w1.view(), Layout::AsIs, |p1| {
+            with_packed(w2.view(), Layout::Transposed, |p2| {
+                let mut c1 = Array2::zeros((4, 3));
+                let mut c2 = Array2::zeros((4, 40));
+                matmul(x.view(), p1, c1.view_mut(), Init::Zero, Epilogue::None);
+                matmul(y.view(), p2, c2.view_mut(), Init::Zero, Epilogue::None);
+                assert!(close(&c1, &naive(&x, &w1)));
+                assert!(close(&c2, &naive(&y, &w2.t().to_owned())));
+            })
+        });
+    }
+}
