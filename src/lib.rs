@@ -5,6 +5,7 @@
 
 pub mod data;
 pub mod env;
+pub mod nn;
 pub mod policy;
 pub mod prefs;
 pub mod rng;
