@@ -9,3 +9,4 @@ pub mod nn;
 pub mod policy;
 pub mod prefs;
 pub mod rng;
+pub mod train;

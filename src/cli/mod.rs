@@ -10,6 +10,7 @@ pub mod generate;
 pub mod inspect;
 pub mod label;
 pub mod mix;
+pub mod vdn;
 pub mod verify;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +43,9 @@ pub enum Command {
     Label(label::Args),
     /// Keep the episodes with the highest predicted return.
     Filter(filter::Args),
+    /// VDN: train the behaviour policies online on the ground-truth reward.
+    #[command(subcommand)]
+    Vdn(vdn::VdnCommand),
     /// A policy's ground-truth test return (mean ± std over fresh episodes).
     Eval(eval::Args),
     /// Check a dataset's hashes and invariants.
@@ -60,6 +64,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Label(a) => label::run(a),
         Command::Filter(a) => filter::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Vdn(c) => vdn::run(c),
         Command::Verify(a) => verify::run(a),
         Command::Export(a) => export::run(a),
     }

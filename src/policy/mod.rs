@@ -6,6 +6,7 @@
 //! returns one action per agent. Trained checkpoints implement the same trait.
 
 pub mod heuristic;
+pub mod q;
 pub mod rollout;
 
 use crate::env::{EnvKind, EnvSpec};
@@ -153,18 +154,18 @@ pub fn builtin(name: &str, kind: EnvKind) -> Option<Box<dyn Policy>> {
     }
 }
 
-/// Resolve `--policy`: a built-in name, or (with the trainers) a checkpoint directory.
+/// Resolve `--policy`: a built-in name or a checkpoint directory.
 pub fn load(spec: &str, kind: EnvKind) -> Result<Box<dyn Policy>, String> {
     if let Some(p) = builtin(spec, kind) {
         return Ok(p);
     }
     let path = std::path::Path::new(spec);
-    if !path.exists() {
+    if !path.is_dir() {
         return Err(format!(
             "unknown policy '{spec}': expected random, heuristic or a checkpoint directory"
         ));
     }
-    Err(format!("{spec}: loading trained checkpoints needs the VDN/BC trainers, which this build does not have yet"))
+    Ok(Box::new(q::QPolicy::load(path, kind)?))
 }
 
 impl Policy for Box<dyn Policy> {

@@ -1,0 +1,3 @@
+//! Trainers: each one file with its hyper-parameters in one `Config` at the top.
+
+pub mod vdn;

@@ -1,0 +1,452 @@
+//! Online VDN (Sunehag et al. 2017) on the ground-truth reward: the trainer of the
+//! expert, rookie and trivial policies the datasets are made of.
+//!
+//! A parameter-shared MLP agent network (observation + one-hot agent id → Q per
+//! action), Q_tot = Σ_i Q_i, replay of whole episodes, ε-greedy exploration, a
+//! target network and one-step double-Q targets (JaxMARL's `vdn_ff`/`vdn_rnn`).
+//! An MLP rather than a GRU: MPE observations carry positions and velocities, so
+//! they are (nearly) Markov, and the MLP update is several times cheaper — more
+//! updates in the same wall time reach the targets sooner.
+
+use std::path::{Path, PathBuf};
+
+use ndarray::{s, Array2, Array3};
+use serde::{Deserialize, Serialize};
+
+use crate::env::{EnvKind, EPISODE_LEN};
+use crate::nn::{self, argmax_rows, Adam, Mlp, MlpTape, MlpWorkspace, Params};
+use crate::policy::q::{QPolicy, CARD_KIND};
+use crate::policy::rollout::{evaluate, rollout};
+use crate::policy::EpsilonNoise;
+use crate::rng::Rng;
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Config {
+    /// Environment steps to train for (one step = all agents of one env).
+    pub timesteps: u64,
+    /// Envs collecting one episode each per iteration.
+    pub num_envs: usize,
+    /// Gradient updates per iteration (replay ratio).
+    pub updates_per_iteration: usize,
+    /// Replay capacity, in episodes.
+    pub buffer_episodes: usize,
+    /// Episodes per update.
+    pub batch_episodes: usize,
+    /// Episodes in the buffer before updates start.
+    pub learning_starts: usize,
+    /// Hidden widths of the agent network.
+    pub hidden: Vec<usize>,
+    /// Learning rate, decayed linearly to `lr_end` over the run.
+    pub lr: f32,
+    pub lr_end: f32,
+    pub adam_eps: f32,
+    pub gamma: f32,
+    pub max_grad_norm: f32,
+    /// Updates between hard target-network copies.
+    pub target_update_interval: u64,
+    pub epsilon_start: f64,
+    pub epsilon_end: f64,
+    /// Env steps over which ε falls linearly.
+    pub epsilon_decay_steps: u64,
+    /// Updates between greedy tests.
+    pub test_interval: u64,
+    pub test_episodes: usize,
+    pub seed: u64,
+}
+
+impl Default for Config {
+    /// JaxMARL's VDN for MPE (reference-code.md §8): lr 0.005, Adam eps 1e-3, γ 0.9,
+    /// clip 25, target every 200 updates, buffer 5000 / batch 32 episodes, hidden 64.
+    fn default() -> Self {
+        Config {
+            timesteps: 2_000_000,
+            num_envs: 32,
+            updates_per_iteration: 4,
+            buffer_episodes: 5000,
+            batch_episodes: 32,
+            learning_starts: 256,
+            hidden: vec![64, 64],
+            lr: 0.005,
+            lr_end: 0.0005,
+            adam_eps: 1e-3,
+            gamma: 0.9,
+            max_grad_norm: 25.0,
+            target_update_interval: 200,
+            epsilon_start: 1.0,
+            epsilon_end: 0.05,
+            epsilon_decay_steps: 200_000,
+            test_interval: 250,
+            test_episodes: 128,
+            seed: 0,
+        }
+    }
+}
+
+/// One point of the learning curve.
+#[derive(Clone, Debug, Serialize)]
+pub struct CurvePoint {
+    pub updates: u64,
+    pub env_steps: u64,
+    pub epsilon: f64,
+    pub loss: f32,
+    pub test_return: f32,
+    pub seconds: f64,
+}
+
+/// Whole episodes, `[capacity, 27, agents, obs_dim]` observations (the 27th is the
+/// final one), `[capacity, 26, agents]` actions, `[capacity, 26]` team rewards.
+struct Replay {
+    obs: Vec<f32>,
+    actions: Vec<u8>,
+    rewards: Vec<f32>,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    ep_obs: usize,
+    ep_act: usize,
+}
+
+impl Replay {
+    fn new(capacity: usize, agents: usize, obs_dim: usize) -> Self {
+        let ep_obs = (EPISODE_LEN + 1) * agents * obs_dim;
+        let ep_act = EPISODE_LEN * agents;
+        Replay {
+            obs: vec![0.0; capacity * ep_obs],
+            actions: vec![0; capacity * ep_act],
+            rewards: vec![0.0; capacity * EPISODE_LEN],
+            capacity,
+            len: 0,
+            next: 0,
+            ep_obs,
+            ep_act,
+        }
+    }
+
+    fn push(&mut self, obs: &[f32], final_obs: &[f32], actions: &[u8], rewards: &[f32]) {
+        let k = self.next;
+        let o = &mut self.obs[k * self.ep_obs..(k + 1) * self.ep_obs];
+        o[..obs.len()].copy_from_slice(obs);
+        o[obs.len()..].copy_from_slice(final_obs);
+        self.actions[k * self.ep_act..(k + 1) * self.ep_act].copy_from_slice(actions);
+        self.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN].copy_from_slice(rewards);
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+}
+
+/// The learner: online and target networks, optimiser and reusable buffers.
+pub struct Learner {
+    pub online: Mlp,
+    pub target: Mlp,
+    grads: Mlp,
+    adam: Adam,
+    cfg: Config,
+    agents: usize,
+    obs_dim: usize,
+    input: Array2<f32>,
+    tape: MlpTape,
+    target_ws: MlpWorkspace,
+    d_q: Array2<f32>,
+    greedy: Vec<usize>,
+    batch_actions: Array3<u8>,
+    batch_rewards: Array2<f32>,
+}
+
+impl Learner {
+    pub fn new(
+        cfg: &Config,
+        agents: usize,
+        obs_dim: usize,
+        num_actions: usize,
+        rng: &mut Rng,
+    ) -> Self {
+        let mut sizes = vec![obs_dim + agents];
+        sizes.extend(&cfg.hidden);
+        sizes.push(num_actions);
+        let online = Mlp::new(&sizes, rng);
+        let target = online.clone();
+        let rows = cfg.batch_episodes * (EPISODE_LEN + 1) * agents;
+        Learner {
+            grads: online.zeros_like(),
+            online,
+            target,
+            adam: Adam::new(cfg.adam_eps),
+            cfg: cfg.clone(),
+            agents,
+            obs_dim,
+            input: Array2::zeros((rows, obs_dim + agents)),
+            tape: MlpTape::default(),
+            target_ws: MlpWorkspace::default(),
+            d_q: Array2::zeros((rows, num_actions)),
+            greedy: vec![0; rows],
+            batch_actions: Array3::zeros((cfg.batch_episodes, EPISODE_LEN, agents)),
+            batch_rewards: Array2::zeros((cfg.batch_episodes, EPISODE_LEN)),
+        }
+    }
+
+    /// One double-Q TD update on the replay episodes `picks`; returns the loss.
+    fn update(&mut self, replay: &Replay, picks: &[usize], lr: f32) -> f32 {
+        let (n, d) = (self.agents, self.obs_dim);
+        let steps1 = EPISODE_LEN + 1;
+        // input rows (episode, t, agent): observation then one-hot agent id
+        {
+            let input = self.input.as_slice_mut().expect("contiguous");
+            for (b, &k) in picks.iter().enumerate() {
+                let src = &replay.obs[k * replay.ep_obs..(k + 1) * replay.ep_obs];
+                for (r, o) in src.chunks_exact(d).enumerate() {
+                    let dst = &mut input[(b * steps1 * n + r) * (d + n)..][..d + n];
+                    dst[..d].copy_from_slice(o);
+                    dst[d..].fill(0.0);
+                    dst[d + r % n] = 1.0;
+                }
+                self.batch_actions
+                    .slice_mut(s![b, .., ..])
+                    .as_slice_mut()
+                    .expect("contiguous")
+                    .copy_from_slice(&replay.actions[k * replay.ep_act..(k + 1) * replay.ep_act]);
+                self.batch_rewards
+                    .slice_mut(s![b, ..])
+                    .as_slice_mut()
+                    .expect("contiguous")
+                    .copy_from_slice(&replay.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN]);
+            }
+        }
+        // One online forward covers Q(o_t) and, for double Q, argmax Q(o_{t+1}).
+        self.online.forward_train(self.input.view(), &mut self.tape);
+        let q = self.tape.output();
+        argmax_rows(q, &mut self.greedy);
+        let q_target = self.target.infer(self.input.view(), &mut self.target_ws);
+        self.d_q.fill(0.0);
+        let batch = picks.len();
+        let inv = 1.0 / (batch * EPISODE_LEN) as f32;
+        let mut loss = 0.0f64;
+        for b in 0..batch {
+            for t in 0..EPISODE_LEN {
+                let row = |t: usize, i: usize| (b * steps1 + t) * n + i;
+                let (mut q_taken, mut q_next) = (0.0f32, 0.0f32);
+                for i in 0..n {
+                    q_taken += q[[row(t, i), self.batch_actions[[b, t, i]] as usize]];
+                    q_next += q_target[[row(t + 1, i), self.greedy[row(t + 1, i)]]];
+                }
+                // The 26th transition ends the episode: no bootstrap (JaxMARL's done).
+                let not_done = if t + 1 == EPISODE_LEN { 0.0 } else { 1.0 };
+                let td_target = self.batch_rewards[[b, t]] + self.cfg.gamma * not_done * q_next;
+                let err = q_taken - td_target;
+                loss += (err * err) as f64;
+                for i in 0..n {
+                    self.d_q[[row(t, i), self.batch_actions[[b, t, i]] as usize]] = 2.0 * err * inv;
+                }
+            }
+        }
+        self.grads.set_zero();
+        self.online
+            .backward(&mut self.tape, self.d_q.view(), &mut self.grads);
+        self.grads.clip_global_norm(self.cfg.max_grad_norm);
+        self.adam.step(&mut self.online, &self.grads, lr);
+        (loss * inv as f64) as f32
+    }
+}
+
+/// A checkpoint written: where, and the test return that triggered it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Checkpoint {
+    pub path: PathBuf,
+    pub test_return: f32,
+    pub updates: u64,
+    pub env_steps: u64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainSummary {
+    pub checkpoints: Vec<Checkpoint>,
+    pub best_test_return: f32,
+    pub final_test_return: f32,
+    pub updates: u64,
+    pub env_steps: u64,
+    pub seconds: f64,
+}
+
+fn epsilon(cfg: &Config, env_steps: u64) -> f64 {
+    let frac = (env_steps as f64 / cfg.epsilon_decay_steps.max(1) as f64).min(1.0);
+    cfg.epsilon_start + frac * (cfg.epsilon_end - cfg.epsilon_start)
+}
+
+/// Salt of the test episodes' stream: tests never replay training episodes.
+const TEST_STREAM: u64 = 0x7E57_0000_0000_0000;
+
+/// Write a checkpoint directory: weights + card.
+pub fn save_checkpoint(
+    dir: &Path,
+    kind: EnvKind,
+    net: &Mlp,
+    cfg: &Config,
+    metrics: serde_json::Value,
+) -> Result<(), nn::NnError> {
+    let spec = kind.scenario().spec().clone();
+    let mut sizes = vec![net.inputs()];
+    sizes.extend(&cfg.hidden);
+    sizes.push(net.outputs());
+    let card = serde_json::json!({
+        "kind": CARD_KIND,
+        "architecture": "parameter-shared MLP, input = observation + one-hot agent id, ReLU, output = Q per action",
+        "sizes": sizes,
+        "env": spec.name,
+        "agents": spec.agents,
+        "obs_dim": spec.max_obs_dim(),
+        "trainer": "mpeds vdn train (online VDN, double-Q, ground-truth reward)",
+        "mpeds_version": env!("CARGO_PKG_VERSION"),
+        "config": cfg,
+        "metrics": metrics,
+    });
+    std::fs::create_dir_all(dir).map_err(|e| nn::NnError::Io {
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
+    nn::save(dir, net, &card)
+}
+
+/// Train; `save_at` are ascending test-return thresholds: the first time the greedy
+/// test return reaches one, the network is saved as `out/ret<threshold>`; the
+/// best-testing network as `out/best`, the last as `out/last`. `report` sees every
+/// curve point.
+pub fn train(
+    kind: EnvKind,
+    cfg: &Config,
+    save_at: &[f32],
+    out: &Path,
+    report: &mut dyn FnMut(&CurvePoint),
+) -> Result<(TrainSummary, Vec<CurvePoint>), nn::NnError> {
+    let start = std::time::Instant::now();
+    let spec = kind.scenario().spec().clone();
+    let (n, d, na) = (spec.num_agents(), spec.max_obs_dim(), spec.num_actions);
+    let mut rng = Rng::stream(cfg.seed, 0);
+    let mut learner = Learner::new(cfg, n, d, na, &mut rng);
+    let mut replay = Replay::new(cfg.buffer_episodes, n, d);
+    let mut sample_rng = Rng::stream(cfg.seed, 1);
+    let (mut env_steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
+    let mut thresholds: Vec<f32> = save_at.to_vec();
+    thresholds.sort_by(f32::total_cmp);
+    let mut curve = Vec::new();
+    let mut checkpoints = Vec::new();
+    let mut last_loss = f32::NAN;
+    let mut next_test = cfg.test_interval;
+    let mut best = f32::NEG_INFINITY;
+    let mut picks = vec![0usize; cfg.batch_episodes];
+    let test = |net: &Mlp| -> f32 {
+        let mut p = QPolicy::new(net.clone(), n, d, "test");
+        let r = evaluate(kind, &mut p, cfg.test_episodes, cfg.seed ^ TEST_STREAM);
+        r.chunks_exact(n)
+            .map(|row| spec.team_return(row))
+            .sum::<f32>()
+            / cfg.test_episodes as f32
+    };
+    while env_steps < cfg.timesteps {
+        // act: ε-greedy rollouts of whole episodes with the current network
+        let eps = epsilon(cfg, env_steps);
+        let mut policy = EpsilonNoise::new(
+            QPolicy::new(learner.online.clone(), n, d, "vdn"),
+            &spec,
+            eps,
+            None,
+        );
+        let block = rollout(kind, &mut policy, cfg.seed, episodes, cfg.num_envs);
+        episodes += cfg.num_envs as u64;
+        env_steps += (cfg.num_envs * EPISODE_LEN) as u64;
+        // store
+        let per_ep = EPISODE_LEN * n * d;
+        for k in 0..block.count {
+            let team: Vec<f32> = block.rewards[k * EPISODE_LEN * n..(k + 1) * EPISODE_LEN * n]
+                .chunks_exact(n)
+                .map(|r| spec.team_return(r))
+                .collect();
+            replay.push(
+                &block.obs[k * per_ep..(k + 1) * per_ep],
+                &block.final_obs[k * n * d..(k + 1) * n * d],
+                &block.actions[k * EPISODE_LEN * n..(k + 1) * EPISODE_LEN * n],
+                &team,
+            );
+        }
+        if replay.len < cfg.learning_starts.max(cfg.batch_episodes) {
+            continue;
+        }
+        // learn, update target
+        let progress = (env_steps as f64 / cfg.timesteps.max(1) as f64).min(1.0) as f32;
+        let lr = cfg.lr + progress * (cfg.lr_end - cfg.lr);
+        for _ in 0..cfg.updates_per_iteration {
+            for p in picks.iter_mut() {
+                *p = sample_rng.below(replay.len as u32) as usize;
+            }
+            last_loss = learner.update(&replay, &picks, lr);
+            updates += 1;
+            if updates % cfg.target_update_interval == 0 {
+                learner.target.copy_from(&learner.online);
+            }
+        }
+        // test, log, save
+        if updates >= next_test || env_steps >= cfg.timesteps {
+            next_test += cfg.test_interval;
+            let ret = test(&learner.online);
+            if ret > best {
+                best = ret;
+                let metrics = serde_json::json!({"test_return": ret, "updates": updates, "env_steps": env_steps});
+                save_checkpoint(&out.join("best"), kind, &learner.online, cfg, metrics)?;
+            }
+            let point = CurvePoint {
+                updates,
+                env_steps,
+                epsilon: eps,
+                loss: last_loss,
+                test_return: ret,
+                seconds: start.elapsed().as_secs_f64(),
+            };
+            report(&point);
+            curve.push(point);
+            while let Some(&th) = thresholds.first() {
+                if ret < th {
+                    break;
+                }
+                thresholds.remove(0);
+                let path = out.join(format!("ret{th}"));
+                save_checkpoint(
+                    &path,
+                    kind,
+                    &learner.online,
+                    cfg,
+                    serde_json::json!({"test_return": ret, "threshold": th, "updates": updates, "env_steps": env_steps}),
+                )?;
+                checkpoints.push(Checkpoint {
+                    path,
+                    test_return: ret,
+                    updates,
+                    env_steps,
+                });
+            }
+        }
+    }
+    let final_ret = test(&learner.online);
+    let path = out.join("last");
+    save_checkpoint(
+        &path,
+        kind,
+        &learner.online,
+        cfg,
+        serde_json::json!({"test_return": final_ret, "updates": updates, "env_steps": env_steps}),
+    )?;
+    checkpoints.push(Checkpoint {
+        path,
+        test_return: final_ret,
+        updates,
+        env_steps,
+    });
+    Ok((
+        TrainSummary {
+            checkpoints,
+            best_test_return: best.max(final_ret),
+            final_test_return: final_ret,
+            updates,
+            env_steps,
+            seconds: start.elapsed().as_secs_f64(),
+        },
+        curve,
+    ))
+}

@@ -1,0 +1,114 @@
+//! Online VDN: it learns, its checkpoints plug into eval and generate, and it is
+//! deterministic.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+
+fn mpeds() -> Command {
+    Command::cargo_bin("mpeds").unwrap()
+}
+
+fn train(out: &Path, threads: &str) {
+    mpeds()
+        .env("RAYON_NUM_THREADS", threads)
+        .args([
+            "vdn",
+            "train",
+            "--env",
+            "spread",
+            "--timesteps",
+            "150000",
+            "--test-interval",
+            "300",
+            "--save-at=-40,-26",
+            "-o",
+        ])
+        .arg(out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("trained VDN on spread"));
+}
+
+fn eval_return(policy: &str) -> f64 {
+    let out = mpeds()
+        .args([
+            "eval",
+            "--env",
+            "spread",
+            policy,
+            "--episodes",
+            "500",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["return_mean"].as_f64().unwrap()
+}
+
+#[test]
+fn vdn_learns_and_its_checkpoints_are_policies() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("vdn");
+    train(&out, "2");
+    for f in [
+        "curve.csv",
+        "summary.json",
+        "last/model.safetensors",
+        "last/card.json",
+        "best/card.json",
+        "ret-40/card.json",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("last/card.json")).unwrap())
+            .unwrap();
+    assert_eq!(card["kind"], "vdn-q");
+    assert_eq!(card["sizes"], serde_json::json!([21, 64, 64, 5]));
+    // Even a short run beats uniform random (−27.5) clearly.
+    let best = eval_return(out.join("best").to_str().unwrap());
+    let random = eval_return("random");
+    assert!(best > random + 2.0, "best {best} vs random {random}");
+    // The checkpoint drives generate, also as the deviating agent.
+    let ds = tmp.path().join("ds");
+    mpeds()
+        .args([
+            "generate",
+            "--env",
+            "spread",
+            "--episodes",
+            "64",
+            "--policy",
+        ])
+        .arg(out.join("best"))
+        .arg("--deviate")
+        .arg(format!("1={}", out.join("ret-40").display()))
+        .arg("-o")
+        .arg(&ds)
+        .assert()
+        .success();
+    mpeds().arg("verify").arg(&ds).assert().success();
+    // A checkpoint for another env is refused with one line.
+    let err = mpeds()
+        .args(["eval", "--env", "tag"])
+        .arg(out.join("last"))
+        .output()
+        .unwrap();
+    assert!(!err.status.success());
+    assert!(String::from_utf8_lossy(&err.stderr).contains("trained for env \"spread\", not tag"));
+    // Determinism: the same seed with one thread gives the same weights.
+    let again = tmp.path().join("vdn1");
+    train(&again, "1");
+    assert_eq!(
+        std::fs::read(out.join("last/model.safetensors")).unwrap(),
+        std::fs::read(again.join("last/model.safetensors")).unwrap()
+    );
+}
