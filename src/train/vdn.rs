@@ -95,7 +95,7 @@ pub struct CurvePoint {
 
 /// Whole episodes, `[capacity, 27, agents, obs_dim]` observations (the 27th is the
 /// final one), `[capacity, 26, agents]` actions, `[capacity, 26]` team rewards.
-struct Replay {
+pub struct Replay {
     obs: Vec<f32>,
     actions: Vec<u8>,
     rewards: Vec<f32>,
@@ -107,7 +107,7 @@ struct Replay {
 }
 
 impl Replay {
-    fn new(capacity: usize, agents: usize, obs_dim: usize) -> Self {
+    pub fn new(capacity: usize, agents: usize, obs_dim: usize) -> Self {
         let ep_obs = (EPISODE_LEN + 1) * agents * obs_dim;
         let ep_act = EPISODE_LEN * agents;
         Replay {
@@ -122,7 +122,8 @@ impl Replay {
         }
     }
 
-    fn push(&mut self, obs: &[f32], final_obs: &[f32], actions: &[u8], rewards: &[f32]) {
+    /// Store one episode: `[26, agents, obs_dim]` obs, the final obs, actions, team rewards.
+    pub fn push(&mut self, obs: &[f32], final_obs: &[f32], actions: &[u8], rewards: &[f32]) {
         let k = self.next;
         let o = &mut self.obs[k * self.ep_obs..(k + 1) * self.ep_obs];
         o[..obs.len()].copy_from_slice(obs);
@@ -185,7 +186,7 @@ impl Learner {
     }
 
     /// One double-Q TD update on the replay episodes `picks`; returns the loss.
-    fn update(&mut self, replay: &Replay, picks: &[usize], lr: f32) -> f32 {
+    pub fn update(&mut self, replay: &Replay, picks: &[usize], lr: f32) -> f32 {
         let (n, d) = (self.agents, self.obs_dim);
         let steps1 = EPISODE_LEN + 1;
         // input rows (episode, t, agent): observation then one-hot agent id
