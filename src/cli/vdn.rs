@@ -39,6 +39,9 @@ pub struct TrainArgs {
     updates_per_iteration: usize,
     #[arg(long, default_value_t = Config::default().num_envs)]
     num_envs: usize,
+    /// Hidden widths of the agent network, e.g. 64,64.
+    #[arg(long, value_delimiter = ',', default_value = "64,64")]
+    hidden: Vec<usize>,
     /// Initial learning rate (decays linearly to a tenth over the run).
     #[arg(long, default_value_t = Config::default().lr)]
     lr: f32,
@@ -66,6 +69,9 @@ pub fn run(cmd: VdnCommand) -> anyhow::Result<()> {
 }
 
 fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
+    if a.hidden.is_empty() || a.hidden.contains(&0) {
+        anyhow::bail!("--hidden needs one or more positive widths, e.g. 64,64");
+    }
     if a.num_envs == 0 || a.updates_per_iteration == 0 || a.test_interval == 0 {
         anyhow::bail!("--num-envs, --updates-per-iteration and --test-interval must be at least 1");
     }
@@ -75,6 +81,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     let cfg = Config {
         timesteps: a.timesteps,
         num_envs: a.num_envs,
+        hidden: a.hidden.clone(),
         updates_per_iteration: a.updates_per_iteration,
         lr: a.lr,
         lr_end: a.lr / 10.0,
