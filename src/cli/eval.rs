@@ -23,6 +23,12 @@ pub struct Args {
     /// Seed of the test episodes (kept apart from generation seeds by default).
     #[arg(long, default_value_t = 1_000_003)]
     seed: u64,
+    /// Act greedily (argmax; the default).
+    #[arg(long, conflicts_with = "sample")]
+    greedy: bool,
+    /// Sample actions from a BC policy's softmax, with each episode's own stream.
+    #[arg(long)]
+    sample: bool,
     #[arg(long)]
     json: bool,
 }
@@ -39,7 +45,8 @@ pub fn mean_std(xs: impl Iterator<Item = f32>) -> (f64, f64) {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let spec = args.env.scenario().spec().clone();
-    let mut p = policy::load(&args.policy, args.env).map_err(anyhow::Error::msg)?;
+    let mut p = policy::load_with(&args.policy, args.env, args.sample && !args.greedy)
+        .map_err(anyhow::Error::msg)?;
     let n = spec.num_agents();
     let r = evaluate(args.env, p.as_mut(), args.episodes as usize, args.seed);
     let (mean, std) = mean_std(r.chunks_exact(n).map(|row| spec.team_return(row)));
@@ -48,7 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .collect();
     if args.json {
         let v = serde_json::json!({
-            "env": spec.name, "policy": p.name(), "episodes": args.episodes, "seed": args.seed,
+            "env": spec.name, "policy": p.name(), "sample": args.sample, "episodes": args.episodes, "seed": args.seed,
             "return_mean": mean, "return_std": std,
             "agents": spec.agents.iter().zip(&per_agent).map(|(a, (m, s))| serde_json::json!({"agent": a, "mean": m, "std": s})).collect::<Vec<_>>(),
         });

@@ -1,6 +1,7 @@
 //! The command line: one file per verb, each a clap-derive struct whose doc comments
 //! are its help, and a `run` that calls the library.
 
+pub mod bc;
 pub mod demo;
 pub mod env;
 pub mod eval;
@@ -46,6 +47,9 @@ pub enum Command {
     /// VDN: train the behaviour policies online on the ground-truth reward.
     #[command(subcommand)]
     Vdn(vdn::VdnCommand),
+    /// Behaviour cloning: fit a recurrent policy to a dataset's actions.
+    #[command(subcommand)]
+    Bc(bc::BcCommand),
     /// A policy's ground-truth test return (mean ± std over fresh episodes).
     Eval(eval::Args),
     /// Check a dataset's hashes and invariants.
@@ -65,6 +69,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Filter(a) => filter::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Vdn(c) => vdn::run(c),
+        Command::Bc(c) => bc::run(c),
         Command::Verify(a) => verify::run(a),
         Command::Export(a) => export::run(a),
     }

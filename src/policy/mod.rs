@@ -5,6 +5,7 @@
 //! `[agents, obs_dim]` block (agents with shorter observations zero-padded), and
 //! returns one action per agent. Trained checkpoints implement the same trait.
 
+pub mod bc;
 pub mod heuristic;
 pub mod q;
 pub mod rollout;
@@ -154,8 +155,15 @@ pub fn builtin(name: &str, kind: EnvKind) -> Option<Box<dyn Policy>> {
     }
 }
 
-/// Resolve `--policy`: a built-in name or a checkpoint directory.
+/// Resolve `--policy`: a built-in name or a checkpoint directory (greedy).
 pub fn load(spec: &str, kind: EnvKind) -> Result<Box<dyn Policy>, String> {
+    load_with(spec, kind, false)
+}
+
+/// Resolve `--policy`, choosing the checkpoint type by its card's `kind` (`vdn-q`,
+/// `bc-gru`). `sample`: a BC checkpoint samples from its softmax instead of taking the
+/// argmax; asking that of a Q-network checkpoint is an error; built-ins act as always.
+pub fn load_with(spec: &str, kind: EnvKind, sample: bool) -> Result<Box<dyn Policy>, String> {
     if let Some(p) = builtin(spec, kind) {
         return Ok(p);
     }
@@ -165,7 +173,31 @@ pub fn load(spec: &str, kind: EnvKind) -> Result<Box<dyn Policy>, String> {
             "unknown policy '{spec}': expected random, heuristic or a checkpoint directory"
         ));
     }
-    Ok(Box::new(q::QPolicy::load(path, kind)?))
+    let card = read_card(path)?;
+    match card["kind"].as_str() {
+        Some(q::CARD_KIND) if sample => Err(format!(
+            "{spec}: a Q-network checkpoint ({}) acts greedily; --sample needs a {} checkpoint",
+            q::CARD_KIND,
+            bc::CARD_KIND
+        )),
+        Some(q::CARD_KIND) => Ok(Box::new(q::QPolicy::load(path, kind)?)),
+        Some(bc::CARD_KIND) => Ok(Box::new(bc::BcPolicy::load(path, kind, sample)?)),
+        other => Err(format!(
+            "{}: unknown checkpoint kind {} (expected {} or {})",
+            path.join(crate::nn::CARD_FILE).display(),
+            other.map_or_else(|| card["kind"].to_string(), |k| format!("\"{k}\"")),
+            q::CARD_KIND,
+            bc::CARD_KIND
+        )),
+    }
+}
+
+/// A checkpoint directory's card (`card.json`) as JSON.
+pub fn read_card(dir: &std::path::Path) -> Result<serde_json::Value, String> {
+    let card_path = dir.join(crate::nn::CARD_FILE);
+    let text =
+        std::fs::read_to_string(&card_path).map_err(|e| format!("{}: {e}", card_path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}: not valid JSON: {e}", card_path.display()))
 }
 
 impl Policy for Box<dyn Policy> {

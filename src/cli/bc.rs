@@ -1,0 +1,143 @@
+//! `mpeds bc train`: recurrent behaviour cloning on a dataset's observations and actions.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+
+use mpeds::data::tensor::load_steps;
+use mpeds::data::{Dataset, OutputDir};
+use mpeds::train::bc::{save_checkpoint, train, Config, Lineage};
+
+#[derive(Subcommand, Debug)]
+pub enum BcCommand {
+    /// Fit a parameter-shared GRU actor to a dataset's actions (cross-entropy), keeping the best-validating network.
+    ///
+    /// Each agent's 26-step episode is one sequence (observation + one-hot agent id,
+    /// hidden state zero at t = 0). A share of the episodes (--val-fraction) is held out;
+    /// training stops after --patience epochs without a better validation loss. Reads
+    /// only observations and actions. Writes MODEL/model.safetensors, MODEL/card.json
+    /// (kind bc-gru, config, metrics, the dataset's path and manifest hash) and
+    /// MODEL/curve.csv. The model works as `--policy MODEL` in generate and eval
+    /// (greedy; `mpeds eval --sample` samples from its softmax). Same seed, same
+    /// weights, whatever the thread count.
+    ///
+    /// Example: mpeds bc train ds/spread/expert -o models/spread-bc --epochs 100
+    Train(TrainArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// The dataset directory to imitate.
+    dataset: PathBuf,
+    /// Output model directory.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Maximum passes over the training episodes.
+    #[arg(long, default_value_t = Config::default().epochs)]
+    epochs: usize,
+    /// Episodes per update (each gives one sequence per agent).
+    #[arg(long, default_value_t = Config::default().batch_episodes)]
+    batch_episodes: usize,
+    /// Width of the encoder and the GRU.
+    #[arg(long, default_value_t = Config::default().hidden)]
+    hidden: usize,
+    /// Initial learning rate (decays linearly to a tenth over --epochs).
+    #[arg(long, default_value_t = Config::default().lr)]
+    lr: f32,
+    /// Share of episodes held out for validation and early stopping.
+    #[arg(long, default_value_t = Config::default().val_fraction)]
+    val_fraction: f64,
+    /// Epochs without a better validation loss before stopping.
+    #[arg(long, default_value_t = Config::default().patience)]
+    patience: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Replace the output if it exists.
+    #[arg(long)]
+    force: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(cmd: BcCommand) -> anyhow::Result<()> {
+    match cmd {
+        BcCommand::Train(a) => train_cmd(a),
+    }
+}
+
+fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
+    if a.epochs == 0 || a.batch_episodes == 0 || a.hidden == 0 || a.patience == 0 {
+        anyhow::bail!("--epochs, --batch-episodes, --hidden and --patience must be at least 1");
+    }
+    if !(a.lr > 0.0 && a.lr.is_finite()) {
+        anyhow::bail!("--lr must be a positive number");
+    }
+    if !(0.0..1.0).contains(&a.val_fraction) {
+        anyhow::bail!("--val-fraction must be in [0, 1)");
+    }
+    let cfg = Config {
+        epochs: a.epochs,
+        batch_episodes: a.batch_episodes,
+        hidden: a.hidden,
+        lr: a.lr,
+        lr_end: a.lr / 10.0,
+        val_fraction: a.val_fraction,
+        patience: a.patience,
+        seed: a.seed,
+        ..Config::default()
+    };
+    let ds = Dataset::open(&a.dataset)?;
+    let kind = ds.env();
+    let data = load_steps(&ds, false)?;
+    if data.episodes == 0 {
+        anyhow::bail!("{}: the dataset has no episodes", a.dataset.display());
+    }
+    let lineage = Lineage::of(&a.dataset, data.episodes)?;
+    let dir = OutputDir::create(&a.output, a.force)?;
+    let spec = kind.scenario().spec().clone();
+    let bar = super::progress_bar(cfg.epochs as u64, "epochs");
+    let (net, summary, curve) = train(&data, &cfg, spec.num_actions, &mut |p| {
+        if let Some(b) = &bar {
+            b.set_position(p.epoch as u64);
+            b.set_message(format!(
+                "val loss {:.4} acc {:.3}",
+                p.val_loss, p.val_accuracy
+            ));
+        }
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    save_checkpoint(&dir.tmp, kind, &net, &cfg, &summary, &lineage)?;
+    let mut csv = String::from("epoch,updates,train_loss,val_loss,val_accuracy,seconds\n");
+    for p in &curve {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{:.2}\n",
+            p.epoch, p.updates, p.train_loss, p.val_loss, p.val_accuracy, p.seconds
+        ));
+    }
+    std::fs::write(dir.file("curve.csv"), csv).context("writing curve.csv")?;
+    dir.commit()?;
+    if a.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!(
+            "trained BC on {} ({} train / {} val episodes, {} epochs, best {}) in {:.1} s: \
+             train loss {:.4} acc {:.3}, val loss {:.4} acc {:.3}; saved {}",
+            a.dataset.display(),
+            summary.train_episodes,
+            summary.val_episodes,
+            summary.epochs,
+            summary.best_epoch,
+            summary.seconds,
+            summary.train_loss,
+            summary.train_accuracy,
+            summary.val_loss,
+            summary.val_accuracy,
+            a.output.display()
+        );
+    }
+    Ok(())
+}

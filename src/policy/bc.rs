@@ -1,0 +1,183 @@
+//! A behaviour-cloned recurrent policy (`mpeds bc train`): a parameter-shared GRU actor
+//! over each agent's observation plus a one-hot agent id, greedy (argmax) or sampling
+//! from the softmax of its logits.
+
+use std::path::Path;
+
+use ndarray::Array2;
+
+use super::Policy;
+use crate::env::EnvKind;
+use crate::nn::{self, argmax_rows, GruNet, GruNetState};
+use crate::rng::Rng;
+
+/// The `kind` a BC checkpoint's card carries.
+pub const CARD_KIND: &str = "bc-gru";
+
+pub struct BcPolicy {
+    pub net: GruNet,
+    /// Sample from the softmax (with each env's own rng) instead of the argmax.
+    pub sample: bool,
+    agents: usize,
+    obs_dim: usize,
+    name: String,
+    /// One GRU row per (env, agent), rebuilt when the batch size changes.
+    state: GruNetState,
+    input: Array2<f32>,
+    row_starts: Vec<bool>,
+    greedy: Vec<usize>,
+}
+
+impl BcPolicy {
+    pub fn new(
+        net: GruNet,
+        agents: usize,
+        obs_dim: usize,
+        sample: bool,
+        name: impl Into<String>,
+    ) -> Self {
+        assert_eq!(
+            net.inputs(),
+            obs_dim + agents,
+            "BC net input = obs + one-hot agent id"
+        );
+        BcPolicy {
+            state: net.state(0),
+            net,
+            sample,
+            agents,
+            obs_dim,
+            name: name.into(),
+            input: Array2::zeros((0, obs_dim + agents)),
+            row_starts: Vec::new(),
+            greedy: Vec::new(),
+        }
+    }
+
+    /// Loads a checkpoint directory written by `mpeds bc train`, checking its kind,
+    /// env and sizes.
+    pub fn load(dir: &Path, kind: EnvKind, sample: bool) -> Result<BcPolicy, String> {
+        let card_path = dir.join(nn::CARD_FILE);
+        let card = super::read_card(dir)?;
+        if card["kind"] != CARD_KIND {
+            return Err(format!(
+                "{}: not a BC checkpoint (kind {})",
+                card_path.display(),
+                card["kind"]
+            ));
+        }
+        if card["env"] != kind.name() {
+            return Err(format!(
+                "{}: trained for env {}, not {}",
+                card_path.display(),
+                card["env"],
+                kind.name()
+            ));
+        }
+        let sizes: Vec<usize> = serde_json::from_value(card["sizes"].clone())
+            .map_err(|e| format!("{}: bad sizes: {e}", card_path.display()))?;
+        let spec = kind.scenario().spec().clone();
+        let (agents, obs_dim) = (spec.num_agents(), spec.max_obs_dim());
+        let &[inputs, embed, hidden, outputs] = sizes.as_slice() else {
+            return Err(format!(
+                "{}: expected 4 sizes (in, embed, hidden, actions), got {sizes:?}",
+                card_path.display()
+            ));
+        };
+        if inputs != obs_dim + agents || outputs != spec.num_actions {
+            return Err(format!(
+                "{}: network sizes {sizes:?} do not fit {}",
+                card_path.display(),
+                kind.name()
+            ));
+        }
+        let mut net = GruNet::new(inputs, embed, hidden, &[outputs], &mut Rng::new(0));
+        nn::load(dir, &mut net).map_err(|e| e.to_string())?;
+        let mode = if sample { "sampled" } else { "greedy" };
+        Ok(BcPolicy::new(
+            net,
+            agents,
+            obs_dim,
+            sample,
+            format!("{} ({mode})", dir.display()),
+        ))
+    }
+}
+
+/// Index drawn from softmax(`logits`) with one uniform `u` in [0, 1).
+fn sample_softmax(logits: &[f32], u: f32) -> usize {
+    let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+    let total: f32 = logits.iter().map(|&v| (v - max).exp()).sum();
+    let mut threshold = u * total;
+    let mut last = 0;
+    for (j, &v) in logits.iter().enumerate() {
+        let p = (v - max).exp();
+        if p > 0.0 {
+            last = j;
+        }
+        if threshold < p {
+            return j;
+        }
+        threshold -= p;
+    }
+    last
+}
+
+impl Policy for BcPolicy {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+    fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
+        let (n, d) = (self.agents, self.obs_dim);
+        let rows = out.len();
+        if self.state.gru.hidden.nrows() != rows {
+            self.state = self.net.state(rows);
+            self.input = Array2::zeros((rows, d + n));
+        }
+        self.row_starts.clear();
+        self.row_starts
+            .extend(starts.iter().flat_map(|&s| std::iter::repeat_n(s, n)));
+        self.state.reset(&self.row_starts);
+        let input = self.input.as_slice_mut().expect("contiguous");
+        for (row, (dst, src)) in input
+            .chunks_exact_mut(d + n)
+            .zip(obs.chunks_exact(d))
+            .enumerate()
+        {
+            dst[..d].copy_from_slice(src);
+            dst[d..].fill(0.0);
+            dst[d + row % n] = 1.0;
+        }
+        let logits = self.net.step(self.input.view(), &mut self.state);
+        if self.sample {
+            for (b, rng) in rngs.iter_mut().enumerate().take(rows / n) {
+                for i in 0..n {
+                    let row = logits.row(b * n + i);
+                    let row = row.as_slice().expect("contiguous rows");
+                    out[b * n + i] = sample_softmax(row, rng.unit_f32()) as u8;
+                }
+            }
+        } else {
+            self.greedy.resize(rows, 0);
+            argmax_rows(logits, &mut self.greedy);
+            for (o, &g) in out.iter_mut().zip(&self.greedy) {
+                *o = g as u8;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn softmax_sampling_follows_the_probabilities() {
+        let logits = [0.0f32, (3.0f32).ln(), f32::NEG_INFINITY];
+        // p = [0.25, 0.75, 0]
+        assert_eq!(sample_softmax(&logits, 0.0), 0);
+        assert_eq!(sample_softmax(&logits, 0.24), 0);
+        assert_eq!(sample_softmax(&logits, 0.26), 1);
+        assert_eq!(sample_softmax(&logits, 0.999_999), 1);
+    }
+}

@@ -1,0 +1,435 @@
+//! Recurrent behaviour cloning (the reference's `offline_imitation_learning.py`): a
+//! parameter-shared GRU actor fitted by cross-entropy to a dataset's actions.
+//!
+//! Each agent of each 26-step episode is one sequence: its observation plus a one-hot
+//! agent id, through Linear → ReLU → GRU → Linear(|A|), hidden state zero at t = 0.
+//! Episodes (all of their agents together) are split into train and validation sets;
+//! training stops early when the validation loss has not improved for `patience`
+//! epochs, and the best-validating network is kept. Only observations and actions are
+//! read ([`crate::data::tensor::load_steps`]): no reward ever reaches this trainer.
+//!
+//! Determinism: every batch is cut into `shards` fixed ranges of sequences (run on the
+//! rayon pool, gradients summed in shard order), so the weights are byte-identical for
+//! any thread count.
+
+use std::path::Path;
+
+use ndarray::{Array2, Array3};
+use serde::{Deserialize, Serialize};
+
+use crate::data::manifest::sha256_file;
+use crate::data::tensor::StepTensors;
+use crate::data::MANIFEST_FILE;
+use crate::env::{EnvKind, EPISODE_LEN};
+use crate::nn::{
+    self, shard_ranges, softmax_cross_entropy, Adam, GruNet, GruNetTape, LrSchedule, Params, Shards,
+};
+use crate::policy::bc::CARD_KIND;
+use crate::rng::Rng;
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Config {
+    /// Width of the encoder and of the GRU. 64 is the perf-anchor shape; the
+    /// reference `ActorRNN` uses 128 (and a second Dense128 before the output).
+    pub hidden: usize,
+    /// Passes over the training episodes (at most; see `patience`).
+    pub epochs: usize,
+    /// Episodes per update; each contributes one sequence per agent (256 × 3 = 768).
+    pub batch_episodes: usize,
+    /// Learning rate, decayed linearly to `lr_end` over `epochs` (reference: 1e-3 → 1e-4).
+    pub lr: f32,
+    pub lr_end: f32,
+    /// Adam's ε (reference: 1e-5).
+    pub adam_eps: f32,
+    /// Global gradient-norm clip (reference: 25).
+    pub max_grad_norm: f32,
+    /// Share of episodes held out for validation (split by episode, never by step).
+    pub val_fraction: f64,
+    /// Epochs without a better validation loss before stopping.
+    pub patience: usize,
+    /// Fixed number of batch shards (the parallelism; results do not depend on threads).
+    pub shards: usize,
+    pub seed: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            hidden: 64,
+            epochs: 100,
+            batch_episodes: 256,
+            lr: 1e-3,
+            lr_end: 1e-4,
+            adam_eps: 1e-5,
+            max_grad_norm: 25.0,
+            val_fraction: 0.1,
+            patience: 10,
+            shards: 2,
+            seed: 0,
+        }
+    }
+}
+
+/// One epoch of the learning curve.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpochPoint {
+    pub epoch: usize,
+    pub updates: u64,
+    /// Mean training loss over the epoch's updates (before each update).
+    pub train_loss: f64,
+    pub val_loss: f64,
+    pub val_accuracy: f64,
+    pub seconds: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainSummary {
+    pub train_episodes: usize,
+    pub val_episodes: usize,
+    pub epochs: usize,
+    pub best_epoch: usize,
+    pub updates: u64,
+    /// Of the kept (best) network, over the whole train / validation set.
+    pub train_loss: f64,
+    pub train_accuracy: f64,
+    pub val_loss: f64,
+    pub val_accuracy: f64,
+    pub seconds: f64,
+}
+
+/// Per-shard buffers: time-major input `[T, rows, in]`, targets, tape, gradient.
+pub struct BcShard {
+    input: Array3<f32>,
+    targets: Vec<usize>,
+    tape: GruNetTape,
+    d_logits: Array2<f32>,
+    pub grads: GruNet,
+}
+
+/// The learner: network, optimiser and per-shard state; `step` is the real training
+/// step (what `benches/bc.rs` times).
+pub struct Learner {
+    pub net: GruNet,
+    grads: GruNet,
+    adam: Adam,
+    shards: Shards<BcShard>,
+    agents: usize,
+    obs_dim: usize,
+    actions: usize,
+}
+
+/// Loss and accuracy sums of one pass (loss already divided by the pass's row count).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PassStats {
+    pub loss: f64,
+    pub correct: u64,
+    pub rows: u64,
+}
+
+impl Learner {
+    pub fn new(cfg: &Config, agents: usize, obs_dim: usize, actions: usize) -> Self {
+        let mut rng = Rng::stream(cfg.seed, 1);
+        let net = GruNet::new(
+            obs_dim + agents,
+            cfg.hidden,
+            cfg.hidden,
+            &[actions],
+            &mut rng,
+        );
+        let shards = Shards::new(cfg.shards.max(1), |_| BcShard {
+            input: Array3::zeros((0, 0, 0)),
+            targets: Vec::new(),
+            tape: GruNetTape::default(),
+            d_logits: Array2::zeros((0, 0)),
+            grads: net.zeros_like(),
+        });
+        Learner {
+            grads: net.zeros_like(),
+            adam: Adam::new(cfg.adam_eps),
+            net,
+            shards,
+            agents,
+            obs_dim,
+            actions,
+        }
+    }
+
+    /// Forward (and, with `train`, backward) over the sequences of episodes `picks` of
+    /// `obs` `[E, 26, agents, obs_dim]` / `actions` `[E, 26, agents]`. The loss is the
+    /// mean over the rows of this call; gradients are left summed in `self.grads`.
+    fn pass(&mut self, obs: &[f32], actions: &[u8], picks: &[usize], train: bool) -> PassStats {
+        let (n, d, na) = (self.agents, self.obs_dim, self.actions);
+        let width = d + n;
+        let sequences = picks.len() * n;
+        let total_rows = sequences * EPISODE_LEN;
+        let ranges = shard_ranges(sequences, self.shards.len());
+        let net = &self.net;
+        let stats = self.shards.run(|i, shard| {
+            let range = ranges[i].clone();
+            let batch = range.len();
+            if batch == 0 {
+                shard.grads.set_zero();
+                return PassStats::default();
+            }
+            if shard.input.dim() != (EPISODE_LEN, batch, width) {
+                shard.input = Array3::zeros((EPISODE_LEN, batch, width));
+                shard.d_logits = Array2::zeros((EPISODE_LEN * batch, na));
+            }
+            shard.targets.clear();
+            let input = shard.input.as_slice_mut().expect("contiguous");
+            // Row t·batch + b is sequence range.start + b = (episode, agent) at step t.
+            for t in 0..EPISODE_LEN {
+                for (b, seq) in range.clone().enumerate() {
+                    let (episode, agent) = (picks[seq / n], seq % n);
+                    let step = (episode * EPISODE_LEN + t) * n + agent;
+                    let dst = &mut input[(t * batch + b) * width..][..width];
+                    dst[..d].copy_from_slice(&obs[step * d..][..d]);
+                    dst[d..].fill(0.0);
+                    dst[d + agent] = 1.0;
+                    shard.targets.push(actions[step] as usize);
+                }
+            }
+            net.forward_train(shard.input.view(), &mut shard.tape);
+            let logits = shard.tape.output_rows();
+            let correct = logits
+                .rows()
+                .into_iter()
+                .zip(&shard.targets)
+                .filter(|(row, &target)| {
+                    let mut best = 0;
+                    for (j, &v) in row.iter().enumerate() {
+                        if v > row[best] {
+                            best = j;
+                        }
+                    }
+                    best == target
+                })
+                .count() as u64;
+            let loss = softmax_cross_entropy(
+                logits,
+                &shard.targets,
+                shard.d_logits.view_mut(),
+                total_rows,
+            );
+            if train {
+                shard.grads.set_zero();
+                net.backward_rows(&mut shard.tape, shard.d_logits.view(), &mut shard.grads);
+            }
+            PassStats {
+                loss: loss as f64,
+                correct,
+                rows: (batch * EPISODE_LEN) as u64,
+            }
+        });
+        if train {
+            self.shards.sum_into(&mut self.grads, |shard| &shard.grads);
+        }
+        stats.iter().fold(PassStats::default(), |acc, s| PassStats {
+            loss: acc.loss + s.loss,
+            correct: acc.correct + s.correct,
+            rows: acc.rows + s.rows,
+        })
+    }
+
+    /// One clipped Adam update on episodes `picks`; returns the loss before it.
+    pub fn step(
+        &mut self,
+        obs: &[f32],
+        actions: &[u8],
+        picks: &[usize],
+        lr: f32,
+        max_grad_norm: f32,
+    ) -> PassStats {
+        let stats = self.pass(obs, actions, picks, true);
+        self.grads.clip_global_norm(max_grad_norm);
+        self.adam.step(&mut self.net, &self.grads, lr);
+        stats
+    }
+
+    /// Loss (mean over all rows) and accuracy of the current network on `episodes`,
+    /// in chunks of `chunk` episodes. Empty input gives NaN.
+    pub fn score(
+        &mut self,
+        obs: &[f32],
+        actions: &[u8],
+        episodes: &[usize],
+        chunk: usize,
+    ) -> (f64, f64) {
+        let mut loss_sum = 0.0;
+        let (mut correct, mut rows) = (0u64, 0u64);
+        for picks in episodes.chunks(chunk.max(1)) {
+            let s = self.pass(obs, actions, picks, false);
+            loss_sum += s.loss * s.rows as f64;
+            correct += s.correct;
+            rows += s.rows;
+        }
+        if rows == 0 {
+            return (f64::NAN, f64::NAN);
+        }
+        (loss_sum / rows as f64, correct as f64 / rows as f64)
+    }
+}
+
+fn shuffle(items: &mut [usize], rng: &mut Rng) {
+    for i in (1..items.len()).rev() {
+        let j = rng.below(i as u32 + 1) as usize;
+        items.swap(i, j);
+    }
+}
+
+/// Episodes held out for validation: `round(episodes · fraction)`, at least one when
+/// the fraction is positive and at least two episodes exist.
+pub fn val_count(episodes: usize, fraction: f64) -> usize {
+    if fraction <= 0.0 || episodes < 2 {
+        return 0;
+    }
+    ((episodes as f64 * fraction).round() as usize).clamp(1, episodes - 1)
+}
+
+/// Where the training data came from, for the card.
+#[derive(Clone, Debug, Serialize)]
+pub struct Lineage {
+    pub path: String,
+    pub manifest_sha256: String,
+    pub episodes: usize,
+}
+
+impl Lineage {
+    pub fn of(dir: &Path, episodes: usize) -> Result<Lineage, crate::data::DataError> {
+        Ok(Lineage {
+            path: dir.display().to_string(),
+            manifest_sha256: sha256_file(&dir.join(MANIFEST_FILE))?,
+            episodes,
+        })
+    }
+}
+
+/// Train on `data`; `report` sees every epoch. Returns the kept network.
+pub fn train(
+    data: &StepTensors,
+    cfg: &Config,
+    num_actions: usize,
+    report: &mut dyn FnMut(&EpochPoint),
+) -> (GruNet, TrainSummary, Vec<EpochPoint>) {
+    let start = std::time::Instant::now();
+    let (n, d) = (data.agents, data.obs_dim);
+    let (obs, actions) = (&data.obs[..], &data.actions[..]);
+    // Split by episode.
+    let mut all: Vec<usize> = (0..data.episodes).collect();
+    shuffle(&mut all, &mut Rng::stream(cfg.seed, 0));
+    let n_val = val_count(data.episodes, cfg.val_fraction);
+    let mut val = all[..n_val].to_vec();
+    val.sort_unstable();
+    let mut train_eps = all[n_val..].to_vec();
+    train_eps.sort_unstable();
+
+    let mut learner = Learner::new(cfg, n, d, num_actions);
+    let batch = cfg.batch_episodes.max(1);
+    let per_epoch = train_eps.len().div_ceil(batch) as u64;
+    let schedule = LrSchedule::Linear {
+        start: cfg.lr,
+        end: cfg.lr_end,
+        steps: (per_epoch * cfg.epochs as u64).saturating_sub(1).max(1),
+    };
+    let mut order_rng = Rng::stream(cfg.seed, 2);
+    let mut order = train_eps.clone();
+    let mut best_net = learner.net.clone();
+    let (mut best_loss, mut best_epoch, mut since_best) = (f64::INFINITY, 0, 0);
+    let mut updates = 0u64;
+    let mut curve = Vec::new();
+    let mut epochs_run = 0;
+    for epoch in 1..=cfg.epochs {
+        epochs_run = epoch;
+        // learn
+        shuffle(&mut order, &mut order_rng);
+        let (mut loss_sum, mut rows) = (0.0f64, 0u64);
+        for picks in order.chunks(batch) {
+            let lr = schedule.at(updates);
+            let s = learner.step(obs, actions, picks, lr, cfg.max_grad_norm);
+            loss_sum += s.loss * s.rows as f64;
+            rows += s.rows;
+            updates += 1;
+        }
+        // validate, keep the best
+        let (val_loss, val_accuracy) = learner.score(obs, actions, &val, batch);
+        let point = EpochPoint {
+            epoch,
+            updates,
+            train_loss: loss_sum / rows.max(1) as f64,
+            val_loss,
+            val_accuracy,
+            seconds: start.elapsed().as_secs_f64(),
+        };
+        report(&point);
+        curve.push(point);
+        // Without a validation set the last network is kept.
+        if val.is_empty() || val_loss < best_loss {
+            best_loss = val_loss;
+            best_epoch = epoch;
+            best_net.copy_from(&learner.net);
+            since_best = 0;
+        } else {
+            since_best += 1;
+            if since_best >= cfg.patience {
+                break;
+            }
+        }
+    }
+    learner.net.copy_from(&best_net);
+    let (train_loss, train_accuracy) = learner.score(obs, actions, &train_eps, batch);
+    let (val_loss, val_accuracy) = learner.score(obs, actions, &val, batch);
+    let summary = TrainSummary {
+        train_episodes: train_eps.len(),
+        val_episodes: val.len(),
+        epochs: epochs_run,
+        best_epoch,
+        updates,
+        train_loss,
+        train_accuracy,
+        val_loss,
+        val_accuracy,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    (best_net, summary, curve)
+}
+
+/// Writes `dir/model.safetensors` and `dir/card.json` (kind `bc-gru`).
+pub fn save_checkpoint(
+    dir: &Path,
+    kind: EnvKind,
+    net: &GruNet,
+    cfg: &Config,
+    summary: &TrainSummary,
+    lineage: &Lineage,
+) -> Result<(), nn::NnError> {
+    let spec = kind.scenario().spec().clone();
+    let card = serde_json::json!({
+        "kind": CARD_KIND,
+        "architecture": "parameter-shared GRU actor: input = observation + one-hot agent id, Linear-ReLU, GRU (zero state at t=0), Linear to action logits",
+        "sizes": [net.inputs(), cfg.hidden, cfg.hidden, net.outputs()],
+        "note": "hidden 64 is the perf-anchor shape; the reference ActorRNN uses 128 and an extra Dense128-ReLU",
+        "env": spec.name,
+        "agents": spec.agents,
+        "obs_dim": spec.max_obs_dim(),
+        "trainer": "mpeds bc train (recurrent behaviour cloning, cross-entropy on dataset actions)",
+        "mpeds_version": env!("CARGO_PKG_VERSION"),
+        "config": cfg,
+        "metrics": summary,
+        "dataset": lineage,
+    });
+    nn::save(dir, net, &card)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validation_split_sizes() {
+        assert_eq!(val_count(400, 0.1), 40);
+        assert_eq!(val_count(5, 0.1), 1);
+        assert_eq!(val_count(1, 0.5), 0);
+        assert_eq!(val_count(10, 0.0), 0);
+        assert_eq!(val_count(3, 0.99), 2);
+    }
+}
