@@ -40,6 +40,9 @@ pub struct Args {
     /// Probability of a uniform random action per agent and step (the deviating agent is exempt).
     #[arg(long, default_value_t = 0.0)]
     epsilon: f64,
+    /// A BC checkpoint as --policy samples from its softmax instead of acting greedily.
+    #[arg(long)]
+    sample: bool,
     /// AGENT=POLICY: that agent follows POLICY instead (unilateral data), greedily.
     #[arg(long, value_name = "AGENT=POLICY")]
     deviate: Option<String>,
@@ -63,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let kind = args.env;
     let spec = kind.scenario().spec().clone();
-    let main = policy::load(&args.policy, kind).map_err(anyhow::Error::msg)?;
+    let main = policy::load_with(&args.policy, kind, args.sample).map_err(anyhow::Error::msg)?;
     let deviator = match &args.deviate {
         None => None,
         Some(d) => {
