@@ -80,6 +80,8 @@ impl Tag {
 
 /// How far ahead the evader looks, in steps (0.3 s).
 const LOOKAHEAD: usize = 3;
+/// Distance within which the evader notices an adversary.
+const SENSING_RANGE: f32 = 0.3;
 /// Weight of the boundary penalty against the threat of the chasers.
 const WALL_WEIGHT: f32 = 10.0;
 /// Gap (beyond touching) below which an obstacle counts as in the way.
@@ -95,8 +97,10 @@ const OBSTACLE_CLEARANCE: f32 = 0.05;
 ///   radii: flee the nearest chaser; two chasers can therefore trap it)
 /// − 10 · (bound(|x|) + bound(|y|))    (the env's own boundary penalty: stay inside)
 /// − 20 · Σ_obstacles overlap with a 0.05 clearance (steer off obstacles).
-/// It takes the best-scoring move, the lowest index on ties. Cornered, this slides
-/// along the wall away from the chasers.
+/// The chaser term counts only while some adversary is within 0.3 of the prey (its
+/// sensing range): unaware, it minds only walls and obstacles, so it mostly stands
+/// still. It takes the best-scoring move, the lowest index on ties. Cornered, it
+/// slides along the wall away from the chasers.
 pub fn evader_move(w: &World, s: &State) -> u8 {
     let horizon = LOOKAHEAD as f32 * w.dt;
     let chasers: [[f32; 2]; ADVERSARIES] = std::array::from_fn(|a| {
@@ -113,6 +117,9 @@ pub fn evader_move(w: &World, s: &State) -> u8 {
     let (p, v) = (s.pos[PREY], s.vel[PREY]);
     let base = [p[0] + drift * v[0], p[1] + drift * v[1]];
     let r_prey = w.radius[PREY];
+    // It notices chasers only within its sensing range; unaware, it only minds
+    // walls and obstacles (and so mostly stands still).
+    let aware = (0..ADVERSARIES).any(|a| dist(p, s.pos[a]) < SENSING_RANGE);
     let mut best = (0u8, f32::NEG_INFINITY);
     for m in 0..5u8 {
         let [ux, uy] = move_direction(m);
@@ -122,7 +129,9 @@ pub fn evader_move(w: &World, s: &State) -> u8 {
         for (a, c) in chasers.iter().enumerate() {
             nearest = nearest.min(dist(q, *c) - w.radius[a] - r_prey);
         }
-        score -= 1.0 / nearest.max(0.01);
+        if aware {
+            score -= 1.0 / nearest.max(0.01);
+        }
         for o in OBSTACLES {
             let reach = w.radius[o] + r_prey + OBSTACLE_CLEARANCE;
             let (dx, dy) = (q[0] - s.pos[o][0], q[1] - s.pos[o][1]);
@@ -221,22 +230,25 @@ mod tests {
     use super::*;
 
     #[test]
-    fn evader_runs_from_a_lone_chaser_and_turns_at_the_wall() {
+    fn evader_runs_from_a_near_chaser_and_slides_along_the_wall() {
         let w = Tag::world();
         let mut s = State::default();
         s.pos = [
-            [-0.3, 0.0],
+            [-0.25, 0.0],
             [-5.0, 5.0],
             [-5.0, -5.0],
             [0.0, 0.0],
             [5.0, 5.0],
             [5.0, -5.0],
         ];
-        // chaser to the left (others far away): run right (+x)
+        // chaser close on the left (others far away): run right (+x)
         assert_eq!(evader_move(&w, &s), 2);
+        // the same chaser beyond the sensing range goes unnoticed: stand still
+        s.pos[0] = [-0.5, 0.0];
+        assert_eq!(evader_move(&w, &s), 0);
         // pinned against the right wall with the chaser behind: slide along the wall
         s.pos[3] = [0.98, 0.05];
-        s.pos[0] = [0.7, 0.0];
+        s.pos[0] = [0.75, 0.0];
         assert_eq!(evader_move(&w, &s), 4);
     }
 }
