@@ -15,7 +15,7 @@
 
 use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3};
 
-use super::kernels::{matmul, matmul_at_b, with_packed, Epilogue, Init, Layout};
+use super::kernels::{matmul, matmul_at_b, with_packed, Epilogue, Init, Layout, PackedSet};
 use super::linear::add_column_sums;
 use super::math::{multiversion, sigmoid, tanh};
 use super::mlp::ensure_shape;
@@ -41,7 +41,7 @@ pub struct GruTape {
     batch: usize,
     /// A copy of the input, `[T·B, in]` (empty when the owner keeps the input).
     input: Array2<f32>,
-    /// `x·W_ihᵀ + b_ih` for all steps, `[T·B, 3H]`.
+    /// This step's `x·W_ihᵀ + b_ih`, `[B, 3H]`.
     gates_input: Array2<f32>,
     /// This step's `h·W_hhᵀ`, `[B, 3H]`.
     gates_hidden: Array2<f32>,
@@ -53,6 +53,7 @@ pub struct GruTape {
     /// The outputs h_1..h_T, `[T·B, H]`.
     hidden: Array2<f32>,
     // Backward scratch.
+    /// This step's ∂L/∂(gate pre-activations), input and hidden side, `[B, 3H]` each.
     d_gates_input: Array2<f32>,
     d_gates_hidden: Array2<f32>,
     d_hidden_carry: Array2<f32>,
@@ -133,6 +134,10 @@ impl Gru {
     }
 
     /// Forward over time-major rows `x: [T·B, in]` without keeping a copy of `x`.
+    ///
+    /// Everything runs one step (B rows) at a time, the input projection included, so each
+    /// product works on a block that stays in L2; only the gate activations and the outputs
+    /// that backward needs are written to the tape.
     pub(crate) fn forward_rows(&self, x: ArrayView2<f32>, steps: usize, tape: &mut GruTape) {
         let h = self.hidden_size();
         assert_eq!(x.ncols(), self.inputs(), "GRU input width");
@@ -141,7 +146,7 @@ impl Gru {
         let rows = steps * batch;
         tape.steps = steps;
         tape.batch = batch;
-        ensure_shape(&mut tape.gates_input, rows, 3 * h);
+        ensure_shape(&mut tape.gates_input, batch, 3 * h);
         ensure_shape(&mut tape.gates_hidden, batch, 3 * h);
         for a in [
             &mut tape.reset,
@@ -152,51 +157,56 @@ impl Gru {
         ] {
             ensure_shape(a, rows, h);
         }
-
         let b_ih = self.bias_ih.as_slice().expect("contiguous");
-        with_packed(self.weight_ih.view(), Layout::Transposed, |w_ih_t| {
+        let b_hh = self.bias_hh.as_slice().expect("contiguous");
+        let weights = PackedSet::new(
+            [self.weight_ih.view(), self.weight_hh.view()],
+            Layout::Transposed,
+        );
+        let (w_ih_t, w_hh_t) = (weights.get(0), weights.get(1));
+        for t in 0..steps {
+            let now = t * batch..(t + 1) * batch;
+            let x_t = x.slice(s![now.clone(), ..]);
             matmul(
-                x,
-                w_ih_t,
+                x_t,
+                &w_ih_t,
                 tape.gates_input.view_mut(),
                 Init::Bias(b_ih),
                 Epilogue::None,
-            )
-        });
-
-        let b_hh = self.bias_hh.as_slice().expect("contiguous");
-        with_packed(self.weight_hh.view(), Layout::Transposed, |w_hh_t| {
-            for t in 0..steps {
-                let now = t * batch..(t + 1) * batch;
-                if t == 0 {
-                    tape.gates_hidden.fill(0.0);
-                    tape.hidden.slice_mut(s![now.clone(), ..]).fill(0.0);
-                } else {
-                    let before = (t - 1) * batch..t * batch;
-                    let (done, mut current) =
-                        tape.hidden.view_mut().split_at(ndarray::Axis(0), t * batch);
-                    let previous = done.slice(s![before, ..]);
-                    let gh = tape.gates_hidden.view_mut();
-                    matmul(previous.view(), w_hh_t, gh, Init::Zero, Epilogue::None);
-                    // h_t starts as h_{t-1}; the gate loop updates it in place.
-                    current.slice_mut(s![..batch, ..]).assign(&previous);
-                }
-                gates_forward(
-                    rows_of(&tape.gates_input, now.clone()),
-                    slice_of(&tape.gates_hidden),
-                    b_hh,
-                    rows_of_mut(&mut tape.reset, now.clone()),
-                    rows_of_mut(&mut tape.update, now.clone()),
-                    rows_of_mut(&mut tape.candidate, now.clone()),
-                    rows_of_mut(&mut tape.hidden_candidate, now.clone()),
-                    rows_of_mut(&mut tape.hidden, now),
-                    h,
+            );
+            if t == 0 {
+                tape.gates_hidden.fill(0.0);
+                tape.hidden.slice_mut(s![now.clone(), ..]).fill(0.0);
+            } else {
+                let (done, mut current) =
+                    tape.hidden.view_mut().split_at(ndarray::Axis(0), t * batch);
+                let previous = done.slice(s![(t - 1) * batch.., ..]);
+                matmul(
+                    previous.view(),
+                    &w_hh_t,
+                    tape.gates_hidden.view_mut(),
+                    Init::Zero,
+                    Epilogue::None,
                 );
+                // h_t starts as h_{t-1}; the gate loop updates it in place.
+                current.slice_mut(s![..batch, ..]).assign(&previous);
             }
-        });
+            gates_forward(
+                slice_of(&tape.gates_input),
+                slice_of(&tape.gates_hidden),
+                b_hh,
+                rows_of_mut(&mut tape.reset, now.clone()),
+                rows_of_mut(&mut tape.update, now.clone()),
+                rows_of_mut(&mut tape.candidate, now.clone()),
+                rows_of_mut(&mut tape.hidden_candidate, now.clone()),
+                rows_of_mut(&mut tape.hidden, now),
+                h,
+            );
+        }
     }
 
-    /// BPTT given the forward's input rows `x`. Leaves ∂L/∂x in `tape.d_input` when
+    /// BPTT given the forward's input rows `x`, one step at a time like the forward (the
+    /// weight gradients accumulate step by step). Leaves ∂L/∂x in `tape.d_input` when
     /// `input_grad` asks for it: `Some(None)` as is, `Some(Some(y))` already multiplied by
     /// [y > 0] (for an input that came out of a ReLU with output `y`).
     pub(crate) fn backward_rows(
@@ -215,66 +225,63 @@ impl Gru {
         assert_eq!(d_out.dim(), (rows, h), "GRU d_out shape");
         let d_out = d_out.as_standard_layout();
         let d_out = d_out.as_slice().expect("standard layout");
-        ensure_shape(&mut tape.d_gates_input, rows, 3 * h);
-        ensure_shape(&mut tape.d_gates_hidden, rows, 3 * h);
+        ensure_shape(&mut tape.d_gates_input, batch, 3 * h);
+        ensure_shape(&mut tape.d_gates_hidden, batch, 3 * h);
         ensure_shape(&mut tape.d_hidden_carry, batch, h);
-        tape.d_hidden_carry.fill(0.0);
-
-        with_packed(self.weight_hh.view(), Layout::AsIs, |w_hh| {
-            for t in (0..steps).rev() {
-                let now = t * batch..(t + 1) * batch;
-                // h_{t-1}; at t = 0 it is the zero start state.
-                let previous = if t == 0 {
-                    None
-                } else {
-                    Some(rows_of(&tape.hidden, (t - 1) * batch..t * batch))
-                };
-                gates_backward(
-                    &d_out[now.start * h..now.end * h],
-                    previous,
-                    rows_of(&tape.reset, now.clone()),
-                    rows_of(&tape.update, now.clone()),
-                    rows_of(&tape.candidate, now.clone()),
-                    rows_of(&tape.hidden_candidate, now.clone()),
-                    slice_of_mut(&mut tape.d_hidden_carry),
-                    rows_of_mut(&mut tape.d_gates_input, now.clone()),
-                    rows_of_mut(&mut tape.d_gates_hidden, now.clone()),
-                    h,
-                );
-                if t > 0 {
-                    // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
-                    let d_gh = tape.d_gates_hidden.slice(s![now, ..]);
-                    let carry = tape.d_hidden_carry.view_mut();
-                    matmul(d_gh, w_hh, carry, Init::Accumulate, Epilogue::None);
-                }
-            }
-        });
-
-        let b_ih = grads.bias_ih.as_slice_mut().expect("contiguous");
-        matmul_at_b(
-            tape.d_gates_input.view(),
-            x,
-            grads.weight_ih.view_mut(),
-            Some(b_ih),
-        );
-        if steps > 1 {
-            // h_0 = 0 contributes nothing, so pair steps 1..T with h_1..h_{T-1}.
-            let d_gh_later = tape.d_gates_hidden.slice(s![batch.., ..]);
-            let h_earlier = tape.hidden.slice(s![..rows - batch, ..]);
-            matmul_at_b(d_gh_later, h_earlier, grads.weight_hh.view_mut(), None);
-        }
-        add_column_sums(
-            tape.d_gates_hidden.view(),
-            grads.bias_hh.as_slice_mut().expect("contiguous"),
-        );
-        if let Some(mask) = input_grad {
+        if input_grad.is_some() {
             ensure_shape(&mut tape.d_input, rows, self.inputs());
-            let epilogue = mask.map_or(Epilogue::None, Epilogue::ReluMask);
-            let d_gi = tape.d_gates_input.view();
-            let d_input = tape.d_input.view_mut();
-            with_packed(self.weight_ih.view(), Layout::AsIs, |w_ih| {
-                matmul(d_gi, w_ih, d_input, Init::Zero, epilogue)
-            });
+        }
+        tape.d_hidden_carry.fill(0.0);
+        let weights = PackedSet::new([self.weight_hh.view(), self.weight_ih.view()], Layout::AsIs);
+        let (w_hh, w_ih) = (weights.get(0), weights.get(1));
+        let Gru {
+            weight_ih: g_w_ih,
+            weight_hh: g_w_hh,
+            bias_ih: g_b_ih,
+            bias_hh: g_b_hh,
+        } = grads;
+        let g_b_ih = g_b_ih.as_slice_mut().expect("contiguous");
+        let g_b_hh = g_b_hh.as_slice_mut().expect("contiguous");
+
+        for t in (0..steps).rev() {
+            let now = t * batch..(t + 1) * batch;
+            // h_{t-1}; at t = 0 it is the zero start state.
+            let previous = (t > 0).then(|| tape.hidden.slice(s![(t - 1) * batch..t * batch, ..]));
+            gates_backward(
+                &d_out[now.start * h..now.end * h],
+                previous.map(|p| p.to_slice().expect("contiguous")),
+                rows_of(&tape.reset, now.clone()),
+                rows_of(&tape.update, now.clone()),
+                rows_of(&tape.candidate, now.clone()),
+                rows_of(&tape.hidden_candidate, now.clone()),
+                slice_of_mut(&mut tape.d_hidden_carry),
+                slice_of_mut(&mut tape.d_gates_input),
+                slice_of_mut(&mut tape.d_gates_hidden),
+                h,
+            );
+            let (d_gi, d_gh) = (tape.d_gates_input.view(), tape.d_gates_hidden.view());
+            matmul_at_b(
+                d_gi,
+                x.slice(s![now.clone(), ..]),
+                g_w_ih.view_mut(),
+                Some(&mut *g_b_ih),
+            );
+            if let Some(previous) = previous {
+                matmul_at_b(d_gh, previous, g_w_hh.view_mut(), Some(&mut *g_b_hh));
+                // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
+                let carry = tape.d_hidden_carry.view_mut();
+                matmul(d_gh, &w_hh, carry, Init::Accumulate, Epilogue::None);
+            } else {
+                // h_0 = 0: only the bias sees this step's hidden-side gradient.
+                add_column_sums(d_gh, g_b_hh);
+            }
+            if let Some(mask) = input_grad {
+                let d_x = tape.d_input.slice_mut(s![now.clone(), ..]);
+                let epilogue = mask.map_or(Epilogue::None, |y| {
+                    Epilogue::ReluMask(y.slice_move(s![now, ..]))
+                });
+                matmul(d_gi, &w_ih, d_x, Init::Zero, epilogue);
+            }
         }
     }
 

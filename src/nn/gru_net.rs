@@ -95,11 +95,9 @@ impl GruNet {
             gru,
             head,
         } = tape;
-        let slot = self
-            .head
-            .backward_from(gru.output_rows(), head, d_out, &mut grads.head, true)
-            .expect("input grad");
-        let d_hidden = Mlp::scratch_view(head, slot);
+        self.head
+            .backward_from(gru.output_rows(), head, d_out, &mut grads.head, true);
+        let d_hidden = head.input_grad();
         // The GRU's input gradient comes back already masked by the encoder's ReLU.
         let through_relu = Some(Some(embedded.view()));
         self.gru

@@ -81,37 +81,25 @@ thread_local! {
     static PACK_BUFFERS: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
 }
 
-/// Runs `f` with `w` (or `wᵀ`) ready for [`matmul`]. The packing buffer is thread-local and
-/// reused, so this allocates nothing once warmed up; the copy is K·N floats, small next to
-/// the product it serves.
-pub(crate) fn with_packed<R>(
-    w: ArrayView2<f32>,
-    layout: Layout,
-    f: impl FnOnce(&Packed) -> R,
-) -> R {
-    let view = if layout == Layout::Transposed {
-        w.reversed_axes()
-    } else {
-        w
-    };
-    if !have_avx512() {
-        return f(&Packed { view, panels: None });
-    }
+/// Copies `view` (`[K, N]`, read from `w` with `layout`) into `buffer` as panels.
+fn pack_into(buffer: &mut Vec<f32>, w: ArrayView2<f32>, view: ArrayView2<f32>, layout: Layout) {
     let (k, n) = view.dim();
-    let mut buffer = PACK_BUFFERS
-        .with(|b| b.borrow_mut().pop())
-        .unwrap_or_default();
     let padded: usize = (0..n)
         .step_by(PANEL)
         .map(|start| k * panel_width(n, start))
         .sum();
-    buffer.clear();
+    // Every element is written below (values or padding), so no zero-fill is needed.
     buffer.resize(padded, 0.0);
     let mut offset = 0;
     for start in (0..n).step_by(PANEL) {
         let width = panel_width(n, start);
         let columns = (n - start).min(PANEL);
         let panel = &mut buffer[offset..offset + k * width];
+        if columns < width {
+            for row in panel.chunks_exact_mut(width) {
+                row[columns..].fill(0.0);
+            }
+        }
         match layout {
             Layout::AsIs => {
                 for (kk, row) in view.rows().into_iter().enumerate() {
@@ -128,8 +116,7 @@ pub(crate) fn with_packed<R>(
             Layout::Transposed => {
                 // Column j of the panel is row start + j of w: read w's rows contiguously.
                 for j in 0..columns {
-                    let row = w.row(start + j);
-                    for (kk, &v) in row.iter().enumerate() {
+                    for (kk, &v) in w.row(start + j).iter().enumerate() {
                         panel[kk * width + j] = v;
                     }
                 }
@@ -137,12 +124,89 @@ pub(crate) fn with_packed<R>(
         }
         offset += k * width;
     }
+}
+
+fn take_buffer() -> Vec<f32> {
+    PACK_BUFFERS
+        .with(|b| b.borrow_mut().pop())
+        .unwrap_or_default()
+}
+
+fn return_buffer(buffer: Vec<f32>) {
+    PACK_BUFFERS.with(|b| b.borrow_mut().push(buffer));
+}
+
+/// Runs `f` with `w` (or `wᵀ`) ready for [`matmul`]. The packing buffer is thread-local and
+/// reused, so this allocates nothing once warmed up; the copy is K·N floats, small next to
+/// the product it serves.
+pub(crate) fn with_packed<R>(
+    w: ArrayView2<f32>,
+    layout: Layout,
+    f: impl FnOnce(&Packed) -> R,
+) -> R {
+    let view = if layout == Layout::Transposed {
+        w.reversed_axes()
+    } else {
+        w
+    };
+    if !have_avx512() {
+        return f(&Packed { view, panels: None });
+    }
+    let mut buffer = take_buffer();
+    pack_into(&mut buffer, w, view, layout);
     let result = f(&Packed {
         view: view.view(),
         panels: Some(&buffer),
     });
-    PACK_BUFFERS.with(|b| b.borrow_mut().push(buffer));
+    return_buffer(buffer);
     result
+}
+
+/// Several weight matrices packed at once (one per layer), for loops over row blocks that
+/// run every layer per block.
+pub(crate) struct PackedSet<'w> {
+    views: Vec<ArrayView2<'w, f32>>,
+    buffers: Vec<Vec<f32>>,
+}
+
+impl<'w> PackedSet<'w> {
+    pub(crate) fn new(
+        weights: impl IntoIterator<Item = ArrayView2<'w, f32>>,
+        layout: Layout,
+    ) -> Self {
+        let fast = have_avx512();
+        let mut views = Vec::new();
+        let mut buffers = Vec::new();
+        for w in weights {
+            let view = if layout == Layout::Transposed {
+                w.reversed_axes()
+            } else {
+                w
+            };
+            if fast {
+                let mut buffer = take_buffer();
+                pack_into(&mut buffer, w, view, layout);
+                buffers.push(buffer);
+            }
+            views.push(view);
+        }
+        PackedSet { views, buffers }
+    }
+
+    pub(crate) fn get(&self, i: usize) -> Packed<'_> {
+        Packed {
+            view: self.views[i].view(),
+            panels: self.buffers.get(i).map(|b| b.as_slice()),
+        }
+    }
+}
+
+impl Drop for PackedSet<'_> {
+    fn drop(&mut self) {
+        for buffer in self.buffers.drain(..) {
+            return_buffer(buffer);
+        }
+    }
 }
 
 /// `c = epilogue(init + a·b)` with `a: [M, K]`, `b: [K, N]`, `c: [M, N]`.

@@ -83,25 +83,6 @@ impl Linear {
         });
     }
 
-    /// `d_x = (d_out·W) · [input > 0]`: the input gradient through the ReLU that produced
-    /// this layer's input `relu_output`, in one pass.
-    pub(crate) fn input_grad_through_relu(
-        &self,
-        d_out: ArrayView2<f32>,
-        d_x: ArrayViewMut2<f32>,
-        relu_output: ArrayView2<f32>,
-    ) {
-        assert_eq!(
-            d_x.dim(),
-            (d_out.nrows(), self.inputs()),
-            "Linear d_x shape"
-        );
-        let epilogue = Epilogue::ReluMask(relu_output);
-        with_packed(self.weight.view(), Layout::AsIs, |w| {
-            matmul(d_out, w, d_x, Init::Zero, epilogue)
-        });
-    }
-
     /// Both halves of the backward pass; returns ∂L/∂x.
     pub fn backward(
         &self,

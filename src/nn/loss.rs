@@ -6,8 +6,8 @@
 
 use ndarray::{ArrayView2, ArrayViewMut2};
 
-use super::math;
 pub use super::math::softplus;
+use super::math::{self, multiversion};
 
 /// log σ(x), stable for all x: −softplus(−x).
 pub fn log_sigmoid(x: f32) -> f32 {
@@ -25,27 +25,45 @@ pub fn softmax_cross_entropy(
     assert_eq!(logits.nrows(), targets.len(), "one target per row");
     assert_eq!(logits.dim(), d_logits.dim(), "d_logits shape");
     let classes = logits.ncols();
-    let inv = 1.0 / mean_over as f32;
-    let mut total = 0.0f64;
-    for ((row, mut d_row), &target) in logits
-        .rows()
-        .into_iter()
-        .zip(d_logits.rows_mut())
-        .zip(targets)
-    {
-        assert!(target < classes, "target {target} outside 0..{classes}");
-        let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-        let mut sum = 0.0f32;
-        for (d, &v) in d_row.iter_mut().zip(row.iter()) {
-            *d = math::exp(v - max);
-            sum += *d;
+    assert!(
+        targets.iter().all(|&t| t < classes),
+        "a target is outside 0..{classes}"
+    );
+    let logits = logits.as_standard_layout();
+    let logits = logits.as_slice().expect("standard layout");
+    let total = match d_logits.as_slice_mut() {
+        Some(d) => cross_entropy_rows(logits, targets, d, classes, 1.0 / mean_over as f32),
+        None => {
+            let mut d = vec![0.0; logits.len()];
+            let total =
+                cross_entropy_rows(logits, targets, &mut d, classes, 1.0 / mean_over as f32);
+            d_logits.iter_mut().zip(d).for_each(|(dst, v)| *dst = v);
+            total
         }
-        total += (sum.ln() + max - row[target]) as f64;
-        let scale = inv / sum;
-        d_row.iter_mut().for_each(|d| *d *= scale);
-        d_row[target] -= inv;
-    }
+    };
     (total / mean_over as f64) as f32
+}
+
+multiversion! {
+    /// Σ over rows of logsumexp − logit[target], and the scaled softmax − one-hot gradient.
+    /// Multiversioned so that the fused multiply-adds in `math::exp` are instructions,
+    /// not calls to libm's software `fmaf`.
+    fn cross_entropy_rows(logits: &[f32], targets: &[usize], d_logits: &mut [f32], classes: usize, inv: f32) -> f64 {
+        let mut total = 0.0f64;
+        for ((row, d_row), &target) in logits.chunks_exact(classes).zip(d_logits.chunks_exact_mut(classes)).zip(targets) {
+            let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+            let mut sum = 0.0f32;
+            for (d, &v) in d_row.iter_mut().zip(row) {
+                *d = math::exp(v - max);
+                sum += *d;
+            }
+            total += (sum.ln() + max - row[target]) as f64;
+            let scale = inv / sum;
+            d_row.iter_mut().for_each(|d| *d *= scale);
+            d_row[target] -= inv;
+        }
+        total
+    }
 }
 
 /// Mean squared error Σ (pred − target)² / mean_over (no ½, as in the reference VDN loss).
@@ -85,7 +103,7 @@ pub fn bradley_terry(
         let delta = returns[a] - returns[b];
         total += (y * softplus(-delta) + (1.0 - y) * softplus(delta)) as f64;
         // d/dΔ = σ(Δ) − y
-        let g = (math::sigmoid(delta) - y) * inv;
+        let g = (1.0 / (1.0 + (-delta).exp()) - y) * inv;
         d_returns[a] += g;
         d_returns[b] -= g;
     }

@@ -1,8 +1,9 @@
 //! Multi-layer perceptron: Linear layers with ReLU between them (none after the last),
 //! e.g. the shared Q-net 21-64-64-5 and the reward model 23-128-128-1.
 
-use ndarray::{Array2, ArrayView2, ArrayViewMut2};
+use ndarray::{s, Array2, ArrayView2, ArrayViewMut2};
 
+use super::kernels::{matmul, matmul_at_b, Epilogue, Init, Layout, PackedSet};
 use super::linear::Linear;
 use super::{Params, Tensor, TensorMut};
 use crate::rng::Rng;
@@ -22,15 +23,30 @@ pub struct MlpTape {
     input: Array2<f32>,
     /// `outputs[i]` is the (post-ReLU) output of layer i; the last one the network output.
     outputs: Vec<Array2<f32>>,
-    scratch: [Array2<f32>; 2],
+    /// `block_grads[i]`: ∂L/∂(input of layer i) for one row block (i ≥ 1).
+    block_grads: Vec<Array2<f32>>,
+    /// ∂L/∂input for all rows, when asked for.
+    input_grad: Array2<f32>,
 }
 
 /// Reusable buffers for [`Mlp::infer`]: after the first call with a given batch size an
 /// inference allocates nothing.
 #[derive(Clone, Debug, Default)]
 pub struct MlpWorkspace {
-    hidden: [Array2<f32>; 2],
+    /// One row block of each hidden layer's output.
+    hidden: Vec<Array2<f32>>,
     out: Array2<f32>,
+}
+
+/// Rows per block: forward and backward run all layers on one block of rows before the
+/// next, so a block's activations and gradients (≤ 256 × 128 floats each) stay in L2
+/// instead of streaming whole-batch intermediates through memory between layers.
+const ROW_BLOCK: usize = 256;
+
+fn row_blocks(rows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    (0..rows)
+        .step_by(ROW_BLOCK)
+        .map(move |start| start..(start + ROW_BLOCK).min(rows))
 }
 
 /// Resizes `a` to `rows × cols` if it is not already; contents are then unspecified.
@@ -84,28 +100,48 @@ impl Mlp {
         grads: &mut Mlp,
     ) -> ArrayView2<'t, f32> {
         let input = std::mem::take(&mut tape.input);
-        let slot = self.backward_from(input.view(), tape, d_out, grads, true);
+        self.backward_from(input.view(), tape, d_out, grads, true);
         tape.input = input;
-        tape.scratch[slot.expect("input gradient requested")].view()
+        tape.input_grad.view()
     }
 
     /// Training forward that does not copy the input: for models that keep it themselves
     /// and pass the same `x` to [`Mlp::backward_from`].
     pub(crate) fn forward_keeping(&self, x: ArrayView2<f32>, tape: &mut MlpTape) {
         let rows = x.nrows();
+        assert_eq!(x.ncols(), self.inputs(), "MLP input width");
         tape.outputs
             .resize_with(self.layers.len(), Default::default);
-        for (i, layer) in self.layers.iter().enumerate() {
-            let (done, rest) = tape.outputs.split_at_mut(i);
-            let out = &mut rest[0];
-            let input = if i == 0 { x.view() } else { done[i - 1].view() };
+        for (out, layer) in tape.outputs.iter_mut().zip(&self.layers) {
             ensure_shape(out, rows, layer.outputs());
-            layer.forward_fused(input, out.view_mut(), i + 1 < self.layers.len());
+        }
+        let weights = PackedSet::new(
+            self.layers.iter().map(|l| l.weight.view()),
+            Layout::Transposed,
+        );
+        let depth = self.layers.len();
+        for block in row_blocks(rows) {
+            for (i, layer) in self.layers.iter().enumerate() {
+                let (done, rest) = tape.outputs.split_at_mut(i);
+                let input = if i == 0 {
+                    x.slice(s![block.clone(), ..])
+                } else {
+                    done[i - 1].slice(s![block.clone(), ..])
+                };
+                let out = rest[0].slice_mut(s![block.clone(), ..]);
+                let bias = layer.bias.as_slice().expect("contiguous");
+                let epilogue = if i + 1 < depth {
+                    Epilogue::Relu
+                } else {
+                    Epilogue::None
+                };
+                matmul(input, &weights.get(i), out, Init::Bias(bias), epilogue);
+            }
         }
     }
 
-    /// Backward given the forward's input `x`. Returns which scratch slot holds ∂L/∂x, if
-    /// it was asked for.
+    /// Backward given the forward's input `x`; with `want_input_grad` leaves ∂L/∂x in the
+    /// tape (read it with [`MlpTape::input_grad`]).
     pub(crate) fn backward_from(
         &self,
         x: ArrayView2<f32>,
@@ -113,7 +149,7 @@ impl Mlp {
         d_out: ArrayView2<f32>,
         grads: &mut Mlp,
         want_input_grad: bool,
-    ) -> Option<usize> {
+    ) {
         let depth = self.layers.len();
         assert_eq!(tape.outputs.len(), depth, "backward without forward_train");
         assert_eq!(
@@ -123,80 +159,117 @@ impl Mlp {
         );
         let rows = x.nrows();
         assert_eq!(d_out.dim(), (rows, self.outputs()), "MLP d_out shape");
-        let MlpTape {
-            outputs, scratch, ..
-        } = tape;
-        let mut current: Option<usize> = None; // scratch slot holding ∂L/∂(output of layer i)
-        for i in (0..depth).rev() {
-            let layer = &self.layers[i];
-            let input = if i == 0 {
-                x.view()
-            } else {
-                outputs[i - 1].view()
-            };
-            let (slot_a, slot_b) = scratch.split_at_mut(1);
-            let (d_in_buf, d_here) = match current {
-                Some(0) => (&mut slot_b[0], Some(&slot_a[0])),
-                Some(_) => (&mut slot_a[0], Some(&slot_b[0])),
-                None => (&mut slot_a[0], None),
-            };
-            let d_here = d_here.map_or(d_out.view(), |d| d.view());
-            layer.accumulate_grads(input, d_here, &mut grads.layers[i]);
-            if i == 0 && !want_input_grad {
-                return None;
-            }
-            ensure_shape(d_in_buf, rows, layer.inputs());
-            if i > 0 {
-                layer.input_grad_through_relu(d_here, d_in_buf.view_mut(), input);
-            } else {
-                layer.input_grad_into(d_here, d_in_buf.view_mut());
-            }
-            current = Some(match current {
-                Some(0) => 1,
-                _ => 0,
-            });
+        tape.block_grads.resize_with(depth, Default::default);
+        for (i, layer) in self.layers.iter().enumerate().skip(1) {
+            ensure_shape(
+                &mut tape.block_grads[i],
+                ROW_BLOCK.min(rows),
+                layer.inputs(),
+            );
         }
-        current
-    }
-
-    pub(crate) fn scratch_view(tape: &MlpTape, slot: usize) -> ArrayView2<'_, f32> {
-        tape.scratch[slot].view()
+        if want_input_grad {
+            ensure_shape(&mut tape.input_grad, rows, self.inputs());
+        }
+        let first = usize::from(!want_input_grad);
+        let weights = PackedSet::new(
+            self.layers.iter().skip(first).map(|l| l.weight.view()),
+            Layout::AsIs,
+        );
+        let MlpTape {
+            outputs,
+            block_grads,
+            input_grad,
+            ..
+        } = tape;
+        for block in row_blocks(rows) {
+            let len = block.len();
+            for i in (0..depth).rev() {
+                let input = if i == 0 {
+                    x.slice(s![block.clone(), ..])
+                } else {
+                    outputs[i - 1].slice(s![block.clone(), ..])
+                };
+                let (lower, upper) = block_grads.split_at_mut(i + 1);
+                let d_here = if i + 1 == depth {
+                    d_out.slice(s![block.clone(), ..])
+                } else {
+                    upper[0].slice(s![..len, ..])
+                };
+                let layer_grads = &mut grads.layers[i];
+                let bias = layer_grads.bias.as_slice_mut().expect("contiguous");
+                matmul_at_b(d_here, input, layer_grads.weight.view_mut(), Some(bias));
+                if i > 0 {
+                    // ∂L/∂(this layer's input), through the ReLU that produced it.
+                    let d_input = lower[i].slice_mut(s![..len, ..]);
+                    matmul(
+                        d_here,
+                        &weights.get(i - first),
+                        d_input,
+                        Init::Zero,
+                        Epilogue::ReluMask(input),
+                    );
+                } else if want_input_grad {
+                    let d_input = input_grad.slice_mut(s![block.clone(), ..]);
+                    matmul(d_here, &weights.get(0), d_input, Init::Zero, Epilogue::None);
+                }
+            }
+        }
     }
 
     /// No-grad forward for rollouts; the result lives in `ws` until its next use.
     pub fn infer<'w>(&self, x: ArrayView2<f32>, ws: &'w mut MlpWorkspace) -> ArrayView2<'w, f32> {
         ensure_shape(&mut ws.out, x.nrows(), self.outputs());
-        self.infer_hidden_then(x, &mut ws.hidden, ws.out.view_mut());
+        let MlpWorkspace { hidden, out } = ws;
+        self.infer_blocks(x, hidden, out.view_mut());
         ws.out.view()
     }
 
     /// No-grad forward writing the output into a caller buffer `[rows, outputs]`.
     pub fn infer_into(&self, x: ArrayView2<f32>, ws: &mut MlpWorkspace, out: ArrayViewMut2<f32>) {
-        self.infer_hidden_then(x, &mut ws.hidden, out);
+        self.infer_blocks(x, &mut ws.hidden, out);
     }
 
-    fn infer_hidden_then(
+    fn infer_blocks(
         &self,
         x: ArrayView2<f32>,
-        hidden: &mut [Array2<f32>; 2],
-        out: ArrayViewMut2<f32>,
+        hidden: &mut Vec<Array2<f32>>,
+        mut out: ArrayViewMut2<f32>,
     ) {
         let depth = self.layers.len();
         let rows = x.nrows();
-        let mut out = Some(out);
-        for (i, layer) in self.layers.iter().enumerate() {
-            let (slot_a, slot_b) = hidden.split_at_mut(1);
-            let (write, read) = if i % 2 == 0 {
-                (&mut slot_a[0], &slot_b[0])
-            } else {
-                (&mut slot_b[0], &slot_a[0])
-            };
-            let input = if i == 0 { x.view() } else { read.view() };
-            if i + 1 == depth {
-                layer.forward_into(input, out.take().expect("one output"));
-            } else {
-                ensure_shape(write, rows, layer.outputs());
-                layer.forward_fused(input, write.view_mut(), true);
+        assert_eq!(x.ncols(), self.inputs(), "MLP input width");
+        assert_eq!(out.dim(), (rows, self.outputs()), "MLP output shape");
+        hidden.resize_with(depth - 1, Default::default);
+        for (buffer, layer) in hidden.iter_mut().zip(&self.layers) {
+            ensure_shape(buffer, ROW_BLOCK.min(rows), layer.outputs());
+        }
+        let weights = PackedSet::new(
+            self.layers.iter().map(|l| l.weight.view()),
+            Layout::Transposed,
+        );
+        for block in row_blocks(rows) {
+            let len = block.len();
+            for (i, layer) in self.layers.iter().enumerate() {
+                let bias = layer.bias.as_slice().expect("contiguous");
+                let (done, rest) = hidden.split_at_mut(i);
+                let input = if i == 0 {
+                    x.slice(s![block.clone(), ..])
+                } else {
+                    done[i - 1].slice(s![..len, ..])
+                };
+                if i + 1 == depth {
+                    let out = out.slice_mut(s![block.clone(), ..]);
+                    matmul(
+                        input,
+                        &weights.get(i),
+                        out,
+                        Init::Bias(bias),
+                        Epilogue::None,
+                    );
+                } else {
+                    let h = rest[0].slice_mut(s![..len, ..]);
+                    matmul(input, &weights.get(i), h, Init::Bias(bias), Epilogue::Relu);
+                }
             }
         }
     }
@@ -209,6 +282,11 @@ impl Mlp {
 }
 
 impl MlpTape {
+    /// ∂L/∂input of the last backward that computed it.
+    pub(crate) fn input_grad(&self) -> ArrayView2<'_, f32> {
+        self.input_grad.view()
+    }
+
     /// The network output of the last training forward.
     pub fn output(&self) -> ArrayView2<'_, f32> {
         self.outputs

@@ -54,15 +54,18 @@ impl QInference {
 
     /// Builds the Q input from the observations, runs the no-grad forward and the argmax.
     pub fn act(&mut self) -> &[usize] {
-        let (envs, agents, _) = self.obs.dim();
-        for env in 0..envs {
-            for agent in 0..agents {
-                let mut row = self.input.row_mut(env * agents + agent);
-                row.slice_mut(s![..OBS])
-                    .assign(&self.obs.slice(s![env, agent, ..]));
-                row.slice_mut(s![OBS..]).fill(0.0);
-                row[OBS + agent] = 1.0;
-            }
+        let agents = self.obs.dim().1;
+        let obs = self.obs.as_slice().expect("contiguous");
+        let input = self.input.as_slice_mut().expect("contiguous");
+        for (row, (dst, src)) in input
+            .chunks_exact_mut(Q_INPUT)
+            .zip(obs.chunks_exact(OBS))
+            .enumerate()
+        {
+            dst[..OBS].copy_from_slice(src);
+            let ids = &mut dst[OBS..];
+            ids.fill(0.0);
+            ids[row % agents] = 1.0;
         }
         let q = self.q.infer(self.input.view(), &mut self.workspace);
         argmax_rows(q, &mut self.actions);
