@@ -113,14 +113,35 @@ fn pack_into(buffer: &mut Vec<f32>, w: ArrayView2<f32>, view: ArrayView2<f32>, l
                     }
                 }
             }
-            Layout::Transposed => {
-                // Column j of the panel is row start + j of w: read w's rows contiguously.
-                for j in 0..columns {
-                    for (kk, &v) in w.row(start + j).iter().enumerate() {
-                        panel[kk * width + j] = v;
+            Layout::Transposed => match w.as_slice() {
+                // Column j of the panel is row start + j of w. Eight rows of w at a time:
+                // eight sequential read streams, one contiguous 32-byte write per k.
+                Some(w) => {
+                    assert!(w.len() >= (start + columns) * k && panel.len() >= k * width);
+                    for j0 in (0..columns).step_by(8) {
+                        let rows = (columns - j0).min(8);
+                        for kk in 0..k {
+                            for jj in 0..rows {
+                                // SAFETY: start + j0 + jj < start + columns and kk < k, so
+                                // both indices are inside the bounds asserted above; the
+                                // unchecked form keeps this copy ~1 cycle per element (it
+                                // runs on every inference call).
+                                unsafe {
+                                    *panel.get_unchecked_mut(kk * width + j0 + jj) =
+                                        *w.get_unchecked((start + j0 + jj) * k + kk);
+                                }
+                            }
+                        }
                     }
                 }
-            }
+                None => {
+                    for j in 0..columns {
+                        for (kk, &v) in w.row(start + j).iter().enumerate() {
+                            panel[kk * width + j] = v;
+                        }
+                    }
+                }
+            },
         }
         offset += k * width;
     }
@@ -203,7 +224,9 @@ impl<'w> PackedSet<'w> {
 
 impl Drop for PackedSet<'_> {
     fn drop(&mut self) {
-        for buffer in self.buffers.drain(..) {
+        // Last first, so the next set of the same shapes pops each buffer back for the
+        // same weight and never has to grow (and zero-fill) it.
+        for buffer in self.buffers.drain(..).rev() {
             return_buffer(buffer);
         }
     }

@@ -259,13 +259,15 @@ impl BcStep {
                 shard.d_logits = Array2::zeros((steps * batch, ACTIONS));
             }
             shard.targets.clear();
+            let obs = obs.as_slice().expect("contiguous");
+            let input = shard.input.as_slice_mut().expect("contiguous");
             for t in 0..steps {
                 for (b, sequence) in range.clone().enumerate() {
-                    let mut row = shard.input.slice_mut(s![t, b, ..]);
-                    row.slice_mut(s![..OBS])
-                        .assign(&obs.slice(s![sequence, t, ..]));
-                    row.slice_mut(s![OBS..]).fill(0.0);
-                    row[OBS + agent[sequence]] = 1.0;
+                    let dst = &mut input[(t * batch + b) * Q_INPUT..(t * batch + b + 1) * Q_INPUT];
+                    let src = (sequence * steps + t) * OBS;
+                    dst[..OBS].copy_from_slice(&obs[src..src + OBS]);
+                    dst[OBS..].fill(0.0);
+                    dst[OBS + agent[sequence]] = 1.0;
                 }
                 shard
                     .targets
@@ -387,20 +389,19 @@ impl RewardModelStep {
                 shard.input = Array2::zeros((rows, RM_INPUT));
                 shard.d_rewards = Array2::zeros((rows, 1));
             }
-            let episode_obs = obs.slice(s![range.clone(), .., .., ..]);
-            shard
-                .input
-                .slice_mut(s![.., ..OBS])
-                .assign(&episode_obs.to_shape((rows, OBS)).expect("reshape"));
-            let episode_actions = actions.slice(s![range, .., ..]);
-            for (mut row, &action) in shard
-                .input
-                .rows_mut()
-                .into_iter()
-                .zip(episode_actions.iter())
+            let first_row = range.start * per_episode;
+            let obs =
+                &obs.as_slice().expect("contiguous")[first_row * OBS..(first_row + rows) * OBS];
+            let actions = &actions.as_slice().expect("contiguous")[first_row..first_row + rows];
+            let input = shard.input.as_slice_mut().expect("contiguous");
+            for ((dst, src), &action) in input
+                .chunks_exact_mut(RM_INPUT)
+                .zip(obs.chunks_exact(OBS))
+                .zip(actions)
             {
-                row.slice_mut(s![OBS..]).fill(0.0);
-                row[OBS + action] = 1.0;
+                dst[..OBS].copy_from_slice(src);
+                dst[OBS..].fill(0.0);
+                dst[OBS + action] = 1.0;
             }
             model.forward_train(shard.input.view(), &mut shard.tape);
         });
