@@ -186,48 +186,67 @@ pub(crate) fn with_packed<R>(
 /// Several weight matrices packed at once (one per layer), for loops over row blocks that
 /// run every layer per block.
 pub(crate) struct PackedSet<'w> {
-    views: Vec<ArrayView2<'w, f32>>,
-    buffers: Vec<Vec<f32>>,
+    // Fixed capacity rather than Vecs, so that an inference call allocates nothing.
+    views: [Option<ArrayView2<'w, f32>>; MAX_PACKED],
+    buffers: [Vec<f32>; MAX_PACKED],
+    len: usize,
+    packed: bool,
 }
+
+/// Most weight matrices one [`PackedSet`] holds (the layers of one MLP).
+const MAX_PACKED: usize = 8;
 
 impl<'w> PackedSet<'w> {
     pub(crate) fn new(
         weights: impl IntoIterator<Item = ArrayView2<'w, f32>>,
         layout: Layout,
     ) -> Self {
-        let fast = have_avx512();
-        let mut views = Vec::new();
-        let mut buffers = Vec::new();
+        let packed = have_avx512();
+        let mut set = PackedSet {
+            views: [None; MAX_PACKED],
+            buffers: Default::default(),
+            len: 0,
+            packed,
+        };
         for w in weights {
+            assert!(
+                set.len < MAX_PACKED,
+                "at most {MAX_PACKED} layers per network"
+            );
             let view = if layout == Layout::Transposed {
                 w.reversed_axes()
             } else {
                 w
             };
-            if fast {
+            if packed {
                 let mut buffer = take_buffer();
                 pack_into(&mut buffer, w, view, layout);
-                buffers.push(buffer);
+                set.buffers[set.len] = buffer;
             }
-            views.push(view);
+            set.views[set.len] = Some(view);
+            set.len += 1;
         }
-        PackedSet { views, buffers }
+        set
     }
 
     pub(crate) fn get(&self, i: usize) -> Packed<'_> {
+        assert!(i < self.len, "weight {i} of {}", self.len);
         Packed {
-            view: self.views[i].view(),
-            panels: self.buffers.get(i).map(|b| b.as_slice()),
+            view: self.views[i].as_ref().expect("set above").view(),
+            panels: self.packed.then(|| self.buffers[i].as_slice()),
         }
     }
 }
 
 impl Drop for PackedSet<'_> {
     fn drop(&mut self) {
+        if !self.packed {
+            return;
+        }
         // Last first, so the next set of the same shapes pops each buffer back for the
         // same weight and never has to grow (and zero-fill) it.
-        for buffer in self.buffers.drain(..).rev() {
-            return_buffer(buffer);
+        for buffer in self.buffers[..self.len].iter_mut().rev() {
+            return_buffer(std::mem::take(buffer));
         }
     }
 }
@@ -397,6 +416,7 @@ mod avx512 {
 
     /// Column panels of 64 (4 zmm); rows per tile chosen so a tile fills ~24 registers.
     /// `b` holds the packed panels (see `with_packed`), zero-padded to whole registers.
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn matmul(
         m: usize,
@@ -434,6 +454,7 @@ mod avx512 {
 
     /// `c[O, I] += Σ_m a[m, o]·b[m, i]`: the same tiles with the roles of the strides
     /// swapped (tile rows walk a's columns, the K loop walks its rows).
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn matmul_at_b(
         m: usize,

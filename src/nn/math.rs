@@ -75,7 +75,7 @@ pub fn exp(x: f32) -> f32 {
     p = p.mul_add(r, 8.333_452e-3);
     p = p.mul_add(r, 4.166_579_6e-2);
     p = p.mul_add(r, 1.666_666_5e-1);
-    p = p.mul_add(r, 5.000_000_1e-1);
+    p = p.mul_add(r, 0.5);
     let er = (p * r).mul_add(r, r) + 1.0;
     // 2^n from the integer sitting in k's mantissa: n + 127 shifted into the exponent.
     let n_int = (k.to_bits() as i32).wrapping_sub(0x4B40_0000);

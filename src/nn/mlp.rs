@@ -405,6 +405,60 @@ mod tests {
         );
     }
 
+    /// Counts this thread's heap allocations, to check the inference path's promise.
+    mod counting {
+        use std::alloc::{GlobalAlloc, Layout, System};
+        use std::cell::Cell;
+
+        thread_local! {
+            static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+        }
+
+        pub struct Counting;
+
+        // SAFETY: forwards to the system allocator; the counter is a const-initialised
+        // thread-local Cell, which itself never allocates.
+        unsafe impl GlobalAlloc for Counting {
+            unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+                let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+                System.alloc(layout)
+            }
+            unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+                System.dealloc(ptr, layout)
+            }
+        }
+
+        #[global_allocator]
+        static GLOBAL: Counting = Counting;
+
+        pub fn allocations() -> usize {
+            ALLOCATIONS.with(|c| c.get())
+        }
+    }
+
+    #[test]
+    fn warm_inference_allocates_nothing() {
+        let mut work = crate::nn::workloads::QInference::new(64, 5);
+        work.act();
+        let before = counting::allocations();
+        for _ in 0..10 {
+            work.act();
+        }
+        assert_eq!(counting::allocations(), before, "Q inference allocated");
+        let mlp = Mlp::new(&[23, 128, 128, 1], &mut Rng::new(6));
+        let x = Array2::zeros((600, 23));
+        let mut out = Array2::zeros((600, 1));
+        let mut ws = MlpWorkspace::default();
+        mlp.infer_into(x.view(), &mut ws, out.view_mut());
+        let before = counting::allocations();
+        mlp.infer_into(x.view(), &mut ws, out.view_mut());
+        assert_eq!(
+            counting::allocations(),
+            before,
+            "blocked inference allocated"
+        );
+    }
+
     #[test]
     fn argmax_takes_first_of_ties() {
         let q =

@@ -3,7 +3,7 @@
 //!
 //! # The parameter interface
 //! Every model implements [`Params`]: it lists its tensors, in a fixed order, as named flat
-//! `f32` slices (`mlp.0.weight`, PyTorch's names and layouts). **Gradients are stored in a
+//! `f32` slices (`0.weight`, `gru.weight_hh_l0`: PyTorch's names and layouts). **Gradients are stored in a
 //! value of the model's own type** (`let mut grads = model.zeros_like()`), so optimisers,
 //! clipping, zero-grad, target-network copies, gradient sums across batch shards and
 //! save/load are each written once, for any model:
@@ -40,9 +40,13 @@
 //!   workspace and allocate nothing once warmed up.
 //! * Initialisation is PyTorch's: U(±1/√fan_in) for Linear weight and bias, U(±1/√hidden)
 //!   for every GRU tensor, drawn from [`crate::rng::Rng`] in parameter order.
-//! * No threads inside a layer (matrixmultiply runs single-threaded, which is fastest at
-//!   these sizes); [`Shards`] splits a batch into fixed row ranges on rayon and sums the
-//!   gradients in a fixed order, so results do not depend on the thread count.
+//! * No threads inside a layer; [`Shards`] splits a batch into fixed row ranges on rayon
+//!   and sums the gradients in a fixed order, so results do not depend on the thread count.
+//!   Matrix products run single-threaded on hand-blocked AVX-512 kernels (`kernels.rs`),
+//!   or on matrixmultiply where AVX-512 is missing.
+//! * A model made of layers implements [`Params`] by concatenating its parts' tensors
+//!   with a prefix, e.g. `self.encoder.params().into_iter().map(|t| t.prefixed("encoder"))`
+//!   (see [`GruNet`]). [`workloads`] has complete VDN, BC and reward-model steps.
 
 mod gru;
 mod gru_net;
