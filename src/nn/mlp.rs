@@ -27,6 +27,19 @@ pub struct MlpTape {
     block_grads: Vec<Array2<f32>>,
     /// ∂L/∂input for all rows, when asked for.
     input_grad: Array2<f32>,
+    /// Whether the first layer's output was left out of `outputs` (see [`recompute_first`]);
+    /// `first_block` then holds it for one row block at a time.
+    first_recomputed: bool,
+    first_block: Array2<f32>,
+}
+
+/// Whether a training forward should drop the first layer's output and backward recompute
+/// it block by block. With a narrow input (≤ 32 features, e.g. the reward model's 23) the
+/// first layer is cheap (a sixth of the 23-128-128-1 network's FLOPs), while storing its
+/// output for a large batch writes and later rereads a whole-batch array (10 MB at
+/// 19 968 × 128), and memory bandwidth is the scarce resource on this kind of machine.
+fn recompute_first(mlp: &Mlp, rows: usize) -> bool {
+    mlp.layers.len() >= 2 && mlp.inputs() <= 32 && rows * mlp.layers[0].outputs() >= 1 << 20
 }
 
 /// Reusable buffers for [`Mlp::infer`]: after the first call with a given batch size an
@@ -110,32 +123,65 @@ impl Mlp {
     pub(crate) fn forward_keeping(&self, x: ArrayView2<f32>, tape: &mut MlpTape) {
         let rows = x.nrows();
         assert_eq!(x.ncols(), self.inputs(), "MLP input width");
-        tape.outputs
-            .resize_with(self.layers.len(), Default::default);
-        for (out, layer) in tape.outputs.iter_mut().zip(&self.layers) {
-            ensure_shape(out, rows, layer.outputs());
+        let depth = self.layers.len();
+        let skip_first = recompute_first(self, rows);
+        tape.first_recomputed = skip_first;
+        tape.outputs.resize_with(depth, Default::default);
+        for (i, (out, layer)) in tape.outputs.iter_mut().zip(&self.layers).enumerate() {
+            if i == 0 && skip_first {
+                ensure_shape(&mut tape.first_block, ROW_BLOCK.min(rows), layer.outputs());
+            } else {
+                ensure_shape(out, rows, layer.outputs());
+            }
         }
         let weights = PackedSet::new(
             self.layers.iter().map(|l| l.weight.view()),
             Layout::Transposed,
         );
-        let depth = self.layers.len();
+        let MlpTape {
+            outputs,
+            first_block,
+            ..
+        } = tape;
+        let epilogue = |i: usize| {
+            if i + 1 < depth {
+                Epilogue::Relu
+            } else {
+                Epilogue::None
+            }
+        };
+        let bias = |i: usize| self.layers[i].bias.as_slice().expect("contiguous");
         for block in row_blocks(rows) {
-            for (i, layer) in self.layers.iter().enumerate() {
-                let (done, rest) = tape.outputs.split_at_mut(i);
-                let input = if i == 0 {
-                    x.slice(s![block.clone(), ..])
+            let len = block.len();
+            let x_block = x.slice(s![block.clone(), ..]);
+            // With `skip_first`, a block-sized buffer that layer 1 reads right away, from L2.
+            let first_out = if skip_first {
+                first_block.slice_mut(s![..len, ..])
+            } else {
+                outputs[0].slice_mut(s![block.clone(), ..])
+            };
+            matmul(
+                x_block,
+                &weights.get(0),
+                first_out,
+                Init::Bias(bias(0)),
+                epilogue(0),
+            );
+            for i in 1..depth {
+                let (done, rest) = outputs.split_at_mut(i);
+                let input = if i == 1 && skip_first {
+                    first_block.slice(s![..len, ..])
                 } else {
                     done[i - 1].slice(s![block.clone(), ..])
                 };
                 let out = rest[0].slice_mut(s![block.clone(), ..]);
-                let bias = layer.bias.as_slice().expect("contiguous");
-                let epilogue = if i + 1 < depth {
-                    Epilogue::Relu
-                } else {
-                    Epilogue::None
-                };
-                matmul(input, &weights.get(i), out, Init::Bias(bias), epilogue);
+                matmul(
+                    input,
+                    &weights.get(i),
+                    out,
+                    Init::Bias(bias(i)),
+                    epilogue(i),
+                );
             }
         }
     }
@@ -175,19 +221,36 @@ impl Mlp {
             self.layers.iter().skip(first).map(|l| l.weight.view()),
             Layout::AsIs,
         );
+        let recomputed = tape.first_recomputed;
+        // Only needed to rebuild the first layer's output when the forward dropped it.
+        let first_layer =
+            recomputed.then(|| PackedSet::new([self.layers[0].weight.view()], Layout::Transposed));
         let MlpTape {
             outputs,
             block_grads,
             input_grad,
+            first_block,
             ..
         } = tape;
         for block in row_blocks(rows) {
             let len = block.len();
+            if let Some(first_layer) = &first_layer {
+                // The same kernel on the same rows as in the forward: bit-identical.
+                let bias = self.layers[0].bias.as_slice().expect("contiguous");
+                let out = first_block.slice_mut(s![..len, ..]);
+                matmul(
+                    x.slice(s![block.clone(), ..]),
+                    &first_layer.get(0),
+                    out,
+                    Init::Bias(bias),
+                    Epilogue::Relu,
+                );
+            }
             for i in (0..depth).rev() {
-                let input = if i == 0 {
-                    x.slice(s![block.clone(), ..])
-                } else {
-                    outputs[i - 1].slice(s![block.clone(), ..])
+                let input = match i {
+                    0 => x.slice(s![block.clone(), ..]),
+                    1 if recomputed => first_block.slice(s![..len, ..]),
+                    _ => outputs[i - 1].slice(s![block.clone(), ..]),
                 };
                 let (lower, upper) = block_grads.split_at_mut(i + 1);
                 let d_here = if i + 1 == depth {
@@ -348,6 +411,7 @@ mod tests {
         assert_grads_match, assert_input_grad_matches, params_f64, random_array, reference_mlp,
         to_f64,
     };
+    use ndarray::s;
 
     #[test]
     fn mlp_gradients_match_finite_differences() {
@@ -383,6 +447,34 @@ mod tests {
             .iter()
             .zip(&doubled)
             .all(|(a, b)| (a - b).abs() < 1e-6));
+    }
+
+    #[test]
+    fn recomputing_the_first_layer_gives_the_same_gradients() {
+        // 8 200 rows × 128 crosses the recompute threshold; each half stays below it.
+        let mut rng = Rng::new(8);
+        let mlp = Mlp::new(&[23, 128, 3], &mut rng);
+        let x = random_array((8200, 23), &mut rng);
+        let d = random_array((8200, 3), &mut rng);
+        assert!(recompute_first(&mlp, 8200) && !recompute_first(&mlp, 4100));
+        let mut tape = MlpTape::default();
+        mlp.forward_train(x.view(), &mut tape);
+        assert_eq!(tape.output(), mlp.forward(x.view()));
+        let mut whole = mlp.zeros_like();
+        mlp.backward(&mut tape, d.view(), &mut whole);
+        let mut halves = mlp.zeros_like();
+        for rows in [s![..4100, ..], s![4100.., ..]] {
+            mlp.forward_train(x.slice(rows), &mut tape);
+            mlp.backward(&mut tape, d.slice(rows), &mut halves);
+        }
+        let mut diff = whole.clone();
+        diff.scale(-1.0);
+        diff.add_assign(&halves);
+        assert!(
+            diff.global_norm() < 1e-5 * whole.global_norm(),
+            "{}",
+            diff.global_norm()
+        );
     }
 
     #[test]
