@@ -497,8 +497,9 @@ mod avx512 {
                         );
                         o0 += $r;
                     }
-                    while o0 < o {
-                        tile::<$z, 1>(
+                    if o0 < o {
+                        tail::<$z>(
+                            o - o0,
                             m,
                             a.add(o0),
                             1,
@@ -510,7 +511,6 @@ mod avx512 {
                             last,
                             accumulate,
                         );
-                        o0 += 1;
                     }
                 }};
             }
@@ -567,8 +567,9 @@ mod avx512 {
             );
             m0 += R;
         }
-        while m0 < m {
-            tile::<Z, 1>(
+        if m0 < m {
+            tail::<Z>(
+                m - m0,
                 k,
                 a.add(m0 * lda),
                 lda,
@@ -580,8 +581,36 @@ mod avx512 {
                 last,
                 at(mode, m0),
             );
-            m0 += 1;
         }
+    }
+
+    /// The last `rows` (< 12) rows as one tile of exactly that height, so tails keep as
+    /// many independent accumulators as the shape allows (single-row tiles would leave
+    /// the FMA units waiting on their 4-cycle latency).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn tail<const Z: usize>(
+        rows: usize,
+        k: usize,
+        a: *const f32,
+        a_row: usize,
+        a_k: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        last: __mmask16,
+        mode: Mode,
+    ) {
+        macro_rules! by_rows {
+            ($($r:literal)*) => {
+                match rows {
+                    $($r => tile::<Z, $r>(k, a, a_row, a_k, b, ldb, c, ldc, last, mode),)*
+                    _ => unreachable!("tails are shorter than the widest tile"),
+                }
+            };
+        }
+        by_rows!(1 2 3 4 5 6 7 8 9 10 11)
     }
 
     #[inline(always)]
