@@ -212,3 +212,60 @@ pub(crate) fn zip_params<M: Params>(dst: &mut M, src: &M, mut f: impl FnMut(&mut
         f(d.data, s.data);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn parameter_interface_names_copies_and_averages() {
+        let online = GruNet::new(21, 8, 8, &[5], &mut Rng::new(1));
+        let names: Vec<String> = online.params().into_iter().map(|t| t.name).collect();
+        assert_eq!(
+            names,
+            [
+                "encoder.weight",
+                "encoder.bias",
+                "gru.weight_ih_l0",
+                "gru.weight_hh_l0",
+                "gru.bias_ih_l0",
+                "gru.bias_hh_l0",
+                "head.0.weight",
+                "head.0.bias"
+            ]
+        );
+        assert_eq!(
+            online.num_params(),
+            21 * 8 + 8 + 3 * 8 * 8 * 2 + 2 * 24 + 8 * 5 + 5
+        );
+
+        let mut target = GruNet::new(21, 8, 8, &[5], &mut Rng::new(2));
+        let before = target.clone();
+        target.polyak_from(&online, 0.25);
+        let (o, b, t) = (
+            &online.gru.weight_hh,
+            &before.gru.weight_hh,
+            &target.gru.weight_hh,
+        );
+        for ((&o, &b), &t) in o.iter().zip(b).zip(t) {
+            assert!((t - (0.75 * b + 0.25 * o)).abs() < 1e-6);
+        }
+        target.copy_from(&online);
+        assert_eq!(target, online);
+
+        let mut sum = online.zeros_like();
+        assert_eq!(sum.global_norm(), 0.0);
+        sum.add_assign(&online);
+        sum.add_assign(&online);
+        sum.scale(0.5);
+        assert_eq!(sum, online);
+    }
+
+    #[test]
+    #[should_panic(expected = "tensor mismatch")]
+    fn copying_between_different_architectures_panics() {
+        let mut small = Mlp::new(&[4, 8, 2], &mut Rng::new(1));
+        small.copy_from(&Mlp::new(&[4, 9, 2], &mut Rng::new(1)));
+    }
+}
