@@ -811,6 +811,36 @@ mod tests {
     }
 
     #[test]
+    fn strided_operands_agree_with_contiguous_ones() {
+        // A column-major input (e.g. a transposed view) cannot use the row kernels and
+        // must give the same result through the fallback.
+        let mut rng = Rng::new(74);
+        let a_t = random(21, 37, &mut rng);
+        let a = a_t.t();
+        let b = random(21, 70, &mut rng);
+        let mut strided = Array2::zeros((37, 70));
+        let mut contiguous = Array2::zeros((37, 70));
+        with_packed(b.view(), Layout::AsIs, |p| {
+            matmul(a, p, strided.view_mut(), Init::Zero, Epilogue::Relu);
+            matmul(
+                a.as_standard_layout().view(),
+                p,
+                contiguous.view_mut(),
+                Init::Zero,
+                Epilogue::Relu,
+            );
+        });
+        assert!(close(
+            &strided,
+            &naive(&a.to_owned(), &b).mapv(|v| v.max(0.0))
+        ));
+        assert!(close(
+            &contiguous,
+            &naive(&a.to_owned(), &b).mapv(|v| v.max(0.0))
+        ));
+    }
+
+    #[test]
     fn packed_operands_nest() {
         let mut rng = Rng::new(73);
         let (w1, w2) = (random(5, 3, &mut rng), random(40, 70, &mut rng));
