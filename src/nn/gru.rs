@@ -67,7 +67,7 @@ pub struct GruState {
     pub hidden: Array2<f32>,
     gates_input: Array2<f32>,
     gates_hidden: Array2<f32>,
-    scratch: [Array2<f32>; 4],
+    scratch: [Array2<f32>; 5],
 }
 
 impl Gru {
@@ -175,22 +175,14 @@ impl Gru {
                 Epilogue::None,
             );
             if t == 0 {
-                tape.gates_hidden.fill(0.0);
-                tape.hidden.slice_mut(s![now.clone(), ..]).fill(0.0);
+                tape.gates_hidden.fill(0.0); // h_0 = 0, so W_hh·h_0 = 0
             } else {
-                let (done, mut current) =
-                    tape.hidden.view_mut().split_at(ndarray::Axis(0), t * batch);
-                let previous = done.slice(s![(t - 1) * batch.., ..]);
-                matmul(
-                    previous.view(),
-                    &w_hh_t,
-                    tape.gates_hidden.view_mut(),
-                    Init::Zero,
-                    Epilogue::None,
-                );
-                // h_t starts as h_{t-1}; the gate loop updates it in place.
-                current.slice_mut(s![..batch, ..]).assign(&previous);
+                let previous = tape.hidden.slice(s![(t - 1) * batch..t * batch, ..]);
+                let gh = tape.gates_hidden.view_mut();
+                matmul(previous, &w_hh_t, gh, Init::Zero, Epilogue::None);
             }
+            let (done, current) = slice_of_mut(&mut tape.hidden).split_at_mut(t * batch * h);
+            let previous = (t > 0).then(|| &done[(t - 1) * batch * h..]);
             gates_forward(
                 slice_of(&tape.gates_input),
                 slice_of(&tape.gates_hidden),
@@ -199,7 +191,8 @@ impl Gru {
                 rows_of_mut(&mut tape.update, now.clone()),
                 rows_of_mut(&mut tape.candidate, now.clone()),
                 rows_of_mut(&mut tape.hidden_candidate, now.clone()),
-                rows_of_mut(&mut tape.hidden, now),
+                previous,
+                &mut current[..batch * h],
                 h,
             );
         }
@@ -319,7 +312,8 @@ impl Gru {
             let gh = state.gates_hidden.view_mut();
             matmul(state.hidden.view(), w_t, gh, Init::Zero, Epilogue::None)
         });
-        let [r, z, n, hn] = &mut state.scratch;
+        let [r, z, n, hn, previous] = &mut state.scratch;
+        previous.assign(&state.hidden);
         gates_forward(
             slice_of(&state.gates_input),
             slice_of(&state.gates_hidden),
@@ -328,6 +322,7 @@ impl Gru {
             slice_of_mut(z),
             slice_of_mut(n),
             slice_of_mut(hn),
+            Some(slice_of(previous)),
             slice_of_mut(&mut state.hidden),
             h,
         );
@@ -430,8 +425,8 @@ fn rows_of_mut(a: &mut Array2<f32>, rows: std::ops::Range<usize>) -> &mut [f32] 
 }
 
 multiversion! {
-    /// The fused gate loop of one step over all B rows. `hidden` holds h_{t-1} on entry
-    /// and h_t on exit; `gates_input` = x·W_ihᵀ + b_ih, `gates_hidden` = h·W_hhᵀ (no bias).
+    /// The fused gate loop of one step over all B rows: h_t into `hidden` from
+    /// `previous` = h_{t-1} (None: the zero start state); `gates_input` = x·W_ihᵀ + b_ih, `gates_hidden` = h·W_hhᵀ (no bias).
     #[allow(clippy::too_many_arguments)]
     fn gates_forward(
         gates_input: &[f32],
@@ -441,6 +436,7 @@ multiversion! {
         update: &mut [f32],
         candidate: &mut [f32],
         hidden_candidate: &mut [f32],
+        previous: Option<&[f32]>,
         hidden: &mut [f32],
         h: usize,
     ) {
@@ -456,18 +452,22 @@ multiversion! {
             let z_out = &mut update[span.clone()];
             let n_out = &mut candidate[span.clone()];
             let hn_out = &mut hidden_candidate[span.clone()];
-            let h_io = &mut hidden[span];
+            let prev = previous.map(|p| &p[span.clone()]);
+            let h_out = &mut hidden[span];
             for j in 0..h {
                 let r = sigmoid(gi_r[j] + gh_r[j] + b_r[j]);
                 let z = sigmoid(gi_z[j] + gh_z[j] + b_z[j]);
                 let hn = gh_n[j] + b_n[j];
                 let n = tanh(gi_n[j] + r * hn);
-                let previous = h_io[j];
+                let h_prev = match prev {
+                    Some(p) => p[j],
+                    None => 0.0,
+                };
                 r_out[j] = r;
                 z_out[j] = z;
                 n_out[j] = n;
                 hn_out[j] = hn;
-                h_io[j] = n + z * (previous - n);
+                h_out[j] = n + z * (h_prev - n);
             }
         }
     }
