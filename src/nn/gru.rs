@@ -13,7 +13,7 @@
 //! mirrors it: a fused loop per step, one product per step for ∂h, and the weight
 //! gradients as three large products after the loop.
 
-use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3};
+use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3, ArrayViewMut2};
 
 use super::kernels::{matmul, matmul_at_b, with_packed, Epilogue, Init, Layout, PackedSet};
 use super::linear::add_column_sums;
@@ -139,11 +139,24 @@ impl Gru {
     /// product works on a block that stays in L2; only the gate activations and the outputs
     /// that backward needs are written to the tape.
     pub(crate) fn forward_rows(&self, x: ArrayView2<f32>, steps: usize, tape: &mut GruTape) {
-        let h = self.hidden_size();
         assert_eq!(x.ncols(), self.inputs(), "GRU input width");
         assert!(steps > 0 && x.nrows() % steps == 0, "GRU rows must be T·B");
         let batch = x.nrows() / steps;
-        let rows = steps * batch;
+        self.begin_forward(steps, batch, tape);
+        let weights = self.forward_weights();
+        for t in 0..steps {
+            self.forward_step(
+                t,
+                x.slice(s![t * batch..(t + 1) * batch, ..]),
+                &weights,
+                tape,
+            );
+        }
+    }
+
+    /// Sizes the tape for a `steps × batch` forward driven by [`Gru::forward_step`].
+    pub(crate) fn begin_forward(&self, steps: usize, batch: usize, tape: &mut GruTape) {
+        let h = self.hidden_size();
         tape.steps = steps;
         tape.batch = batch;
         ensure_shape(&mut tape.gates_input, batch, 3 * h);
@@ -155,47 +168,59 @@ impl Gru {
             &mut tape.hidden_candidate,
             &mut tape.hidden,
         ] {
-            ensure_shape(a, rows, h);
+            ensure_shape(a, steps * batch, h);
         }
-        let b_ih = self.bias_ih.as_slice().expect("contiguous");
-        let b_hh = self.bias_hh.as_slice().expect("contiguous");
-        let weights = PackedSet::new(
+    }
+
+    /// W_ihᵀ and W_hhᵀ packed for [`Gru::forward_step`].
+    pub(crate) fn forward_weights(&self) -> PackedSet<'_> {
+        PackedSet::new(
             [self.weight_ih.view(), self.weight_hh.view()],
             Layout::Transposed,
+        )
+    }
+
+    /// Step `t` of the forward on this step's inputs `x_t: [B, in]` (steps in order).
+    pub(crate) fn forward_step(
+        &self,
+        t: usize,
+        x_t: ArrayView2<f32>,
+        weights: &PackedSet,
+        tape: &mut GruTape,
+    ) {
+        let (h, batch) = (self.hidden_size(), tape.batch);
+        assert_eq!(x_t.dim(), (batch, self.inputs()), "GRU step input shape");
+        let now = t * batch..(t + 1) * batch;
+        let b_ih = self.bias_ih.as_slice().expect("contiguous");
+        let b_hh = self.bias_hh.as_slice().expect("contiguous");
+        matmul(
+            x_t,
+            &weights.get(0),
+            tape.gates_input.view_mut(),
+            Init::Bias(b_ih),
+            Epilogue::None,
         );
-        let (w_ih_t, w_hh_t) = (weights.get(0), weights.get(1));
-        for t in 0..steps {
-            let now = t * batch..(t + 1) * batch;
-            let x_t = x.slice(s![now.clone(), ..]);
-            matmul(
-                x_t,
-                &w_ih_t,
-                tape.gates_input.view_mut(),
-                Init::Bias(b_ih),
-                Epilogue::None,
-            );
-            if t == 0 {
-                tape.gates_hidden.fill(0.0); // h_0 = 0, so W_hh·h_0 = 0
-            } else {
-                let previous = tape.hidden.slice(s![(t - 1) * batch..t * batch, ..]);
-                let gh = tape.gates_hidden.view_mut();
-                matmul(previous, &w_hh_t, gh, Init::Zero, Epilogue::None);
-            }
-            let (done, current) = slice_of_mut(&mut tape.hidden).split_at_mut(t * batch * h);
-            let previous = (t > 0).then(|| &done[(t - 1) * batch * h..]);
-            gates_forward(
-                slice_of(&tape.gates_input),
-                slice_of(&tape.gates_hidden),
-                b_hh,
-                rows_of_mut(&mut tape.reset, now.clone()),
-                rows_of_mut(&mut tape.update, now.clone()),
-                rows_of_mut(&mut tape.candidate, now.clone()),
-                rows_of_mut(&mut tape.hidden_candidate, now.clone()),
-                previous,
-                &mut current[..batch * h],
-                h,
-            );
+        if t == 0 {
+            tape.gates_hidden.fill(0.0); // h_0 = 0, so W_hh·h_0 = 0
+        } else {
+            let previous = tape.hidden.slice(s![(t - 1) * batch..t * batch, ..]);
+            let gh = tape.gates_hidden.view_mut();
+            matmul(previous, &weights.get(1), gh, Init::Zero, Epilogue::None);
         }
+        let (done, current) = slice_of_mut(&mut tape.hidden).split_at_mut(t * batch * h);
+        let previous = (t > 0).then(|| &done[(t - 1) * batch * h..]);
+        gates_forward(
+            slice_of(&tape.gates_input),
+            slice_of(&tape.gates_hidden),
+            b_hh,
+            rows_of_mut(&mut tape.reset, now.clone()),
+            rows_of_mut(&mut tape.update, now.clone()),
+            rows_of_mut(&mut tape.candidate, now.clone()),
+            rows_of_mut(&mut tape.hidden_candidate, now),
+            previous,
+            &mut current[..batch * h],
+            h,
+        );
     }
 
     /// BPTT given the forward's input rows `x`, one step at a time like the forward (the
@@ -210,71 +235,100 @@ impl Gru {
         grads: &mut Gru,
         input_grad: Option<Option<ArrayView2<f32>>>,
     ) {
-        let h = self.hidden_size();
         let (steps, batch) = (tape.steps, tape.batch);
         let rows = steps * batch;
-        assert_eq!(tape.hidden.nrows(), rows, "backward without forward");
         assert_eq!(x.dim(), (rows, self.inputs()), "GRU backward input shape");
-        assert_eq!(d_out.dim(), (rows, h), "GRU d_out shape");
-        let d_out = d_out.as_standard_layout();
-        let d_out = d_out.as_slice().expect("standard layout");
+        self.begin_backward(tape);
+        let mut d_input = std::mem::take(&mut tape.d_input);
+        if input_grad.is_some() {
+            ensure_shape(&mut d_input, rows, self.inputs());
+        }
+        let weights = self.backward_weights();
+        for t in (0..steps).rev() {
+            let now = t * batch..(t + 1) * batch;
+            let d_x = input_grad.map(|mask| {
+                let mask = mask.map(|y| y.slice_move(s![now.clone(), ..]));
+                (d_input.slice_mut(s![now.clone(), ..]), mask)
+            });
+            let d_out_t = d_out.slice(s![now.clone(), ..]);
+            self.backward_step(t, x.slice(s![now, ..]), d_out_t, &weights, grads, tape, d_x);
+        }
+        tape.d_input = d_input;
+    }
+
+    /// Prepares the tape for [`Gru::backward_step`] over the last forward (steps in reverse).
+    pub(crate) fn begin_backward(&self, tape: &mut GruTape) {
+        let (h, batch) = (self.hidden_size(), tape.batch);
+        assert_eq!(
+            tape.hidden.nrows(),
+            tape.steps * batch,
+            "backward without forward"
+        );
         ensure_shape(&mut tape.d_gates_input, batch, 3 * h);
         ensure_shape(&mut tape.d_gates_hidden, batch, 3 * h);
         ensure_shape(&mut tape.d_hidden_carry, batch, h);
-        if input_grad.is_some() {
-            ensure_shape(&mut tape.d_input, rows, self.inputs());
-        }
         tape.d_hidden_carry.fill(0.0);
-        let weights = PackedSet::new([self.weight_hh.view(), self.weight_ih.view()], Layout::AsIs);
-        let (w_hh, w_ih) = (weights.get(0), weights.get(1));
-        let Gru {
-            weight_ih: g_w_ih,
-            weight_hh: g_w_hh,
-            bias_ih: g_b_ih,
-            bias_hh: g_b_hh,
-        } = grads;
-        let g_b_ih = g_b_ih.as_slice_mut().expect("contiguous");
-        let g_b_hh = g_b_hh.as_slice_mut().expect("contiguous");
+    }
 
-        for t in (0..steps).rev() {
-            let now = t * batch..(t + 1) * batch;
-            // h_{t-1}; at t = 0 it is the zero start state.
-            let previous = (t > 0).then(|| tape.hidden.slice(s![(t - 1) * batch..t * batch, ..]));
-            gates_backward(
-                &d_out[now.start * h..now.end * h],
-                previous.map(|p| p.to_slice().expect("contiguous")),
-                rows_of(&tape.reset, now.clone()),
-                rows_of(&tape.update, now.clone()),
-                rows_of(&tape.candidate, now.clone()),
-                rows_of(&tape.hidden_candidate, now.clone()),
-                slice_of_mut(&mut tape.d_hidden_carry),
-                slice_of_mut(&mut tape.d_gates_input),
-                slice_of_mut(&mut tape.d_gates_hidden),
-                h,
+    /// W_hh and W_ih packed for [`Gru::backward_step`].
+    pub(crate) fn backward_weights(&self) -> PackedSet<'_> {
+        PackedSet::new([self.weight_hh.view(), self.weight_ih.view()], Layout::AsIs)
+    }
+
+    /// Step `t` of BPTT: `x_t` is the step's input, `d_out_t` = ∂L/∂h_t from above. Adds
+    /// the step's parameter gradients; with `d_x` = (buffer, mask) also writes ∂L/∂x_t
+    /// (times [mask > 0] when a mask is given).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn backward_step(
+        &self,
+        t: usize,
+        x_t: ArrayView2<f32>,
+        d_out_t: ArrayView2<f32>,
+        weights: &PackedSet,
+        grads: &mut Gru,
+        tape: &mut GruTape,
+        d_x: Option<(ArrayViewMut2<f32>, Option<ArrayView2<f32>>)>,
+    ) {
+        let (h, batch) = (self.hidden_size(), tape.batch);
+        assert_eq!(d_out_t.dim(), (batch, h), "GRU d_out shape");
+        let d_out_t = d_out_t.as_standard_layout();
+        let now = t * batch..(t + 1) * batch;
+        // h_{t-1}; at t = 0 it is the zero start state.
+        let previous = (t > 0).then(|| tape.hidden.slice(s![(t - 1) * batch..t * batch, ..]));
+        gates_backward(
+            d_out_t.as_slice().expect("standard layout"),
+            previous.map(|p| p.to_slice().expect("contiguous")),
+            rows_of(&tape.reset, now.clone()),
+            rows_of(&tape.update, now.clone()),
+            rows_of(&tape.candidate, now.clone()),
+            rows_of(&tape.hidden_candidate, now),
+            slice_of_mut(&mut tape.d_hidden_carry),
+            slice_of_mut(&mut tape.d_gates_input),
+            slice_of_mut(&mut tape.d_gates_hidden),
+            h,
+        );
+        let (d_gi, d_gh) = (tape.d_gates_input.view(), tape.d_gates_hidden.view());
+        let b_ih = grads.bias_ih.as_slice_mut().expect("contiguous");
+        matmul_at_b(d_gi, x_t, grads.weight_ih.view_mut(), Some(b_ih));
+        let b_hh = grads.bias_hh.as_slice_mut().expect("contiguous");
+        if let Some(previous) = previous {
+            matmul_at_b(d_gh, previous, grads.weight_hh.view_mut(), Some(b_hh));
+            // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
+            let carry = tape.d_hidden_carry.view_mut();
+            matmul(
+                d_gh,
+                &weights.get(0),
+                carry,
+                Init::Accumulate,
+                Epilogue::None,
             );
-            let (d_gi, d_gh) = (tape.d_gates_input.view(), tape.d_gates_hidden.view());
-            matmul_at_b(
-                d_gi,
-                x.slice(s![now.clone(), ..]),
-                g_w_ih.view_mut(),
-                Some(&mut *g_b_ih),
-            );
-            if let Some(previous) = previous {
-                matmul_at_b(d_gh, previous, g_w_hh.view_mut(), Some(&mut *g_b_hh));
-                // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
-                let carry = tape.d_hidden_carry.view_mut();
-                matmul(d_gh, &w_hh, carry, Init::Accumulate, Epilogue::None);
-            } else {
-                // h_0 = 0: only the bias sees this step's hidden-side gradient.
-                add_column_sums(d_gh, g_b_hh);
-            }
-            if let Some(mask) = input_grad {
-                let d_x = tape.d_input.slice_mut(s![now.clone(), ..]);
-                let epilogue = mask.map_or(Epilogue::None, |y| {
-                    Epilogue::ReluMask(y.slice_move(s![now, ..]))
-                });
-                matmul(d_gi, &w_ih, d_x, Init::Zero, epilogue);
-            }
+        } else {
+            // h_0 = 0: only the bias sees this step's hidden-side gradient.
+            add_column_sums(d_gh, b_hh);
+        }
+        if let Some((d_x, mask)) = d_x {
+            let epilogue = mask.map_or(Epilogue::None, Epilogue::ReluMask);
+            matmul(d_gi, &weights.get(1), d_x, Init::Zero, epilogue);
         }
     }
 
