@@ -410,11 +410,6 @@ impl GruTape {
     pub(crate) fn output_rows(&self) -> ArrayView2<'_, f32> {
         self.hidden.view()
     }
-
-    /// ∂L/∂input rows of the last backward that asked for it.
-    pub(crate) fn input_grad_rows(&self) -> ArrayView2<'_, f32> {
-        self.d_input.view()
-    }
 }
 
 impl Params for Gru {

@@ -4,7 +4,10 @@
 
 use ndarray::{Array2, ArrayView2, ArrayView3};
 
+use ndarray::s;
+
 use super::gru::{Gru, GruState, GruTape};
+use super::kernels::{matmul, Epilogue, Init, Layout, PackedSet};
 use super::linear::Linear;
 use super::mlp::{ensure_shape, Mlp, MlpTape, MlpWorkspace};
 use super::{Params, Tensor, TensorMut};
@@ -19,10 +22,15 @@ pub struct GruNet {
 }
 
 /// Training forward state of a [`GruNet`]; reuse it across steps.
+///
+/// The encoder output is kept for one time step only (`[B, embed]`) and recomputed in
+/// backward: the encoder is the cheapest layer (21 inputs), while a whole-batch copy of
+/// its output would be written once and read three times through memory.
 #[derive(Clone, Debug, Default)]
 pub struct GruNetTape {
     input: Array2<f32>,
     embedded: Array2<f32>,
+    d_embedded: Array2<f32>,
     gru: GruTape,
     head: MlpTape,
 }
@@ -65,17 +73,37 @@ impl GruNet {
     pub fn forward_train(&self, x: ArrayView3<f32>, tape: &mut GruNetTape) {
         let (steps, batch, inputs) = x.dim();
         let rows = steps * batch;
+        assert_eq!(inputs, self.inputs(), "GruNet input width");
         ensure_shape(&mut tape.input, rows, inputs);
         tape.input
             .assign(&x.to_shape((rows, inputs)).expect("reshape [T,B,in]"));
-        ensure_shape(&mut tape.embedded, rows, self.encoder.outputs());
-        let embedded = tape.embedded.view_mut();
-        self.encoder
-            .forward_fused(tape.input.view(), embedded, true);
-        self.gru
-            .forward_rows(tape.embedded.view(), steps, &mut tape.gru);
+        ensure_shape(&mut tape.embedded, batch, self.encoder.outputs());
+        self.gru.begin_forward(steps, batch, &mut tape.gru);
+        let gru_weights = self.gru.forward_weights();
+        let encoder = PackedSet::new([self.encoder.weight.view()], Layout::Transposed);
+        for t in 0..steps {
+            self.embed_step(
+                &encoder,
+                tape.input.slice(s![t * batch..(t + 1) * batch, ..]),
+                &mut tape.embedded,
+            );
+            self.gru
+                .forward_step(t, tape.embedded.view(), &gru_weights, &mut tape.gru);
+        }
         self.head
             .forward_keeping(tape.gru.output_rows(), &mut tape.head);
+    }
+
+    /// `out = ReLU(x_t·W_encᵀ + b_enc)` for one step's rows.
+    fn embed_step(&self, encoder: &PackedSet, x_t: ArrayView2<f32>, out: &mut Array2<f32>) {
+        let bias = self.encoder.bias.as_slice().expect("contiguous");
+        matmul(
+            x_t,
+            &encoder.get(0),
+            out.view_mut(),
+            Init::Bias(bias),
+            Epilogue::Relu,
+        );
     }
 
     /// Backward of the last forward; `d_out: [T, B, out]`. Adds to `grads`.
@@ -92,18 +120,38 @@ impl GruNet {
         let GruNetTape {
             input,
             embedded,
+            d_embedded,
             gru,
             head,
         } = tape;
         self.head
             .backward_from(gru.output_rows(), head, d_out, &mut grads.head, true);
         let d_hidden = head.input_grad();
-        // The GRU's input gradient comes back already masked by the encoder's ReLU.
-        let through_relu = Some(Some(embedded.view()));
-        self.gru
-            .backward_rows(embedded.view(), gru, d_hidden, &mut grads.gru, through_relu);
-        self.encoder
-            .accumulate_grads(input.view(), gru.input_grad_rows(), &mut grads.encoder);
+        let (steps, batch) = (d_hidden.nrows() / embedded.nrows(), embedded.nrows());
+        ensure_shape(d_embedded, batch, self.encoder.outputs());
+        self.gru.begin_backward(gru);
+        let gru_weights = self.gru.backward_weights();
+        let encoder = PackedSet::new([self.encoder.weight.view()], Layout::Transposed);
+        for t in (0..steps).rev() {
+            let now = t * batch..(t + 1) * batch;
+            let x_t = input.slice(s![now.clone(), ..]);
+            // The same kernel on the same rows as in the forward: bit-identical.
+            self.embed_step(&encoder, x_t, embedded);
+            // ∂L/∂(encoder pre-activation): the GRU's input gradient masked by the ReLU.
+            let d_x = Some((d_embedded.view_mut(), Some(embedded.view())));
+            let d_hidden_t = d_hidden.slice(s![now, ..]);
+            self.gru.backward_step(
+                t,
+                embedded.view(),
+                d_hidden_t,
+                &gru_weights,
+                &mut grads.gru,
+                gru,
+                d_x,
+            );
+            self.encoder
+                .accumulate_grads(x_t, d_embedded.view(), &mut grads.encoder);
+        }
     }
 
     /// A zero recurrent state for `batch` rows.
