@@ -9,11 +9,7 @@ fn main() {
     let args = cli::Cli::parse();
     if let Err(e) = cli::run(args) {
         // One line: what failed, with its causes joined on the same line.
-        let msg = e
-            .chain()
-            .map(|c| c.to_string())
-            .collect::<Vec<_>>()
-            .join(": ");
+        let msg = e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ");
         eprintln!("mpeds: error: {msg}");
         std::process::exit(1);
     }

@@ -31,33 +31,13 @@ fn every_recording_replays_within_tolerance() {
         let r = check_file(&f).unwrap();
         assert_eq!(r.episodes, 8);
         assert_eq!(r.steps, 8 * 26);
-        assert!(
-            r.mismatches.is_empty(),
-            "{}: {:?}",
-            f.display(),
-            r.mismatches
-        );
-        let free_tol = if r.policy == "chase" {
-            TOL_FREE_CHASE
-        } else {
-            TOL_FREE_RANDOM
-        };
+        assert!(r.mismatches.is_empty(), "{}: {:?}", f.display(), r.mismatches);
+        let free_tol = if r.policy == "chase" { TOL_FREE_CHASE } else { TOL_FREE_RANDOM };
         // 1 reset row + 5 fields in each of the two replays, each within its tolerance.
         assert_eq!(r.deviations.len(), 11, "{}", f.display());
         for d in &r.deviations {
-            let tol = if d.mode == "free" {
-                free_tol
-            } else {
-                TOL_TEACHER
-            };
-            assert!(
-                d.worst <= tol,
-                "{}: {} {} deviates by {:e}",
-                f.display(),
-                d.mode,
-                d.field,
-                d.worst
-            );
+            let tol = if d.mode == "free" { free_tol } else { TOL_TEACHER };
+            assert!(d.worst <= tol, "{}: {} {} deviates by {:e}", f.display(), d.mode, d.field, d.worst);
         }
         assert!(r.passed());
     }
@@ -67,8 +47,7 @@ fn every_recording_replays_within_tolerance() {
 #[test]
 fn replay_detects_a_perturbed_recording() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/jaxmarl/simple_tag.json");
-    let mut v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
     let dir = tempfile::tempdir().unwrap();
 
     let mut reward = v.clone();
@@ -78,40 +57,22 @@ fn replay_detects_a_perturbed_recording() {
     std::fs::write(&p, reward.to_string()).unwrap();
     let rep = check_file(&p).unwrap();
     assert!(!rep.passed());
-    let bad: Vec<_> = rep
-        .deviations
-        .iter()
-        .filter(|d| !d.ok())
-        .map(|d| (d.mode, d.field))
-        .collect();
-    assert_eq!(
-        bad,
-        vec![("teacher", "rewards")],
-        "only the teacher-forced reward is off by more than 1e-5"
-    );
+    let bad: Vec<_> = rep.deviations.iter().filter(|d| !d.ok()).map(|d| (d.mode, d.field)).collect();
+    assert_eq!(bad, vec![("teacher", "rewards")], "only the teacher-forced reward is off by more than 1e-5");
 
     v["episodes"][0]["steps"][25]["next_state"]["done"] = serde_json::json!(false);
     let p = dir.path().join("done.json");
     std::fs::write(&p, v.to_string()).unwrap();
     let rep = check_file(&p).unwrap();
     assert!(!rep.passed());
-    assert!(
-        rep.mismatches
-            .iter()
-            .any(|m| m.contains("episode 0 t 25 done")),
-        "{:?}",
-        rep.mismatches
-    );
+    assert!(rep.mismatches.iter().any(|m| m.contains("episode 0 t 25 done")), "{:?}", rep.mismatches);
 }
 
 fn mean_std(xs: impl Iterator<Item = f32>) -> (f64, f64) {
     let v: Vec<f64> = xs.map(|x| x as f64).collect();
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
-    (
-        m,
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
-    )
+    (m, (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt())
 }
 
 /// JaxMARL 0.2.0, 4096 random episodes (mpe-spec.md §5): the first agent's return.
@@ -119,22 +80,12 @@ fn mean_std(xs: impl Iterator<Item = f32>) -> (f64, f64) {
 /// the episodes, must agree: the mean within ±1 (the bar), the std within 0.6.
 #[test]
 fn random_policy_returns_match_jaxmarl() {
-    for (kind, mean, std) in [
-        (EnvKind::Spread, -27.6, 8.3),
-        (EnvKind::Reference, -29.3, 10.7),
-        (EnvKind::TagRaw, 4.49, 10.9),
-    ] {
+    for (kind, mean, std) in [(EnvKind::Spread, -27.6, 8.3), (EnvKind::Reference, -29.3, 10.7), (EnvKind::TagRaw, 4.49, 10.9)] {
         let na = kind.scenario().spec().num_agents();
         let r = random_policy_returns(kind, 4096, 2024, 1024);
         let (m, s) = mean_std(r.iter().step_by(na).copied());
-        assert!(
-            (m - mean).abs() <= 1.0,
-            "{kind}: mean {m:.2} vs JaxMARL {mean}"
-        );
-        assert!(
-            (s - std).abs() <= 0.6,
-            "{kind}: std {s:.2} vs JaxMARL {std}"
-        );
+        assert!((m - mean).abs() <= 1.0, "{kind}: mean {m:.2} vs JaxMARL {mean}");
+        assert!((s - std).abs() <= 0.6, "{kind}: std {s:.2} vs JaxMARL {std}");
     }
     // tag-raw's prey: −16.7 ± 21.3.
     let r = random_policy_returns(EnvKind::TagRaw, 4096, 2024, 1024);

@@ -27,27 +27,11 @@ fn episodes_are_26_transitions_and_auto_reset_keeps_the_terminal_obs() {
             if done {
                 let mut o = vec![0.0; ol];
                 sc.observe(&manual, &mut o);
-                assert_eq!(
-                    &env.terminal_obs()[2 * ol..3 * ol],
-                    &o[..],
-                    "{kind}: terminal obs kept"
-                );
-                assert_eq!(
-                    env.states()[2].step,
-                    0,
-                    "{kind}: reset after the 26th transition"
-                );
-                assert_eq!(
-                    env.episodes()[2],
-                    2 + 5,
-                    "{kind}: env b's next episode is b + B"
-                );
+                assert_eq!(&env.terminal_obs()[2 * ol..3 * ol], &o[..], "{kind}: terminal obs kept");
+                assert_eq!(env.states()[2].step, 0, "{kind}: reset after the 26th transition");
+                assert_eq!(env.episodes()[2], 2 + 5, "{kind}: env b's next episode is b + B");
                 let fresh = sc.reset(&mut Rng::stream(11, 7));
-                assert_eq!(
-                    env.states()[2],
-                    fresh,
-                    "{kind}: reset depends only on (seed, episode)"
-                );
+                assert_eq!(env.states()[2], fresh, "{kind}: reset depends only on (seed, episode)");
             } else {
                 assert_eq!(env.states()[2], manual);
             }
@@ -59,10 +43,7 @@ fn episodes_are_26_transitions_and_auto_reset_keeps_the_terminal_obs() {
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let mut env = EnvKind::Tag.vec_env(1000, 3);
             let mut actions = vec![0u8; 1000 * 3];
@@ -109,17 +90,9 @@ fn bad_actions_are_errors_not_panics() {
     let mut env = EnvKind::Spread.vec_env(2, 0);
     assert_eq!(
         env.step(&[0, 1, 2, 3, 4, 5]),
-        Err(StepError::OutOfRange {
-            env: 1,
-            agent: 2,
-            action: 5,
-            num_actions: 5
-        })
+        Err(StepError::OutOfRange { env: 1, agent: 2, action: 5, num_actions: 5 })
     );
-    assert!(matches!(
-        env.step(&[0, 1]),
-        Err(StepError::WrongLength { .. })
-    ));
+    assert!(matches!(env.step(&[0, 1]), Err(StepError::WrongLength { .. })));
     assert_eq!(env.states()[0].step, 0, "a rejected step changes nothing");
 }
 
@@ -129,10 +102,5 @@ fn the_scripted_evader_escapes_random_chasers() {
     let raw = mpeds::env::vec::random_policy_returns(EnvKind::TagRaw, 2048, 9, 512);
     let coop = mpeds::env::vec::random_policy_returns(EnvKind::Tag, 2048, 9, 512);
     let mean = |v: &[f32], n: usize| v.iter().step_by(n).sum::<f32>() / 2048.0;
-    assert!(
-        mean(&coop, 3) < 0.5 * mean(&raw, 4),
-        "{} vs {}",
-        mean(&coop, 3),
-        mean(&raw, 4)
-    );
+    assert!(mean(&coop, 3) < 0.5 * mean(&raw, 4), "{} vs {}", mean(&coop, 3), mean(&raw, 4));
 }

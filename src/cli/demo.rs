@@ -35,10 +35,7 @@ fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    println!(
-        "random actions, {} episodes of 26 steps per env (seed {})",
-        args.episodes, args.seed
-    );
+    println!("random actions, {} episodes of 26 steps per env (seed {})", args.episodes, args.seed);
     println!(
         "{:<10} {:>16} {:>18} {:>18} {:>14}",
         "env", "team return", "first agent's", "JaxMARL 0.2.0", "env-steps/s"
@@ -47,16 +44,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let spec = kind.scenario().spec().clone();
         let na = spec.num_agents();
         let per_agent = random_policy_returns(kind, args.episodes as usize, args.seed, 1024);
-        let team: Vec<f32> = per_agent
-            .chunks_exact(na)
-            .map(|r| spec.team_return(r))
-            .collect();
+        let team: Vec<f32> = per_agent.chunks_exact(na).map(|r| spec.team_return(r)).collect();
         let first: Vec<f32> = per_agent.iter().step_by(na).copied().collect();
         let (mean, std) = mean_std(&team);
         let (mean0, std0) = mean_std(&first);
-        let jax = jaxmarl_random(kind)
-            .map(|(m, s)| format!("{m:+.2} ± {s:.1}"))
-            .unwrap_or_else(|| "(scripted prey)".into());
+        let jax = jaxmarl_random(kind).map(|(m, s)| format!("{m:+.2} ± {s:.1}")).unwrap_or_else(|| "(scripted prey)".into());
         let mut env = kind.vec_env(1024, args.seed);
         let mut actions = Vec::new();
         run_random(env.as_mut(), 26, &mut actions);
@@ -73,9 +65,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     println!("team return: spread, reference: mean over agents; tag, tag-raw: the adversaries'.");
-    println!(
-        "first agent's: agent_0 (adversary_0 in tag), the number JaxMARL's reference values give."
-    );
+    println!("first agent's: agent_0 (adversary_0 in tag), the number JaxMARL's reference values give.");
     Ok(())
 }
 

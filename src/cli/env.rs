@@ -74,10 +74,7 @@ pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
 }
 
 fn list(args: ListArgs) -> anyhow::Result<()> {
-    let specs: Vec<_> = EnvKind::ALL
-        .iter()
-        .map(|k| k.scenario().spec().clone())
-        .collect();
+    let specs: Vec<_> = EnvKind::ALL.iter().map(|k| k.scenario().spec().clone()).collect();
     if args.json {
         let rows: Vec<_> = specs
             .iter()
@@ -92,17 +89,9 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(());
     }
-    println!(
-        "{:<10} {:<22} {:>6} {:<14} {:>7} {:>7}  description",
-        "env", "follows", "agents", "obs dims", "actions", "steps"
-    );
+    println!("{:<10} {:<22} {:>6} {:<14} {:>7} {:>7}  description", "env", "follows", "agents", "obs dims", "actions", "steps");
     for s in &specs {
-        let dims = s
-            .obs_dims
-            .iter()
-            .map(|d| d.to_string())
-            .collect::<Vec<_>>()
-            .join(",");
+        let dims = s.obs_dims.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(",");
         println!(
             "{:<10} {:<22} {:>6} {:<14} {:>7} {:>7}  {}",
             s.name,
@@ -131,10 +120,7 @@ fn check(args: CheckArgs) -> anyhow::Result<()> {
     }
     let failed = reports.iter().filter(|r| !r.passed()).count();
     if failed > 0 {
-        bail!(
-            "{failed} of {} recordings deviate from JaxMARL beyond tolerance",
-            reports.len()
-        );
+        bail!("{failed} of {} recordings deviate from JaxMARL beyond tolerance", reports.len());
     }
     if !args.json {
         println!("all {} recordings within tolerance", reports.len());
@@ -153,19 +139,11 @@ fn print_report(r: &Report) {
         r.episodes,
         r.steps
     );
-    println!(
-        "  {:<8} {:<8} {:>11} {:>9}  {:<4} worst at",
-        "replay", "field", "worst |Δ|", "tol", ""
-    );
+    println!("  {:<8} {:<8} {:>11} {:>9}  {:<4} worst at", "replay", "field", "worst |Δ|", "tol", "");
     for d in &r.deviations {
-        let at =
-            d.at.map(|(e, t, k)| format!("episode {e} t {t} [{k}]"))
-                .unwrap_or_default();
+        let at = d.at.map(|(e, t, k)| format!("episode {e} t {t} [{k}]")).unwrap_or_default();
         let verdict = if d.ok() { "ok" } else { "FAIL" };
-        println!(
-            "  {:<8} {:<8} {:>11.3e} {:>9.0e}  {:<4} {}",
-            d.mode, d.field, d.worst, d.tolerance, verdict, at
-        );
+        println!("  {:<8} {:<8} {:>11.3e} {:>9.0e}  {:<4} {}", d.mode, d.field, d.worst, d.tolerance, verdict, at);
     }
     if r.mismatches.is_empty() {
         println!("  exact    done, step, dones, goal, constants: ok");
@@ -182,10 +160,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
         bail!("--seconds must be a positive number, got {}", args.seconds);
     }
     if let Some(t) = args.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t as usize)
-            .build_global()
-            .context("starting the thread pool")?;
+        rayon::ThreadPoolBuilder::new().num_threads(t as usize).build_global().context("starting the thread pool")?;
     }
     let batch = args.batch as usize;
     let mut env = args.env.vec_env(batch, args.seed);
@@ -215,12 +190,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
         elapsed,
         rates.len()
     );
-    println!(
-        "min {:.0}  median {:.0}  max {:.0} env-steps/s",
-        rates[0],
-        median,
-        rates[rates.len() - 1]
-    );
+    println!("min {:.0}  median {:.0}  max {:.0} env-steps/s", rates[0], median, rates[rates.len() - 1]);
     println!("{median:.0} env-steps/s");
     Ok(())
 }

@@ -89,12 +89,7 @@ pub enum EnvKind {
 }
 
 impl EnvKind {
-    pub const ALL: [EnvKind; 4] = [
-        EnvKind::Spread,
-        EnvKind::Reference,
-        EnvKind::Tag,
-        EnvKind::TagRaw,
-    ];
+    pub const ALL: [EnvKind; 4] = [EnvKind::Spread, EnvKind::Reference, EnvKind::Tag, EnvKind::TagRaw];
 
     pub fn name(self) -> &'static str {
         match self {

@@ -32,8 +32,7 @@ impl Reference {
                 obs_dims: vec![21; AGENTS],
                 num_actions: 50,
                 team: TeamReturn::MeanOverAgents,
-                summary:
-                    "2 agents reach goals only the other knows; 50 actions = 5 moves x 10 words",
+                summary: "2 agents reach goals only the other knows; 50 actions = 5 moves x 10 words",
             },
             world: world.finish(),
         }
@@ -87,11 +86,7 @@ impl Scenario for Reference {
                 o[3 + 2 * l] = s.pos[AGENTS + l][1] - py;
             }
             for g in 0..3 {
-                o[8 + g] = if g == s.goal[j] as usize {
-                    GOAL_ON
-                } else {
-                    GOAL_OFF
-                };
+                o[8 + g] = if g == s.goal[j] as usize { GOAL_ON } else { GOAL_OFF };
             }
             self.world.comm_vector(s, j, &mut o[11..21]);
         }

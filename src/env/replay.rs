@@ -135,39 +135,16 @@ struct Tracker {
 }
 
 impl Tracker {
-    fn see(
-        &mut self,
-        mode: &'static str,
-        field: &'static str,
-        tol: f64,
-        ep: u64,
-        t: usize,
-        ours: &[f32],
-        theirs: &[f32],
-    ) {
-        let d = match self
-            .devs
-            .iter_mut()
-            .find(|d| d.mode == mode && d.field == field)
-        {
+    fn see(&mut self, mode: &'static str, field: &'static str, tol: f64, ep: u64, t: usize, ours: &[f32], theirs: &[f32]) {
+        let d = match self.devs.iter_mut().find(|d| d.mode == mode && d.field == field) {
             Some(d) => d,
             None => {
-                self.devs.push(Deviation {
-                    mode,
-                    field,
-                    worst: 0.0,
-                    tolerance: tol,
-                    at: None,
-                });
+                self.devs.push(Deviation { mode, field, worst: 0.0, tolerance: tol, at: None });
                 self.devs.last_mut().unwrap()
             }
         };
         if ours.len() != theirs.len() {
-            self.mismatches.push(format!(
-                "{mode} episode {ep} t {t}: {field} has {} values, expected {}",
-                ours.len(),
-                theirs.len()
-            ));
+            self.mismatches.push(format!("{mode} episode {ep} t {t}: {field} has {} values, expected {}", ours.len(), theirs.len()));
             return;
         }
         for (k, (&a, &b)) in ours.iter().zip(theirs).enumerate() {
@@ -185,8 +162,7 @@ impl Tracker {
 
     fn exact<T: PartialEq + std::fmt::Debug>(&mut self, what: &str, ours: T, theirs: T) {
         if ours != theirs && self.mismatches.len() < 20 {
-            self.mismatches
-                .push(format!("{what}: port {ours:?}, JaxMARL {theirs:?}"));
+            self.mismatches.push(format!("{what}: port {ours:?}, JaxMARL {theirs:?}"));
         }
     }
 }
@@ -194,48 +170,33 @@ impl Tracker {
 /// Load one recording and replay all its episodes.
 pub fn check_file(path: &Path) -> Result<Report, ReplayError> {
     let text = std::fs::read_to_string(path).map_err(|e| ReplayError::Io(path.into(), e))?;
-    let value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| ReplayError::Json(path.into(), e))?;
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| ReplayError::Json(path.into(), e))?;
     match value.get("format").and_then(|f| f.as_str()) {
         Some(FORMAT) => {}
         Some(other) => return Err(ReplayError::Format(path.into(), other.into())),
         None => return Err(ReplayError::Format(path.into(), "<missing>".into())),
     }
-    let rec: Recording = serde_json::from_value(value)
-        .map_err(|e| ReplayError::Malformed(path.into(), e.to_string()))?;
-    let kind = EnvKind::from_jaxmarl_scenario(&rec.scenario)
-        .ok_or_else(|| ReplayError::Scenario(path.into(), rec.scenario.clone()))?;
+    let rec: Recording = serde_json::from_value(value).map_err(|e| ReplayError::Malformed(path.into(), e.to_string()))?;
+    let kind = EnvKind::from_jaxmarl_scenario(&rec.scenario).ok_or_else(|| ReplayError::Scenario(path.into(), rec.scenario.clone()))?;
     let scenario = kind.scenario();
-    check_recording(path, &rec, scenario.as_ref())
-        .map_err(|m| ReplayError::Malformed(path.into(), m))
+    check_recording(path, &rec, scenario.as_ref()).map_err(|m| ReplayError::Malformed(path.into(), m))
 }
 
 fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Report, String> {
     let spec = sc.spec();
     let w = sc.world();
     let na = spec.num_agents();
-    if rec.agents.len() != na
-        || rec.obs_dim != spec.obs_dims
-        || rec.action_n.iter().any(|&n| n != spec.num_actions)
-    {
+    if rec.agents.len() != na || rec.obs_dim != spec.obs_dims || rec.action_n.iter().any(|&n| n != spec.num_actions) {
         return Err(format!(
             "agents {:?} / obs_dim {:?} / action_n {:?} do not describe {} (agents {:?}, obs_dim {:?}, {} actions)",
             rec.agents, rec.obs_dim, rec.action_n, spec.name, spec.agents, spec.obs_dims, spec.num_actions
         ));
     }
-    let mut tr = Tracker {
-        devs: Vec::new(),
-        mismatches: Vec::new(),
-    };
+    let mut tr = Tracker { devs: Vec::new(), mismatches: Vec::new() };
     check_constants(&mut tr, &rec.constants, sc);
-    let free_tol = if rec.policy == "chase" {
-        TOL_FREE_CHASE
-    } else {
-        TOL_FREE_RANDOM
-    };
+    let free_tol = if rec.policy == "chase" { TOL_FREE_CHASE } else { TOL_FREE_RANDOM };
     let to_state = |s: &RecState, what: &str| {
-        w.state_from_arrays(&s.p_pos, &s.p_vel, &s.c, s.goal, s.step, s.done)
-            .map_err(|e| format!("{what}: {e}"))
+        w.state_from_arrays(&s.p_pos, &s.p_vel, &s.c, s.goal, s.step, s.done).map_err(|e| format!("{what}: {e}"))
     };
     let mut obs = vec![0.0f32; spec.obs_len()];
     let mut rewards = vec![0.0f32; na];
@@ -244,56 +205,25 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
         let e = ep.index;
         let start = to_state(&ep.initial_state, &format!("episode {e} initial_state"))?;
         sc.observe(&start, &mut obs);
-        tr.see(
-            "reset",
-            "obs",
-            TOL_TEACHER,
-            e,
-            0,
-            &obs,
-            &flat(&ep.initial_obs),
-        );
+        tr.see("reset", "obs", TOL_TEACHER, e, 0, &obs, &flat(&ep.initial_obs));
         let mut prev = start;
         let mut free = start;
         for (t, st) in ep.steps.iter().enumerate() {
-            if st.actions.len() != na || st.actions.iter().any(|&a| a as usize >= spec.num_actions)
-            {
-                return Err(format!(
-                    "episode {e} t {t}: actions {:?} are not {na} values in 0..{}",
-                    st.actions, spec.num_actions
-                ));
+            if st.actions.len() != na || st.actions.iter().any(|&a| a as usize >= spec.num_actions) {
+                return Err(format!("episode {e} t {t}: actions {:?} are not {na} values in 0..{}", st.actions, spec.num_actions));
             }
             let actions: Vec<u8> = st.actions.iter().map(|&a| a as u8).collect();
             let next = to_state(&st.next_state, &format!("episode {e} t {t} next_state"))?;
-            for (mode, tol, s) in [
-                ("teacher", TOL_TEACHER, &mut prev),
-                ("free", free_tol, &mut free),
-            ] {
+            for (mode, tol, s) in [("teacher", TOL_TEACHER, &mut prev), ("free", free_tol, &mut free)] {
                 sc.step(s, &actions, &mut rewards);
                 sc.observe(s, &mut obs);
                 compare_state(&mut tr, mode, tol, e, t, w, s, &st.next_state);
                 tr.see(mode, "obs", tol, e, t, &obs, &flat(&st.obs));
                 tr.see(mode, "rewards", tol, e, t, &rewards, &st.rewards);
-                tr.exact(
-                    &format!("{mode} episode {e} t {t} done"),
-                    s.done,
-                    st.next_state.done,
-                );
-                tr.exact(
-                    &format!("{mode} episode {e} t {t} step"),
-                    s.step,
-                    st.next_state.step,
-                );
-                tr.exact(
-                    &format!("{mode} episode {e} t {t} dones"),
-                    vec![s.done; na],
-                    st.dones.clone(),
-                );
-                tr.exact(
-                    &format!("{mode} episode {e} t {t} done_all"),
-                    s.done,
-                    st.done_all,
-                );
+                tr.exact(&format!("{mode} episode {e} t {t} done"), s.done, st.next_state.done);
+                tr.exact(&format!("{mode} episode {e} t {t} step"), s.step, st.next_state.step);
+                tr.exact(&format!("{mode} episode {e} t {t} dones"), vec![s.done; na], st.dones.clone());
+                tr.exact(&format!("{mode} episode {e} t {t} done_all"), s.done, st.done_all);
                 if let Some(goal) = st.next_state.goal {
                     tr.exact(&format!("{mode} episode {e} t {t} goal"), s.goal, goal);
                 }
@@ -301,11 +231,7 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
             prev = next;
             steps += 1;
         }
-        tr.exact(
-            &format!("episode {e} length"),
-            ep.steps.len(),
-            super::EPISODE_LEN,
-        );
+        tr.exact(&format!("episode {e} length"), ep.steps.len(), super::EPISODE_LEN);
     }
     // Keep a stable order: reset, then each mode's fields in FIELDS order.
     let mut devs = Vec::new();
@@ -328,16 +254,7 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
     })
 }
 
-fn compare_state(
-    tr: &mut Tracker,
-    mode: &'static str,
-    tol: f64,
-    e: u64,
-    t: usize,
-    w: &super::World,
-    s: &State,
-    rec: &RecState,
-) {
+fn compare_state(tr: &mut Tracker, mode: &'static str, tol: f64, e: u64, t: usize, w: &super::World, s: &State, rec: &RecState) {
     let n = w.num_entities;
     let pos: Vec<f32> = s.pos[..n].iter().flatten().copied().collect();
     let vel: Vec<f32> = s.vel[..n].iter().flatten().copied().collect();
@@ -363,11 +280,7 @@ fn check_constants(tr: &mut Tracker, c: &Constants, sc: &dyn Scenario) {
     tr.exact("constants.silent", silent, c.silent.clone());
     tr.exact("constants.damping", w.damping, c.damping);
     tr.exact("constants.contact_force", w.contact_force, c.contact_force);
-    tr.exact(
-        "constants.contact_margin",
-        w.contact_margin,
-        c.contact_margin,
-    );
+    tr.exact("constants.contact_margin", w.contact_margin, c.contact_margin);
     tr.exact("constants.dt", w.dt, c.dt);
     tr.exact("constants.max_steps", w.max_steps, c.max_steps);
     tr.exact("constants.dim_c", w.dim_c, c.dim_c);

@@ -56,15 +56,11 @@ impl Scenario for Spread {
         // global = −Σ_landmarks min_agents ‖p_agent − p_landmark‖ (Euclidean, not squared)
         let mut global = 0.0f32;
         for l in AGENTS..AGENTS + LANDMARKS {
-            let nearest = (0..AGENTS)
-                .map(|a| dist(s.pos[a], s.pos[l]))
-                .fold(f32::INFINITY, f32::min);
+            let nearest = (0..AGENTS).map(|a| dist(s.pos[a], s.pos[l])).fold(f32::INFINITY, f32::min);
             global -= nearest;
         }
         for (i, r) in rewards.iter_mut().enumerate().take(AGENTS) {
-            let collisions = (0..AGENTS)
-                .filter(|&j| self.world.is_collision(s, i, j))
-                .count() as f32;
+            let collisions = (0..AGENTS).filter(|&j| self.world.is_collision(s, i, j)).count() as f32;
             *r = LOCAL_RATIO * -collisions + (1.0 - LOCAL_RATIO) * global;
         }
     }

@@ -99,10 +99,7 @@ const OBSTACLE_CLEARANCE: f32 = 0.05;
 pub fn evader_move(w: &World, s: &State) -> u8 {
     let horizon = LOOKAHEAD as f32 * w.dt;
     let chasers: [[f32; 2]; ADVERSARIES] = std::array::from_fn(|a| {
-        [
-            s.pos[a][0] + s.vel[a][0] * horizon,
-            s.pos[a][1] + s.vel[a][1] * horizon,
-        ]
+        [s.pos[a][0] + s.vel[a][0] * horizon, s.pos[a][1] + s.vel[a][1] * horizon]
     });
     let keep = 1.0 - w.damping;
     let (accel, cap, r_prey) = (w.accel[PREY], w.max_speed[PREY], w.radius[PREY]);
@@ -112,10 +109,7 @@ pub fn evader_move(w: &World, s: &State) -> u8 {
         let (mut p, mut v) = (s.pos[PREY], s.vel[PREY]);
         for _ in 0..LOOKAHEAD {
             p = [p[0] + v[0] * w.dt, p[1] + v[1] * w.dt];
-            v = [
-                v[0] * keep + ux * accel * w.dt,
-                v[1] * keep + uy * accel * w.dt,
-            ];
+            v = [v[0] * keep + ux * accel * w.dt, v[1] * keep + uy * accel * w.dt];
             let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
             if speed > cap {
                 v = [v[0] / speed * cap, v[1] / speed * cap];
@@ -161,15 +155,9 @@ impl Scenario for Tag {
         let mut moves = [0u8; 4];
         moves[..ADVERSARIES].copy_from_slice(&actions[..ADVERSARIES]);
         // The scripted prey decides on the state before the step, as a policy would.
-        moves[PREY] = if self.scripted_prey {
-            evader_move(&self.world, s)
-        } else {
-            actions[PREY]
-        };
+        moves[PREY] = if self.scripted_prey { evader_move(&self.world, s) } else { actions[PREY] };
         self.world.step(s, &moves, &[]);
-        let hits = (0..ADVERSARIES)
-            .filter(|&a| self.world.is_collision(s, PREY, a))
-            .count() as f32;
+        let hits = (0..ADVERSARIES).filter(|&a| self.world.is_collision(s, PREY, a)).count() as f32;
         rewards[..ADVERSARIES].fill(HIT_REWARD * hits);
         if !self.scripted_prey {
             let [x, y] = s.pos[PREY];
@@ -224,14 +212,7 @@ mod tests {
     fn evader_runs_from_a_lone_chaser_and_turns_at_the_wall() {
         let w = Tag::world();
         let mut s = State::default();
-        s.pos = [
-            [-0.3, 0.0],
-            [-5.0, 5.0],
-            [-5.0, -5.0],
-            [0.0, 0.0],
-            [5.0, 5.0],
-            [5.0, -5.0],
-        ];
+        s.pos = [[-0.3, 0.0], [-5.0, 5.0], [-5.0, -5.0], [0.0, 0.0], [5.0, 5.0], [5.0, -5.0]];
         // chaser to the left (others far away): run right (+x)
         assert_eq!(evader_move(&w, &s), 2);
         // pinned against the right wall with the chaser behind: slide along the wall

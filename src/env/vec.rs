@@ -20,19 +20,9 @@ const ACTION_STREAM: u64 = 0xA5A5_0000_0000_0001;
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum StepError {
     #[error("expected {expected} actions ({batch} envs x {agents} agents), got {got}")]
-    WrongLength {
-        expected: usize,
-        batch: usize,
-        agents: usize,
-        got: usize,
-    },
+    WrongLength { expected: usize, batch: usize, agents: usize, got: usize },
     #[error("action {action} of env {env}, agent {agent} is out of range 0..{num_actions}")]
-    OutOfRange {
-        env: usize,
-        agent: usize,
-        action: u8,
-        num_actions: usize,
-    },
+    OutOfRange { env: usize, agent: usize, action: u8, num_actions: usize },
 }
 
 /// The object-safe face of [`VecEnv`], so the CLI can pick an env at run time while
@@ -82,9 +72,7 @@ impl<S: Scenario> VecEnv<S> {
             terminal_obs: vec![0.0; batch * ol],
             rewards: vec![0.0; batch * na],
             dones: vec![false; batch],
-            action_rngs: (0..batch as u64)
-                .map(|b| Rng::stream(seed ^ ACTION_STREAM, b))
-                .collect(),
+            action_rngs: (0..batch as u64).map(|b| Rng::stream(seed ^ ACTION_STREAM, b)).collect(),
             scenario,
         };
         for b in 0..batch {
@@ -128,27 +116,12 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
 
     fn step(&mut self, actions: &[u8]) -> Result<(), StepError> {
         let spec = self.scenario.spec();
-        let (batch, na, ol, n_act) = (
-            self.states.len(),
-            spec.num_agents(),
-            spec.obs_len(),
-            spec.num_actions,
-        );
+        let (batch, na, ol, n_act) = (self.states.len(), spec.num_agents(), spec.obs_len(), spec.num_actions);
         if actions.len() != batch * na {
-            return Err(StepError::WrongLength {
-                expected: batch * na,
-                batch,
-                agents: na,
-                got: actions.len(),
-            });
+            return Err(StepError::WrongLength { expected: batch * na, batch, agents: na, got: actions.len() });
         }
         if let Some(i) = actions.iter().position(|&a| a as usize >= n_act) {
-            return Err(StepError::OutOfRange {
-                env: i / na,
-                agent: i % na,
-                action: actions[i],
-                num_actions: n_act,
-            });
+            return Err(StepError::OutOfRange { env: i / na, agent: i % na, action: actions[i], num_actions: n_act });
         }
         let scenario = &self.scenario;
         let (seed, stride) = (self.seed, batch as u64);
@@ -162,11 +135,7 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
             for b in 0..states.len() {
                 let s = &mut states[b];
                 let o = &mut obs[b * ol..(b + 1) * ol];
-                scenario.step(
-                    s,
-                    &actions[b * na..(b + 1) * na],
-                    &mut rewards[b * na..(b + 1) * na],
-                );
+                scenario.step(s, &actions[b * na..(b + 1) * na], &mut rewards[b * na..(b + 1) * na]);
                 dones[b] = s.done;
                 if s.done {
                     scenario.observe(s, &mut terminal[b * ol..(b + 1) * ol]);
@@ -227,12 +196,7 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
 /// Per-agent returns, `[episodes, num_agents]`, of `episodes` episodes under uniform
 /// random actions, run `batch` at a time; episode i is always the same episode of
 /// stream `seed`, whatever the batch.
-pub fn random_policy_returns(
-    kind: super::EnvKind,
-    episodes: usize,
-    seed: u64,
-    batch: usize,
-) -> Vec<f32> {
+pub fn random_policy_returns(kind: super::EnvKind, episodes: usize, seed: u64, batch: usize) -> Vec<f32> {
     let batch = batch.clamp(1, episodes.max(1));
     let mut env = kind.vec_env(batch, seed);
     let na = env.spec().num_agents();

@@ -105,12 +105,7 @@ impl World {
                     // softplus(x) underflows to exactly 0.0 in f32 once x < −104, i.e. once
                     // the gap exceeds 104·margin; 110·margin leaves room for rounding.
                     let zero_beyond = dist_min + 110.0 * self.contact_margin;
-                    self.pairs.push(ContactPair {
-                        a,
-                        b,
-                        dist_min,
-                        zero_beyond_sq: zero_beyond * zero_beyond,
-                    });
+                    self.pairs.push(ContactPair { a, b, dist_min, zero_beyond_sq: zero_beyond * zero_beyond });
                 }
             }
         }
@@ -120,10 +115,7 @@ impl World {
     /// JaxMARL's `is_collision`: strict overlap of two colliding, distinct entities.
     #[inline]
     pub fn is_collision(&self, s: &State, a: usize, b: usize) -> bool {
-        a != b
-            && self.collide[a]
-            && self.collide[b]
-            && dist(s.pos[a], s.pos[b]) < self.radius[a] + self.radius[b]
+        a != b && self.collide[a] && self.collide[b] && dist(s.pos[a], s.pos[b]) < self.radius[a] + self.radius[b]
     }
 
     /// One transition (mpe-spec.md §1.5 steps 1–7) for all agents. `moves[i]` ∈ 0..5 is
@@ -185,11 +177,7 @@ impl World {
             s.vel[e] = v;
         }
         for i in 0..self.num_agents {
-            s.word[i] = if self.silent[i] {
-                None
-            } else {
-                words.get(i).copied().flatten()
-            };
+            s.word[i] = if self.silent[i] { None } else { words.get(i).copied().flatten() };
         }
         s.done = s.step >= self.max_steps;
         s.step += 1;
@@ -233,37 +221,20 @@ impl World {
             ));
         }
         if comm.len() != self.num_agents {
-            return Err(format!(
-                "expected {} comm rows, found {}",
-                self.num_agents,
-                comm.len()
-            ));
+            return Err(format!("expected {} comm rows, found {}", self.num_agents, comm.len()));
         }
-        let mut s = State {
-            step,
-            done,
-            goal: goal.unwrap_or([0, 0]),
-            ..State::default()
-        };
+        let mut s = State { step, done, goal: goal.unwrap_or([0, 0]), ..State::default() };
         s.pos[..self.num_entities].copy_from_slice(pos);
         s.vel[..self.num_entities].copy_from_slice(vel);
         for (i, c) in comm.iter().enumerate() {
             if c.len() != self.dim_c {
-                return Err(format!(
-                    "expected comm of length {}, found {}",
-                    self.dim_c,
-                    c.len()
-                ));
+                return Err(format!("expected comm of length {}, found {}", self.dim_c, c.len()));
             }
             let ones: Vec<usize> = (0..c.len()).filter(|&j| c[j] != 0.0).collect();
             s.word[i] = match ones.as_slice() {
                 [] => None,
                 [w] if c[*w] == 1.0 => Some(*w as u8),
-                _ => {
-                    return Err(format!(
-                        "comm of agent {i} is neither zero nor one-hot: {c:?}"
-                    ))
-                }
+                _ => return Err(format!("comm of agent {i} is neither zero nor one-hot: {c:?}")),
             };
         }
         Ok(s)
