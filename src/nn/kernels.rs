@@ -36,15 +36,20 @@ pub(crate) enum Epilogue<'a> {
     ReluMask(ArrayView2<'a, f32>),
 }
 
-fn have_avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+/// Whether the AVX-512 kernels run (else matrixmultiply, which also allocates a packing
+/// buffer per product, so only this path keeps inference allocation-free).
+/// `MPEDS_NN_PORTABLE=1` forces the portable path (read once), so the fallback used on
+/// other CPUs can be tested on this one.
+pub(crate) fn have_avx512() -> bool {
+    static USE_AVX512: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *USE_AVX512.get_or_init(|| {
+        let forced_off = std::env::var_os("MPEDS_NN_PORTABLE").is_some_and(|v| v == "1");
+        #[cfg(target_arch = "x86_64")]
+        let present = std::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let present = false;
+        present && !forced_off
+    })
 }
 
 fn rows_contiguous(a: &ArrayView2<f32>) -> bool {
