@@ -13,9 +13,9 @@
 //! mirrors it: a fused loop per step, one product per step for ∂h, and the weight
 //! gradients as three large products after the loop.
 
-use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3};
+use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3, ArrayViewMut2};
 
-use super::kernels::{matmul, matmul_at_b, with_packed, Epilogue, Init, Layout};
+use super::kernels::{matmul, matmul_at_b, with_packed, Epilogue, Init, Layout, PackedSet};
 use super::linear::add_column_sums;
 use super::math::{multiversion, sigmoid, tanh};
 use super::mlp::ensure_shape;
@@ -41,7 +41,7 @@ pub struct GruTape {
     batch: usize,
     /// A copy of the input, `[T·B, in]` (empty when the owner keeps the input).
     input: Array2<f32>,
-    /// `x·W_ihᵀ + b_ih` for all steps, `[T·B, 3H]`.
+    /// This step's `x·W_ihᵀ + b_ih`, `[B, 3H]`.
     gates_input: Array2<f32>,
     /// This step's `h·W_hhᵀ`, `[B, 3H]`.
     gates_hidden: Array2<f32>,
@@ -53,6 +53,7 @@ pub struct GruTape {
     /// The outputs h_1..h_T, `[T·B, H]`.
     hidden: Array2<f32>,
     // Backward scratch.
+    /// This step's ∂L/∂(gate pre-activations), input and hidden side, `[B, 3H]` each.
     d_gates_input: Array2<f32>,
     d_gates_hidden: Array2<f32>,
     d_hidden_carry: Array2<f32>,
@@ -66,7 +67,7 @@ pub struct GruState {
     pub hidden: Array2<f32>,
     gates_input: Array2<f32>,
     gates_hidden: Array2<f32>,
-    scratch: [Array2<f32>; 4],
+    scratch: [Array2<f32>; 5],
 }
 
 impl Gru {
@@ -133,15 +134,32 @@ impl Gru {
     }
 
     /// Forward over time-major rows `x: [T·B, in]` without keeping a copy of `x`.
+    ///
+    /// Everything runs one step (B rows) at a time, the input projection included, so each
+    /// product works on a block that stays in L2; only the gate activations and the outputs
+    /// that backward needs are written to the tape.
     pub(crate) fn forward_rows(&self, x: ArrayView2<f32>, steps: usize, tape: &mut GruTape) {
-        let h = self.hidden_size();
         assert_eq!(x.ncols(), self.inputs(), "GRU input width");
         assert!(steps > 0 && x.nrows() % steps == 0, "GRU rows must be T·B");
         let batch = x.nrows() / steps;
-        let rows = steps * batch;
+        self.begin_forward(steps, batch, tape);
+        let weights = self.forward_weights();
+        for t in 0..steps {
+            self.forward_step(
+                t,
+                x.slice(s![t * batch..(t + 1) * batch, ..]),
+                &weights,
+                tape,
+            );
+        }
+    }
+
+    /// Sizes the tape for a `steps × batch` forward driven by [`Gru::forward_step`].
+    pub(crate) fn begin_forward(&self, steps: usize, batch: usize, tape: &mut GruTape) {
+        let h = self.hidden_size();
         tape.steps = steps;
         tape.batch = batch;
-        ensure_shape(&mut tape.gates_input, rows, 3 * h);
+        ensure_shape(&mut tape.gates_input, batch, 3 * h);
         ensure_shape(&mut tape.gates_hidden, batch, 3 * h);
         for a in [
             &mut tape.reset,
@@ -150,53 +168,63 @@ impl Gru {
             &mut tape.hidden_candidate,
             &mut tape.hidden,
         ] {
-            ensure_shape(a, rows, h);
+            ensure_shape(a, steps * batch, h);
         }
-
-        let b_ih = self.bias_ih.as_slice().expect("contiguous");
-        with_packed(self.weight_ih.view(), Layout::Transposed, |w_ih_t| {
-            matmul(
-                x,
-                w_ih_t,
-                tape.gates_input.view_mut(),
-                Init::Bias(b_ih),
-                Epilogue::None,
-            )
-        });
-
-        let b_hh = self.bias_hh.as_slice().expect("contiguous");
-        with_packed(self.weight_hh.view(), Layout::Transposed, |w_hh_t| {
-            for t in 0..steps {
-                let now = t * batch..(t + 1) * batch;
-                if t == 0 {
-                    tape.gates_hidden.fill(0.0);
-                    tape.hidden.slice_mut(s![now.clone(), ..]).fill(0.0);
-                } else {
-                    let before = (t - 1) * batch..t * batch;
-                    let (done, mut current) =
-                        tape.hidden.view_mut().split_at(ndarray::Axis(0), t * batch);
-                    let previous = done.slice(s![before, ..]);
-                    let gh = tape.gates_hidden.view_mut();
-                    matmul(previous.view(), w_hh_t, gh, Init::Zero, Epilogue::None);
-                    // h_t starts as h_{t-1}; the gate loop updates it in place.
-                    current.slice_mut(s![..batch, ..]).assign(&previous);
-                }
-                gates_forward(
-                    rows_of(&tape.gates_input, now.clone()),
-                    slice_of(&tape.gates_hidden),
-                    b_hh,
-                    rows_of_mut(&mut tape.reset, now.clone()),
-                    rows_of_mut(&mut tape.update, now.clone()),
-                    rows_of_mut(&mut tape.candidate, now.clone()),
-                    rows_of_mut(&mut tape.hidden_candidate, now.clone()),
-                    rows_of_mut(&mut tape.hidden, now),
-                    h,
-                );
-            }
-        });
     }
 
-    /// BPTT given the forward's input rows `x`. Leaves ∂L/∂x in `tape.d_input` when
+    /// W_ihᵀ and W_hhᵀ packed for [`Gru::forward_step`].
+    pub(crate) fn forward_weights(&self) -> PackedSet<'_> {
+        PackedSet::new(
+            [self.weight_ih.view(), self.weight_hh.view()],
+            Layout::Transposed,
+        )
+    }
+
+    /// Step `t` of the forward on this step's inputs `x_t: [B, in]` (steps in order).
+    pub(crate) fn forward_step(
+        &self,
+        t: usize,
+        x_t: ArrayView2<f32>,
+        weights: &PackedSet,
+        tape: &mut GruTape,
+    ) {
+        let (h, batch) = (self.hidden_size(), tape.batch);
+        assert_eq!(x_t.dim(), (batch, self.inputs()), "GRU step input shape");
+        let now = t * batch..(t + 1) * batch;
+        let b_ih = self.bias_ih.as_slice().expect("contiguous");
+        let b_hh = self.bias_hh.as_slice().expect("contiguous");
+        matmul(
+            x_t,
+            &weights.get(0),
+            tape.gates_input.view_mut(),
+            Init::Bias(b_ih),
+            Epilogue::None,
+        );
+        if t == 0 {
+            tape.gates_hidden.fill(0.0); // h_0 = 0, so W_hh·h_0 = 0
+        } else {
+            let previous = tape.hidden.slice(s![(t - 1) * batch..t * batch, ..]);
+            let gh = tape.gates_hidden.view_mut();
+            matmul(previous, &weights.get(1), gh, Init::Zero, Epilogue::None);
+        }
+        let (done, current) = slice_of_mut(&mut tape.hidden).split_at_mut(t * batch * h);
+        let previous = (t > 0).then(|| &done[(t - 1) * batch * h..]);
+        gates_forward(
+            slice_of(&tape.gates_input),
+            slice_of(&tape.gates_hidden),
+            b_hh,
+            rows_of_mut(&mut tape.reset, now.clone()),
+            rows_of_mut(&mut tape.update, now.clone()),
+            rows_of_mut(&mut tape.candidate, now.clone()),
+            rows_of_mut(&mut tape.hidden_candidate, now),
+            previous,
+            &mut current[..batch * h],
+            h,
+        );
+    }
+
+    /// BPTT given the forward's input rows `x`, one step at a time like the forward (the
+    /// weight gradients accumulate step by step). Leaves ∂L/∂x in `tape.d_input` when
     /// `input_grad` asks for it: `Some(None)` as is, `Some(Some(y))` already multiplied by
     /// [y > 0] (for an input that came out of a ReLU with output `y`).
     pub(crate) fn backward_rows(
@@ -207,74 +235,100 @@ impl Gru {
         grads: &mut Gru,
         input_grad: Option<Option<ArrayView2<f32>>>,
     ) {
-        let h = self.hidden_size();
         let (steps, batch) = (tape.steps, tape.batch);
         let rows = steps * batch;
-        assert_eq!(tape.hidden.nrows(), rows, "backward without forward");
         assert_eq!(x.dim(), (rows, self.inputs()), "GRU backward input shape");
-        assert_eq!(d_out.dim(), (rows, h), "GRU d_out shape");
-        let d_out = d_out.as_standard_layout();
-        let d_out = d_out.as_slice().expect("standard layout");
-        ensure_shape(&mut tape.d_gates_input, rows, 3 * h);
-        ensure_shape(&mut tape.d_gates_hidden, rows, 3 * h);
+        self.begin_backward(tape);
+        let mut d_input = std::mem::take(&mut tape.d_input);
+        if input_grad.is_some() {
+            ensure_shape(&mut d_input, rows, self.inputs());
+        }
+        let weights = self.backward_weights();
+        for t in (0..steps).rev() {
+            let now = t * batch..(t + 1) * batch;
+            let d_x = input_grad.map(|mask| {
+                let mask = mask.map(|y| y.slice_move(s![now.clone(), ..]));
+                (d_input.slice_mut(s![now.clone(), ..]), mask)
+            });
+            let d_out_t = d_out.slice(s![now.clone(), ..]);
+            self.backward_step(t, x.slice(s![now, ..]), d_out_t, &weights, grads, tape, d_x);
+        }
+        tape.d_input = d_input;
+    }
+
+    /// Prepares the tape for [`Gru::backward_step`] over the last forward (steps in reverse).
+    pub(crate) fn begin_backward(&self, tape: &mut GruTape) {
+        let (h, batch) = (self.hidden_size(), tape.batch);
+        assert_eq!(
+            tape.hidden.nrows(),
+            tape.steps * batch,
+            "backward without forward"
+        );
+        ensure_shape(&mut tape.d_gates_input, batch, 3 * h);
+        ensure_shape(&mut tape.d_gates_hidden, batch, 3 * h);
         ensure_shape(&mut tape.d_hidden_carry, batch, h);
         tape.d_hidden_carry.fill(0.0);
+    }
 
-        with_packed(self.weight_hh.view(), Layout::AsIs, |w_hh| {
-            for t in (0..steps).rev() {
-                let now = t * batch..(t + 1) * batch;
-                // h_{t-1}; at t = 0 it is the zero start state.
-                let previous = if t == 0 {
-                    None
-                } else {
-                    Some(rows_of(&tape.hidden, (t - 1) * batch..t * batch))
-                };
-                gates_backward(
-                    &d_out[now.start * h..now.end * h],
-                    previous,
-                    rows_of(&tape.reset, now.clone()),
-                    rows_of(&tape.update, now.clone()),
-                    rows_of(&tape.candidate, now.clone()),
-                    rows_of(&tape.hidden_candidate, now.clone()),
-                    slice_of_mut(&mut tape.d_hidden_carry),
-                    rows_of_mut(&mut tape.d_gates_input, now.clone()),
-                    rows_of_mut(&mut tape.d_gates_hidden, now.clone()),
-                    h,
-                );
-                if t > 0 {
-                    // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
-                    let d_gh = tape.d_gates_hidden.slice(s![now, ..]);
-                    let carry = tape.d_hidden_carry.view_mut();
-                    matmul(d_gh, w_hh, carry, Init::Accumulate, Epilogue::None);
-                }
-            }
-        });
+    /// W_hh and W_ih packed for [`Gru::backward_step`].
+    pub(crate) fn backward_weights(&self) -> PackedSet<'_> {
+        PackedSet::new([self.weight_hh.view(), self.weight_ih.view()], Layout::AsIs)
+    }
 
+    /// Step `t` of BPTT: `x_t` is the step's input, `d_out_t` = ∂L/∂h_t from above. Adds
+    /// the step's parameter gradients; with `d_x` = (buffer, mask) also writes ∂L/∂x_t
+    /// (times [mask > 0] when a mask is given).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn backward_step(
+        &self,
+        t: usize,
+        x_t: ArrayView2<f32>,
+        d_out_t: ArrayView2<f32>,
+        weights: &PackedSet,
+        grads: &mut Gru,
+        tape: &mut GruTape,
+        d_x: Option<(ArrayViewMut2<f32>, Option<ArrayView2<f32>>)>,
+    ) {
+        let (h, batch) = (self.hidden_size(), tape.batch);
+        assert_eq!(d_out_t.dim(), (batch, h), "GRU d_out shape");
+        let d_out_t = d_out_t.as_standard_layout();
+        let now = t * batch..(t + 1) * batch;
+        // h_{t-1}; at t = 0 it is the zero start state.
+        let previous = (t > 0).then(|| tape.hidden.slice(s![(t - 1) * batch..t * batch, ..]));
+        gates_backward(
+            d_out_t.as_slice().expect("standard layout"),
+            previous.map(|p| p.to_slice().expect("contiguous")),
+            rows_of(&tape.reset, now.clone()),
+            rows_of(&tape.update, now.clone()),
+            rows_of(&tape.candidate, now.clone()),
+            rows_of(&tape.hidden_candidate, now),
+            slice_of_mut(&mut tape.d_hidden_carry),
+            slice_of_mut(&mut tape.d_gates_input),
+            slice_of_mut(&mut tape.d_gates_hidden),
+            h,
+        );
+        let (d_gi, d_gh) = (tape.d_gates_input.view(), tape.d_gates_hidden.view());
         let b_ih = grads.bias_ih.as_slice_mut().expect("contiguous");
-        matmul_at_b(
-            tape.d_gates_input.view(),
-            x,
-            grads.weight_ih.view_mut(),
-            Some(b_ih),
-        );
-        if steps > 1 {
-            // h_0 = 0 contributes nothing, so pair steps 1..T with h_1..h_{T-1}.
-            let d_gh_later = tape.d_gates_hidden.slice(s![batch.., ..]);
-            let h_earlier = tape.hidden.slice(s![..rows - batch, ..]);
-            matmul_at_b(d_gh_later, h_earlier, grads.weight_hh.view_mut(), None);
+        matmul_at_b(d_gi, x_t, grads.weight_ih.view_mut(), Some(b_ih));
+        let b_hh = grads.bias_hh.as_slice_mut().expect("contiguous");
+        if let Some(previous) = previous {
+            matmul_at_b(d_gh, previous, grads.weight_hh.view_mut(), Some(b_hh));
+            // ∂h_{t-1} += ∂gates_h · W_hh (the direct z ⊙ ∂h term is already in the carry).
+            let carry = tape.d_hidden_carry.view_mut();
+            matmul(
+                d_gh,
+                &weights.get(0),
+                carry,
+                Init::Accumulate,
+                Epilogue::None,
+            );
+        } else {
+            // h_0 = 0: only the bias sees this step's hidden-side gradient.
+            add_column_sums(d_gh, b_hh);
         }
-        add_column_sums(
-            tape.d_gates_hidden.view(),
-            grads.bias_hh.as_slice_mut().expect("contiguous"),
-        );
-        if let Some(mask) = input_grad {
-            ensure_shape(&mut tape.d_input, rows, self.inputs());
+        if let Some((d_x, mask)) = d_x {
             let epilogue = mask.map_or(Epilogue::None, Epilogue::ReluMask);
-            let d_gi = tape.d_gates_input.view();
-            let d_input = tape.d_input.view_mut();
-            with_packed(self.weight_ih.view(), Layout::AsIs, |w_ih| {
-                matmul(d_gi, w_ih, d_input, Init::Zero, epilogue)
-            });
+            matmul(d_gi, &weights.get(1), d_x, Init::Zero, epilogue);
         }
     }
 
@@ -312,7 +366,8 @@ impl Gru {
             let gh = state.gates_hidden.view_mut();
             matmul(state.hidden.view(), w_t, gh, Init::Zero, Epilogue::None)
         });
-        let [r, z, n, hn] = &mut state.scratch;
+        let [r, z, n, hn, previous] = &mut state.scratch;
+        previous.assign(&state.hidden);
         gates_forward(
             slice_of(&state.gates_input),
             slice_of(&state.gates_hidden),
@@ -321,6 +376,7 @@ impl Gru {
             slice_of_mut(z),
             slice_of_mut(n),
             slice_of_mut(hn),
+            Some(slice_of(previous)),
             slice_of_mut(&mut state.hidden),
             h,
         );
@@ -353,11 +409,6 @@ impl GruTape {
     /// The same outputs as rows `[T·B, H]`.
     pub(crate) fn output_rows(&self) -> ArrayView2<'_, f32> {
         self.hidden.view()
-    }
-
-    /// ∂L/∂input rows of the last backward that asked for it.
-    pub(crate) fn input_grad_rows(&self) -> ArrayView2<'_, f32> {
-        self.d_input.view()
     }
 }
 
@@ -423,8 +474,8 @@ fn rows_of_mut(a: &mut Array2<f32>, rows: std::ops::Range<usize>) -> &mut [f32] 
 }
 
 multiversion! {
-    /// The fused gate loop of one step over all B rows. `hidden` holds h_{t-1} on entry
-    /// and h_t on exit; `gates_input` = x·W_ihᵀ + b_ih, `gates_hidden` = h·W_hhᵀ (no bias).
+    /// The fused gate loop of one step over all B rows: h_t into `hidden` from
+    /// `previous` = h_{t-1} (None: the zero start state); `gates_input` = x·W_ihᵀ + b_ih, `gates_hidden` = h·W_hhᵀ (no bias).
     #[allow(clippy::too_many_arguments)]
     fn gates_forward(
         gates_input: &[f32],
@@ -434,6 +485,7 @@ multiversion! {
         update: &mut [f32],
         candidate: &mut [f32],
         hidden_candidate: &mut [f32],
+        previous: Option<&[f32]>,
         hidden: &mut [f32],
         h: usize,
     ) {
@@ -449,18 +501,22 @@ multiversion! {
             let z_out = &mut update[span.clone()];
             let n_out = &mut candidate[span.clone()];
             let hn_out = &mut hidden_candidate[span.clone()];
-            let h_io = &mut hidden[span];
+            let prev = previous.map(|p| &p[span.clone()]);
+            let h_out = &mut hidden[span];
             for j in 0..h {
                 let r = sigmoid(gi_r[j] + gh_r[j] + b_r[j]);
                 let z = sigmoid(gi_z[j] + gh_z[j] + b_z[j]);
                 let hn = gh_n[j] + b_n[j];
                 let n = tanh(gi_n[j] + r * hn);
-                let previous = h_io[j];
+                let h_prev = match prev {
+                    Some(p) => p[j],
+                    None => 0.0,
+                };
                 r_out[j] = r;
                 z_out[j] = z;
                 n_out[j] = n;
                 hn_out[j] = hn;
-                h_io[j] = n + z * (previous - n);
+                h_out[j] = n + z * (h_prev - n);
             }
         }
     }

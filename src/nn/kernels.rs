@@ -36,15 +36,20 @@ pub(crate) enum Epilogue<'a> {
     ReluMask(ArrayView2<'a, f32>),
 }
 
-fn have_avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+/// Whether the AVX-512 kernels run (else matrixmultiply, which also allocates a packing
+/// buffer per product, so only this path keeps inference allocation-free).
+/// `MPEDS_NN_PORTABLE=1` forces the portable path (read once), so the fallback used on
+/// other CPUs can be tested on this one.
+pub(crate) fn have_avx512() -> bool {
+    static USE_AVX512: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *USE_AVX512.get_or_init(|| {
+        let forced_off = std::env::var_os("MPEDS_NN_PORTABLE").is_some_and(|v| v == "1");
+        #[cfg(target_arch = "x86_64")]
+        let present = std::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let present = false;
+        present && !forced_off
+    })
 }
 
 fn rows_contiguous(a: &ArrayView2<f32>) -> bool {
@@ -81,6 +86,82 @@ thread_local! {
     static PACK_BUFFERS: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
 }
 
+/// Copies `view` (`[K, N]`, read from `w` with `layout`) into `buffer` as panels.
+fn pack_into(buffer: &mut Vec<f32>, w: ArrayView2<f32>, view: ArrayView2<f32>, layout: Layout) {
+    let (k, n) = view.dim();
+    let padded: usize = (0..n)
+        .step_by(PANEL)
+        .map(|start| k * panel_width(n, start))
+        .sum();
+    // Every element is written below (values or padding), so no zero-fill is needed.
+    buffer.resize(padded, 0.0);
+    let mut offset = 0;
+    for start in (0..n).step_by(PANEL) {
+        let width = panel_width(n, start);
+        let columns = (n - start).min(PANEL);
+        let panel = &mut buffer[offset..offset + k * width];
+        if columns < width {
+            for row in panel.chunks_exact_mut(width) {
+                row[columns..].fill(0.0);
+            }
+        }
+        match layout {
+            Layout::AsIs => {
+                for (kk, row) in view.rows().into_iter().enumerate() {
+                    let dst = &mut panel[kk * width..kk * width + columns];
+                    match row.as_slice() {
+                        Some(src) => dst.copy_from_slice(&src[start..start + columns]),
+                        None => dst
+                            .iter_mut()
+                            .zip(row.iter().skip(start))
+                            .for_each(|(d, &s)| *d = s),
+                    }
+                }
+            }
+            Layout::Transposed => match w.as_slice() {
+                // Column j of the panel is row start + j of w. Eight rows of w at a time:
+                // eight sequential read streams, one contiguous 32-byte write per k.
+                Some(w) => {
+                    assert!(w.len() >= (start + columns) * k && panel.len() >= k * width);
+                    for j0 in (0..columns).step_by(8) {
+                        let rows = (columns - j0).min(8);
+                        for kk in 0..k {
+                            for jj in 0..rows {
+                                // SAFETY: start + j0 + jj < start + columns and kk < k, so
+                                // both indices are inside the bounds asserted above; the
+                                // unchecked form keeps this copy ~1 cycle per element (it
+                                // runs on every inference call).
+                                unsafe {
+                                    *panel.get_unchecked_mut(kk * width + j0 + jj) =
+                                        *w.get_unchecked((start + j0 + jj) * k + kk);
+                                }
+                            }
+                        }
+                    }
+                }
+                None => {
+                    for j in 0..columns {
+                        for (kk, &v) in w.row(start + j).iter().enumerate() {
+                            panel[kk * width + j] = v;
+                        }
+                    }
+                }
+            },
+        }
+        offset += k * width;
+    }
+}
+
+fn take_buffer() -> Vec<f32> {
+    PACK_BUFFERS
+        .with(|b| b.borrow_mut().pop())
+        .unwrap_or_default()
+}
+
+fn return_buffer(buffer: Vec<f32>) {
+    PACK_BUFFERS.with(|b| b.borrow_mut().push(buffer));
+}
+
 /// Runs `f` with `w` (or `wᵀ`) ready for [`matmul`]. The packing buffer is thread-local and
 /// reused, so this allocates nothing once warmed up; the copy is K·N floats, small next to
 /// the product it serves.
@@ -97,52 +178,82 @@ pub(crate) fn with_packed<R>(
     if !have_avx512() {
         return f(&Packed { view, panels: None });
     }
-    let (k, n) = view.dim();
-    let mut buffer = PACK_BUFFERS
-        .with(|b| b.borrow_mut().pop())
-        .unwrap_or_default();
-    let padded: usize = (0..n)
-        .step_by(PANEL)
-        .map(|start| k * panel_width(n, start))
-        .sum();
-    buffer.clear();
-    buffer.resize(padded, 0.0);
-    let mut offset = 0;
-    for start in (0..n).step_by(PANEL) {
-        let width = panel_width(n, start);
-        let columns = (n - start).min(PANEL);
-        let panel = &mut buffer[offset..offset + k * width];
-        match layout {
-            Layout::AsIs => {
-                for (kk, row) in view.rows().into_iter().enumerate() {
-                    let dst = &mut panel[kk * width..kk * width + columns];
-                    match row.as_slice() {
-                        Some(src) => dst.copy_from_slice(&src[start..start + columns]),
-                        None => dst
-                            .iter_mut()
-                            .zip(row.iter().skip(start))
-                            .for_each(|(d, &s)| *d = s),
-                    }
-                }
-            }
-            Layout::Transposed => {
-                // Column j of the panel is row start + j of w: read w's rows contiguously.
-                for j in 0..columns {
-                    let row = w.row(start + j);
-                    for (kk, &v) in row.iter().enumerate() {
-                        panel[kk * width + j] = v;
-                    }
-                }
-            }
-        }
-        offset += k * width;
-    }
+    let mut buffer = take_buffer();
+    pack_into(&mut buffer, w, view, layout);
     let result = f(&Packed {
         view: view.view(),
         panels: Some(&buffer),
     });
-    PACK_BUFFERS.with(|b| b.borrow_mut().push(buffer));
+    return_buffer(buffer);
     result
+}
+
+/// Several weight matrices packed at once (one per layer), for loops over row blocks that
+/// run every layer per block.
+pub(crate) struct PackedSet<'w> {
+    // Fixed capacity rather than Vecs, so that an inference call allocates nothing.
+    views: [Option<ArrayView2<'w, f32>>; MAX_PACKED],
+    buffers: [Vec<f32>; MAX_PACKED],
+    len: usize,
+    packed: bool,
+}
+
+/// Most weight matrices one [`PackedSet`] holds (the layers of one MLP).
+const MAX_PACKED: usize = 8;
+
+impl<'w> PackedSet<'w> {
+    pub(crate) fn new(
+        weights: impl IntoIterator<Item = ArrayView2<'w, f32>>,
+        layout: Layout,
+    ) -> Self {
+        let packed = have_avx512();
+        let mut set = PackedSet {
+            views: [None; MAX_PACKED],
+            buffers: Default::default(),
+            len: 0,
+            packed,
+        };
+        for w in weights {
+            assert!(
+                set.len < MAX_PACKED,
+                "at most {MAX_PACKED} layers per network"
+            );
+            let view = if layout == Layout::Transposed {
+                w.reversed_axes()
+            } else {
+                w
+            };
+            if packed {
+                let mut buffer = take_buffer();
+                pack_into(&mut buffer, w, view, layout);
+                set.buffers[set.len] = buffer;
+            }
+            set.views[set.len] = Some(view);
+            set.len += 1;
+        }
+        set
+    }
+
+    pub(crate) fn get(&self, i: usize) -> Packed<'_> {
+        assert!(i < self.len, "weight {i} of {}", self.len);
+        Packed {
+            view: self.views[i].as_ref().expect("set above").view(),
+            panels: self.packed.then(|| self.buffers[i].as_slice()),
+        }
+    }
+}
+
+impl Drop for PackedSet<'_> {
+    fn drop(&mut self) {
+        if !self.packed {
+            return;
+        }
+        // Last first, so the next set of the same shapes pops each buffer back for the
+        // same weight and never has to grow (and zero-fill) it.
+        for buffer in self.buffers[..self.len].iter_mut().rev() {
+            return_buffer(std::mem::take(buffer));
+        }
+    }
 }
 
 /// `c = epilogue(init + a·b)` with `a: [M, K]`, `b: [K, N]`, `c: [M, N]`.
@@ -310,6 +421,7 @@ mod avx512 {
 
     /// Column panels of 64 (4 zmm); rows per tile chosen so a tile fills ~24 registers.
     /// `b` holds the packed panels (see `with_packed`), zero-padded to whole registers.
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn matmul(
         m: usize,
@@ -347,6 +459,7 @@ mod avx512 {
 
     /// `c[O, I] += Σ_m a[m, o]·b[m, i]`: the same tiles with the roles of the strides
     /// swapped (tile rows walk a's columns, the K loop walks its rows).
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn matmul_at_b(
         m: usize,
@@ -389,8 +502,9 @@ mod avx512 {
                         );
                         o0 += $r;
                     }
-                    while o0 < o {
-                        tile::<$z, 1>(
+                    if o0 < o {
+                        tail::<$z>(
+                            o - o0,
                             m,
                             a.add(o0),
                             1,
@@ -402,7 +516,6 @@ mod avx512 {
                             last,
                             accumulate,
                         );
-                        o0 += 1;
                     }
                 }};
             }
@@ -459,8 +572,9 @@ mod avx512 {
             );
             m0 += R;
         }
-        while m0 < m {
-            tile::<Z, 1>(
+        if m0 < m {
+            tail::<Z>(
+                m - m0,
                 k,
                 a.add(m0 * lda),
                 lda,
@@ -472,8 +586,36 @@ mod avx512 {
                 last,
                 at(mode, m0),
             );
-            m0 += 1;
         }
+    }
+
+    /// The last `rows` (< 12) rows as one tile of exactly that height, so tails keep as
+    /// many independent accumulators as the shape allows (single-row tiles would leave
+    /// the FMA units waiting on their 4-cycle latency).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn tail<const Z: usize>(
+        rows: usize,
+        k: usize,
+        a: *const f32,
+        a_row: usize,
+        a_k: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        last: __mmask16,
+        mode: Mode,
+    ) {
+        macro_rules! by_rows {
+            ($($r:literal)*) => {
+                match rows {
+                    $($r => tile::<Z, $r>(k, a, a_row, a_k, b, ldb, c, ldc, last, mode),)*
+                    _ => unreachable!("tails are shorter than the widest tile"),
+                }
+            };
+        }
+        by_rows!(1 2 3 4 5 6 7 8 9 10 11)
     }
 
     #[inline(always)]
@@ -671,6 +813,36 @@ mod tests {
                 assert!((*s as f64 - direct).abs() < 1e-4, "{s} vs {direct}");
             }
         }
+    }
+
+    #[test]
+    fn strided_operands_agree_with_contiguous_ones() {
+        // A column-major input (e.g. a transposed view) cannot use the row kernels and
+        // must give the same result through the fallback.
+        let mut rng = Rng::new(74);
+        let a_t = random(21, 37, &mut rng);
+        let a = a_t.t();
+        let b = random(21, 70, &mut rng);
+        let mut strided = Array2::zeros((37, 70));
+        let mut contiguous = Array2::zeros((37, 70));
+        with_packed(b.view(), Layout::AsIs, |p| {
+            matmul(a, p, strided.view_mut(), Init::Zero, Epilogue::Relu);
+            matmul(
+                a.as_standard_layout().view(),
+                p,
+                contiguous.view_mut(),
+                Init::Zero,
+                Epilogue::Relu,
+            );
+        });
+        assert!(close(
+            &strided,
+            &naive(&a.to_owned(), &b).mapv(|v| v.max(0.0))
+        ));
+        assert!(close(
+            &contiguous,
+            &naive(&a.to_owned(), &b).mapv(|v| v.max(0.0))
+        ));
     }
 
     #[test]
