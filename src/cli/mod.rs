@@ -10,6 +10,8 @@ pub mod generate;
 pub mod inspect;
 pub mod label;
 pub mod mix;
+pub mod reward;
+pub mod score;
 pub mod verify;
 
 use clap::{Parser, Subcommand};
@@ -40,6 +42,11 @@ pub enum Command {
     Inspect(inspect::Args),
     /// Simulate preference labels over pairs of episodes (reads true returns).
     Label(label::Args),
+    /// Reward models from preferences: `reward train`.
+    #[command(subcommand)]
+    Reward(reward::RewardCommand),
+    /// Fill predicted rewards and returns from a reward model.
+    Score(score::Args),
     /// Keep the episodes with the highest predicted return.
     Filter(filter::Args),
     /// A policy's ground-truth test return (mean ± std over fresh episodes).
@@ -58,6 +65,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Mix(a) => mix::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Label(a) => label::run(a),
+        Command::Reward(c) => reward::run(c),
+        Command::Score(a) => score::run(a),
         Command::Filter(a) => filter::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Verify(a) => verify::run(a),

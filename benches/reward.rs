@@ -1,0 +1,129 @@
+//! The reward-model trainer's speed.
+//!
+//!     cargo bench --bench reward
+//!
+//! `rm_step_256x26x3_2560_pairs` is the perf-anchor workload of shared/docs/perf-anchors.md
+//! run through the trainer's own update ([`Learner::step`]): 256 episodes × 26 steps × 3
+//! agents, 2,560 pairs among them, per-agent MLP 23-128-128-1, Bradley–Terry +
+//! α/Var(r̂) smoothness, AdamW, clip 0.5, 2 fixed batch shards on the global rayon pool
+//! (target ≤ 15 ms median). `rm_epoch_*` is one whole training epoch (pair terms,
+//! minibatches, cache updates) on a small generated and labelled spread dataset.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use mpeds::data::generate::{generate, GenerateConfig};
+use mpeds::data::label::{label, LabelConfig};
+use mpeds::data::pairs::load_pairs;
+use mpeds::data::tensor::{load_steps, StepTensors};
+use mpeds::data::Dataset;
+use mpeds::env::{EnvKind, EPISODE_LEN};
+use mpeds::prefs::Normalize;
+use mpeds::rng::Rng;
+use mpeds::train::reward::{BatchPairs, Config, Layout, Learner, RewardNet, Trainer};
+
+const EPISODES: usize = 256;
+const PAIRS: usize = 2560;
+const AGENTS: usize = 3;
+const OBS: usize = 18;
+const ACTIONS: usize = 5;
+
+fn synthetic_steps(rng: &mut Rng) -> StepTensors {
+    let rows = EPISODES * EPISODE_LEN;
+    StepTensors {
+        episodes: EPISODES,
+        agents: AGENTS,
+        obs_dim: OBS,
+        ids: (0..EPISODES as u32).collect(),
+        obs: (0..rows * AGENTS * OBS)
+            .map(|_| rng.uniform_f32(-1.0, 1.0) + rng.uniform_f32(-1.0, 1.0))
+            .collect(),
+        actions: (0..rows * AGENTS)
+            .map(|_| rng.below(ACTIONS as u32) as u8)
+            .collect(),
+        pred_reward: None,
+    }
+}
+
+fn rm_step(c: &mut Criterion) {
+    let mut rng = Rng::new(4);
+    let data = synthetic_steps(&mut rng);
+    let cfg = Config::for_env(EnvKind::Spread);
+    let layout = Layout::new(&data, ACTIONS, cfg.input);
+    let net = RewardNet::new(cfg.model, &layout, cfg.hidden, &mut rng);
+    assert_eq!(layout.input_width(), 23);
+    let mut learner = Learner::new(&cfg, layout, net);
+    let pairs = BatchPairs::within(
+        (0..PAIRS)
+            .map(|_| {
+                (
+                    rng.below(EPISODES as u32) as usize,
+                    rng.below(EPISODES as u32) as usize,
+                )
+            })
+            .collect(),
+        (0..PAIRS)
+            .map(|_| f32::from(rng.unit_f32() < 0.5))
+            .collect(),
+    );
+    let batch: Vec<u32> = (0..EPISODES as u32).collect();
+    let mut group = c.benchmark_group("rm");
+    group
+        .sample_size(30)
+        .measurement_time(Duration::from_secs(5));
+    group.bench_function("rm_step_256x26x3_2560_pairs", |b| {
+        b.iter(|| black_box(learner.step(&data, &batch, &pairs).total))
+    });
+    group.finish();
+}
+
+fn rm_epoch(c: &mut Criterion) {
+    const EPOCH_EPISODES: u64 = 2048;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("spread");
+    let mut policy = mpeds::policy::load("heuristic", EnvKind::Spread).unwrap();
+    let gen = GenerateConfig {
+        env: EnvKind::Spread,
+        episodes: EPOCH_EPISODES,
+        seed: 1,
+        source: "heuristic".into(),
+        deviator: None,
+        args: vec![],
+        force: true,
+    };
+    generate(&dir, &gen, policy.as_mut(), &mut |_| {}).unwrap();
+    let ds = Dataset::open(&dir).unwrap();
+    label(
+        &ds,
+        &LabelConfig {
+            pairs_per_episode: 10,
+            steepness: 5.0,
+            normalize: Normalize::Zscore,
+            seed: 0,
+            per_agent: false,
+            args: vec![],
+            force: false,
+        },
+    )
+    .unwrap();
+    let ds = Dataset::open(&dir).unwrap();
+    let data = load_steps(&ds, false).unwrap();
+    let pairs = load_pairs(&ds, &data.ids).unwrap();
+    let mut group = c.benchmark_group("rm");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(8));
+    for input in ["per-agent", "joint"] {
+        let mut cfg = Config::for_env(EnvKind::Spread);
+        cfg.input = input.parse().unwrap();
+        let mut trainer = Trainer::new(cfg, &data, &pairs, ACTIONS).unwrap();
+        trainer.evaluate(); // fills the partner cache, as `fit` does before epoch 1
+        let name = format!("rm_epoch_spread_2048_episodes_20480_pairs_{input}");
+        group.bench_function(name, |b| b.iter(|| black_box(trainer.epoch(&mut |_| {}))));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, rm_step, rm_epoch);
+criterion_main!(benches);

@@ -1,0 +1,165 @@
+//! `mpeds reward train`: fit a reward model to a labelled dataset's preferences.
+
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand};
+
+use mpeds::data::Dataset;
+use mpeds::train::reward::{self, Config, InputKind, ModelKind, Progress};
+
+#[derive(Subcommand, Debug)]
+pub enum RewardCommand {
+    Train(TrainArgs),
+}
+
+/// Train a per-step reward model r(o, a) on a labelled dataset's preference pairs.
+///
+/// Loss (the paper's eq. 1-2): -E log sigmoid(y (R_a - R_b)) + alpha / Var(r) *
+/// E sum_t (r_{t+1} - r_t)^2, with R = sum_t r the predicted return. The model reads
+/// only observations, actions and the pairs' labels (a, b, y); true returns are read
+/// after training, for the card's report only.
+///
+/// Episodes are held out (--val-fraction) with every pair touching them; training
+/// stops after --patience epochs without a lower held-out loss and keeps the best
+/// epoch. MODEL/card.json reports held-out pair accuracy, accuracy against noiseless
+/// labels, Pearson and Spearman correlation of predicted with true returns on the
+/// held-out episodes, the config and the dataset's lineage.
+///
+/// Defaults (paper / reference code): MLP 128 for spread, MLP 64 for reference,
+/// GRU 64 for tag; joint input (measured better than per-agent); AdamW lr 1e-3 (cosine,
+/// restarted every 200 updates), weight decay 1e-4, eps 1e-5, clip 0.5; 256 episodes
+/// per minibatch.
+///
+/// Example: mpeds reward train ds/spread/diversified -o models/spread-div-rm
+#[derive(Args, Debug)]
+#[command(verbatim_doc_comment)]
+pub struct TrainArgs {
+    /// The labelled dataset directory (mpeds label).
+    dir: PathBuf,
+    /// Output model directory.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// mlp or gru (default: mlp for spread and reference, gru for tag).
+    #[arg(long)]
+    model: Option<ModelKind>,
+    /// joint (all agents at once; default) or per-agent (r(o_i, a_i) summed over agents).
+    #[arg(long)]
+    input: Option<InputKind>,
+    /// Hidden width (default: 128 for spread, 64 otherwise).
+    #[arg(long)]
+    hidden: Option<usize>,
+    /// Weight of the temporal smoothness term.
+    #[arg(long, default_value_t = 1.0)]
+    alpha: f32,
+    /// Use plain alpha, not alpha / Var(r) (the reference code's form).
+    #[arg(long)]
+    no_var_scale: bool,
+    /// Maximum passes over the training episodes.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Stop after this many epochs without a lower held-out loss (0: never).
+    #[arg(long)]
+    patience: Option<usize>,
+    /// Share of episodes held out, in [0, 1).
+    #[arg(long, default_value_t = 0.1)]
+    val_fraction: f64,
+    /// Episodes per minibatch.
+    #[arg(long)]
+    batch_episodes: Option<usize>,
+    /// Peak learning rate.
+    #[arg(long)]
+    lr: Option<f32>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Replace the output if it exists.
+    #[arg(long)]
+    force: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(cmd: RewardCommand) -> anyhow::Result<()> {
+    match cmd {
+        RewardCommand::Train(a) => train(a),
+    }
+}
+
+fn train(args: TrainArgs) -> anyhow::Result<()> {
+    let ds = Dataset::open(&args.dir)?;
+    let mut cfg = Config::for_env(ds.env());
+    if let Some(m) = args.model {
+        cfg.model = m;
+    }
+    if let Some(i) = args.input {
+        cfg.input = i;
+    }
+    if let Some(h) = args.hidden {
+        cfg.hidden = h;
+    }
+    cfg.alpha = args.alpha;
+    cfg.var_scale = !args.no_var_scale;
+    if let Some(e) = args.epochs {
+        cfg.epochs = e;
+    }
+    if let Some(p) = args.patience {
+        cfg.patience = p;
+    }
+    cfg.val_fraction = args.val_fraction;
+    if let Some(b) = args.batch_episodes {
+        cfg.batch_episodes = b;
+    }
+    if let Some(lr) = args.lr {
+        cfg.lr = lr;
+    }
+    cfg.seed = args.seed;
+    cfg.validate().map_err(anyhow::Error::msg)?;
+
+    let bar = super::progress_bar(0, "updates");
+    if let Some(b) = &bar {
+        // The shared style plus the last epoch's held-out numbers.
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} updates {per_sec} eta {eta} {msg}",
+        ) {
+            b.set_style(style);
+        }
+    }
+    let summary =
+        reward::train_dataset(&ds, cfg, &args.output, args.force, &mut |p: &Progress| {
+            let Some(b) = &bar else { return };
+            b.set_length(p.updates_per_epoch * p.epochs as u64);
+            b.set_position(p.updates);
+            if let Some(log) = p.epoch_done {
+                b.set_message(format!(
+                    "epoch {}: held-out loss {:.4}, pair accuracy {:.1}%",
+                    log.epoch,
+                    log.eval.val_preference,
+                    100.0 * log.eval.val_pair_accuracy
+                ));
+            }
+        })?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        let m = &summary.metrics;
+        let opt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
+        println!(
+            "trained {} {} reward model on {} episodes / {} pairs into {} in {:.1} s: held-out pair accuracy {:.1}%, Spearman {} (best epoch {} of {}, {} updates)",
+            summary.model,
+            summary.input,
+            summary.train_episodes,
+            summary.train_pairs,
+            summary.path,
+            summary.seconds,
+            100.0 * m.val_pair_accuracy,
+            opt(m.val_spearman),
+            summary.best_epoch,
+            summary.epochs_run,
+            summary.updates
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,7 @@
+//! The trainers: each one file with its hyper-parameters in one `Config` struct at the
+//! top (serde, defaults from the paper or the reference code), CleanRL style.
+//!
+//! Trainers read datasets only through [`crate::data::tensor`] and [`crate::data::pairs`]
+//! (observations, actions, preference pairs): ground truth never reaches a gradient.
+
+pub mod reward;
