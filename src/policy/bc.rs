@@ -58,24 +58,7 @@ impl BcPolicy {
     /// env and sizes.
     pub fn load(dir: &Path, kind: EnvKind, sample: bool) -> Result<BcPolicy, String> {
         let card_path = dir.join(nn::CARD_FILE);
-        let card = super::read_card(dir)?;
-        if card["kind"] != CARD_KIND {
-            return Err(format!(
-                "{}: not a BC checkpoint (kind {})",
-                card_path.display(),
-                card["kind"]
-            ));
-        }
-        if card["env"] != kind.name() {
-            return Err(format!(
-                "{}: trained for env {}, not {}",
-                card_path.display(),
-                card["env"],
-                kind.name()
-            ));
-        }
-        let sizes: Vec<usize> = serde_json::from_value(card["sizes"].clone())
-            .map_err(|e| format!("{}: bad sizes: {e}", card_path.display()))?;
+        let (_, sizes) = super::read_checkpoint_card(dir, kind, CARD_KIND, "BC")?;
         let spec = kind.scenario().spec().clone();
         let (agents, obs_dim) = (spec.num_agents(), spec.max_obs_dim());
         let &[inputs, embed, hidden, outputs] = sizes.as_slice() else {

@@ -200,6 +200,36 @@ pub fn read_card(dir: &std::path::Path) -> Result<serde_json::Value, String> {
     serde_json::from_str(&text).map_err(|e| format!("{}: not valid JSON: {e}", card_path.display()))
 }
 
+/// A checkpoint's card and layer sizes, checked to be of `card_kind` (described as
+/// `what` in errors) and trained for `kind`.
+pub fn read_checkpoint_card(
+    dir: &std::path::Path,
+    kind: EnvKind,
+    card_kind: &str,
+    what: &str,
+) -> Result<(serde_json::Value, Vec<usize>), String> {
+    let card_path = dir.join(crate::nn::CARD_FILE);
+    let card = read_card(dir)?;
+    if card["kind"] != card_kind {
+        return Err(format!(
+            "{}: not a {what} checkpoint (kind {})",
+            card_path.display(),
+            card["kind"]
+        ));
+    }
+    if card["env"] != kind.name() {
+        return Err(format!(
+            "{}: trained for env {}, not {}",
+            card_path.display(),
+            card["env"],
+            kind.name()
+        ));
+    }
+    let sizes: Vec<usize> = serde_json::from_value(card["sizes"].clone())
+        .map_err(|e| format!("{}: bad sizes: {e}", card_path.display()))?;
+    Ok((card, sizes))
+}
+
 impl Policy for Box<dyn Policy> {
     fn name(&self) -> String {
         (**self).name()

@@ -45,27 +45,7 @@ impl QPolicy {
     /// network for `kind`.
     pub fn load(dir: &Path, kind: EnvKind) -> Result<QPolicy, String> {
         let card_path = dir.join(nn::CARD_FILE);
-        let text = std::fs::read_to_string(&card_path)
-            .map_err(|e| format!("{}: {e}", card_path.display()))?;
-        let card: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| format!("{}: not valid JSON: {e}", card_path.display()))?;
-        if card["kind"] != CARD_KIND {
-            return Err(format!(
-                "{}: not a Q-network checkpoint (kind {})",
-                card_path.display(),
-                card["kind"]
-            ));
-        }
-        if card["env"] != kind.name() {
-            return Err(format!(
-                "{}: trained for env {}, not {}",
-                card_path.display(),
-                card["env"],
-                kind.name()
-            ));
-        }
-        let sizes: Vec<usize> = serde_json::from_value(card["sizes"].clone())
-            .map_err(|e| format!("{}: bad sizes: {e}", card_path.display()))?;
+        let (_, sizes) = super::read_checkpoint_card(dir, kind, CARD_KIND, "Q-network")?;
         let spec = kind.scenario().spec().clone();
         let (agents, obs_dim) = (spec.num_agents(), spec.max_obs_dim());
         if sizes.first() != Some(&(obs_dim + agents)) || sizes.last() != Some(&spec.num_actions) {
