@@ -21,7 +21,7 @@ use mpeds::data::Dataset;
 use mpeds::env::{EnvKind, EPISODE_LEN};
 use mpeds::prefs::Normalize;
 use mpeds::rng::Rng;
-use mpeds::train::reward::{BatchPairs, Config, Layout, Learner, RewardNet, Trainer};
+use mpeds::train::reward::{BatchPairs, Config, InputKind, Layout, Learner, RewardNet, Trainer};
 
 const EPISODES: usize = 256;
 const PAIRS: usize = 2560;
@@ -49,11 +49,6 @@ fn synthetic_steps(rng: &mut Rng) -> StepTensors {
 fn rm_step(c: &mut Criterion) {
     let mut rng = Rng::new(4);
     let data = synthetic_steps(&mut rng);
-    let cfg = Config::for_env(EnvKind::Spread);
-    let layout = Layout::new(&data, ACTIONS, cfg.input);
-    let net = RewardNet::new(cfg.model, &layout, cfg.hidden, &mut rng);
-    assert_eq!(layout.input_width(), 23);
-    let mut learner = Learner::new(&cfg, layout, net);
     let pairs = BatchPairs::within(
         (0..PAIRS)
             .map(|_| {
@@ -72,9 +67,22 @@ fn rm_step(c: &mut Criterion) {
     group
         .sample_size(30)
         .measurement_time(Duration::from_secs(5));
-    group.bench_function("rm_step_256x26x3_2560_pairs", |b| {
-        b.iter(|| black_box(learner.step(&data, &batch, &pairs).total))
-    });
+    // The anchor is the per-agent MLP 23-128-128-1; the trainer's default input is joint
+    // (69-128-128-1 on a third of the rows).
+    for (input, width, name) in [
+        (InputKind::PerAgent, 23, "rm_step_256x26x3_2560_pairs"),
+        (InputKind::Joint, 69, "rm_step_256x26x3_2560_pairs_joint"),
+    ] {
+        let mut cfg = Config::for_env(EnvKind::Spread);
+        cfg.input = input;
+        let layout = Layout::new(&data, ACTIONS, cfg.input);
+        assert_eq!(layout.input_width(), width);
+        let net = RewardNet::new(cfg.model, &layout, cfg.hidden, &mut Rng::new(5));
+        let mut learner = Learner::new(&cfg, layout, net);
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(learner.step(&data, &batch, &pairs).total))
+        });
+    }
     group.finish();
 }
 

@@ -26,9 +26,10 @@ pub enum RewardCommand {
 /// held-out episodes, the config and the dataset's lineage.
 ///
 /// Defaults (paper / reference code): MLP 128 for spread, MLP 64 for reference,
-/// GRU 64 for tag; joint input (measured better than per-agent); AdamW lr 1e-3 (cosine,
-/// restarted every 200 updates), weight decay 1e-4, eps 1e-5, clip 0.5; 256 episodes
-/// per minibatch.
+/// GRU 64 for tag; joint input (measured better than per-agent); alpha = 1, divided by
+/// Var(r) for spread only (on reference and tag that over-smooths); AdamW lr 1e-3
+/// (cosine, restarted every 200 updates), weight decay 1e-4, eps 1e-5, clip 0.5; 256
+/// episodes per minibatch; 60 epochs, patience 5.
 ///
 /// Example: mpeds reward train ds/spread/diversified -o models/spread-div-rm
 #[derive(Args, Debug)]
@@ -51,9 +52,13 @@ pub struct TrainArgs {
     /// Weight of the temporal smoothness term.
     #[arg(long, default_value_t = 1.0)]
     alpha: f32,
-    /// Use plain alpha, not alpha / Var(r) (the reference code's form).
-    #[arg(long)]
+    /// Use plain alpha, not alpha / Var(r) (the reference code's form; the default for
+    /// reference and tag).
+    #[arg(long, conflicts_with = "var_scale")]
     no_var_scale: bool,
+    /// Use alpha / Var(r) (the paper's eq. 1; the default for spread).
+    #[arg(long)]
+    var_scale: bool,
     /// Maximum passes over the training episodes.
     #[arg(long)]
     epochs: Option<usize>,
@@ -98,7 +103,9 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         cfg.hidden = h;
     }
     cfg.alpha = args.alpha;
-    cfg.var_scale = !args.no_var_scale;
+    if args.no_var_scale || args.var_scale {
+        cfg.var_scale = args.var_scale;
+    }
     if let Some(e) = args.epochs {
         cfg.epochs = e;
     }

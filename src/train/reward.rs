@@ -67,7 +67,11 @@ pub struct Config {
     pub hidden: usize,
     /// α, the weight of the temporal smoothness term (paper and scripts: 1).
     pub alpha: f32,
-    /// Divide α by Var(r̂) as the paper's eq. 1 does; false is the reference code's plain α.
+    /// Divide α by Var(r̂) as the paper's eq. 1 does (spread's default); false is the
+    /// reference code's plain α, the default for reference and tag, where α/Var(r̂) with
+    /// α = 1 over-smooths: on 9,600-episode Diversified mixes it left held-out pair
+    /// accuracy at chance (reference: Spearman 0.01 against 0.88 with plain α; tag:
+    /// accuracy against noiseless labels 0.50 against 0.72).
     pub var_scale: bool,
     /// Peak AdamW learning rate (1e-3).
     pub lr: f32,
@@ -108,7 +112,7 @@ impl Config {
             input: InputKind::Joint,
             hidden,
             alpha: 1.0,
-            var_scale: true,
+            var_scale: env == EnvKind::Spread,
             lr: 1e-3,
             lr_period: 200,
             weight_decay: 1e-4,
@@ -692,8 +696,14 @@ impl Learner {
         let ranges = shard_ranges(batch.len(), self.shards.len());
         let per_episode = self.layout.per_episode();
         let (net, layout) = (&self.net, &self.layout);
+        // A minibatch smaller than the shard count leaves some shards empty: they hold
+        // no rewards and contribute a zero gradient.
         self.shards.run(|i, shard| {
-            forward_train(net, layout, data, &batch[ranges[i].clone()], shard);
+            if ranges[i].is_empty() {
+                shard.rewards.clear();
+            } else {
+                forward_train(net, layout, data, &batch[ranges[i].clone()], shard);
+            }
         });
         self.rewards.clear();
         for shard in self.shards.states() {
@@ -709,7 +719,11 @@ impl Learner {
         let d_rewards = &self.objective.d_rewards;
         self.shards.run(|i, shard| {
             let rows = ranges[i].start * per_episode..ranges[i].end * per_episode;
-            backward(net, layout, &d_rewards[rows], shard);
+            if rows.is_empty() {
+                shard.grads.set_zero();
+            } else {
+                backward(net, layout, &d_rewards[rows], shard);
+            }
         });
         self.shards.sum_into(&mut self.grads, |shard| &shard.grads);
         loss
@@ -1398,7 +1412,10 @@ pub fn train_dataset(
         },
         metrics: metrics.clone(),
     };
-    let card_json = serde_json::to_value(&card).expect("card serialises");
+    // Through text, so f32 settings keep their short form (1e-5, not 9.99999974e-6).
+    let card_json: serde_json::Value =
+        serde_json::from_str(&serde_json::to_string(&card).expect("card serialises"))
+            .expect("card text is JSON");
     let dir = OutputDir::create(out, force)?;
     crate::nn::save(&dir.tmp, &fitted.net, &card_json)?;
     let path = dir.commit()?;
@@ -1539,6 +1556,39 @@ mod tests {
         assert!((spearman(&x, &rev) + 1.0).abs() < 1e-12);
         assert!(pearson(&[1.0, 1.0], &[0.0, 1.0]).is_nan());
         assert!(spearman(&[1.0, f64::NAN], &[0.0, 1.0]).is_nan());
+    }
+
+    #[test]
+    fn a_minibatch_smaller_than_the_shard_count_still_steps() {
+        let data = StepTensors {
+            episodes: 2,
+            agents: 2,
+            obs_dim: 3,
+            ids: vec![0, 1],
+            obs: (0..2 * EPISODE_LEN * 2 * 3)
+                .map(|i| (i % 7) as f32 * 0.1)
+                .collect(),
+            actions: (0..2 * EPISODE_LEN * 2).map(|i| (i % 4) as u8).collect(),
+            pred_reward: None,
+        };
+        for model in [ModelKind::Mlp, ModelKind::Gru] {
+            let mut cfg = Config::for_env(EnvKind::Spread);
+            cfg.model = model;
+            cfg.hidden = 4;
+            cfg.shards = 3;
+            let layout = Layout::new(&data, 4, InputKind::PerAgent);
+            let net = RewardNet::new(model, &layout, 4, &mut Rng::new(1));
+            let mut learner = Learner::new(&cfg, layout, net);
+            let pairs = BatchPairs {
+                pairs: vec![(0, 1)],
+                labels: vec![1.0],
+                constants: vec![0.5],
+                weight: 1.0,
+            };
+            let loss = learner.step(&data, &[1], &pairs);
+            assert!(loss.total.is_finite() && learner.returns().len() == 1);
+            assert!(learner.grads.global_norm() > 0.0);
+        }
     }
 
     #[test]
