@@ -3,6 +3,9 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mpeds::data::generate::{generate, GenerateConfig};
+use mpeds::data::manifest::LineageStep;
+use mpeds::data::query::top_episodes;
+use mpeds::data::subset::write_subset;
 use mpeds::data::tensor::load_steps;
 use mpeds::data::Dataset;
 use mpeds::env::EnvKind;
@@ -25,6 +28,9 @@ fn config(seed: u64) -> GenerateConfig {
 fn data(c: &mut Criterion) {
     let tmp = tempfile::tempdir().unwrap();
     let spec = EnvKind::Spread.scenario().spec().clone();
+    // One dataset for the read benches, whichever benches are selected.
+    let gen = tmp.path().join("gen");
+    generate(&gen, &config(1), &mut RandomPolicy::new(&spec), &mut |_| {}).unwrap();
     let mut group = c.benchmark_group("data");
     group.throughput(Throughput::Elements(EPISODES * 26));
     group.bench_function("generate_spread_random_9600_episodes", |b| {
@@ -37,6 +43,17 @@ fn data(c: &mut Criterion) {
     let ds = Dataset::open(&tmp.path().join("gen")).unwrap();
     group.bench_function("load_steps_spread_9600_episodes", |b| {
         b.iter(|| load_steps(&ds, false).unwrap())
+    });
+    // filter --ratio 0.6, ranked by true_return here: the same query and semi-join
+    // as by pred_return.
+    group.bench_function("filter_0.6_spread_9600_episodes", |b| {
+        let out = tmp.path().join("filtered");
+        b.iter(|| {
+            let top = top_episodes(&ds, "true_return", 5760).unwrap();
+            let keep: std::collections::HashSet<u32> = top.into_iter().collect();
+            let step = LineageStep::new("filter", &[], None, vec![]);
+            write_subset(&ds, &keep, &out, step, true).unwrap()
+        })
     });
     group.finish();
 }
