@@ -122,15 +122,7 @@ impl Policy for BcPolicy {
             .extend(starts.iter().flat_map(|&s| std::iter::repeat_n(s, n)));
         self.state.reset(&self.row_starts);
         let input = self.input.as_slice_mut().expect("contiguous");
-        for (row, (dst, src)) in input
-            .chunks_exact_mut(d + n)
-            .zip(obs.chunks_exact(d))
-            .enumerate()
-        {
-            dst[..d].copy_from_slice(src);
-            dst[d..].fill(0.0);
-            dst[d + row % n] = 1.0;
-        }
+        super::with_agent_ids(obs, d, n, input);
         let logits = self.net.step(self.input.view(), &mut self.state);
         if self.sample {
             for (b, rng) in rngs.iter_mut().enumerate().take(rows / n) {

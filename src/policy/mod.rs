@@ -230,6 +230,21 @@ pub fn read_checkpoint_card(
     Ok((card, sizes))
 }
 
+/// Network input rows for `[rows, obs_dim]` observations of `agents` agents per env
+/// (row r is agent r mod agents): each observation followed by the one-hot agent
+/// id, the parameter-sharing layout of the Q, BC and VDN networks.
+pub fn with_agent_ids(obs: &[f32], obs_dim: usize, agents: usize, out: &mut [f32]) {
+    for (row, (dst, src)) in out
+        .chunks_exact_mut(obs_dim + agents)
+        .zip(obs.chunks_exact(obs_dim))
+        .enumerate()
+    {
+        dst[..obs_dim].copy_from_slice(src);
+        dst[obs_dim..].fill(0.0);
+        dst[obs_dim + row % agents] = 1.0;
+    }
+}
+
 impl Policy for Box<dyn Policy> {
     fn name(&self) -> String {
         (**self).name()

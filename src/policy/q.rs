@@ -73,15 +73,7 @@ impl QPolicy {
             self.input = Array2::zeros((rows, d + n));
         }
         let input = self.input.as_slice_mut().expect("contiguous");
-        for (row, (dst, src)) in input
-            .chunks_exact_mut(d + n)
-            .zip(obs.chunks_exact(d))
-            .enumerate()
-        {
-            dst[..d].copy_from_slice(src);
-            dst[d..].fill(0.0);
-            dst[d + row % n] = 1.0;
-        }
+        super::with_agent_ids(obs, d, n, input);
         self.net.infer(self.input.view(), &mut self.workspace)
     }
 }

@@ -194,12 +194,8 @@ impl Learner {
             let input = self.input.as_slice_mut().expect("contiguous");
             for (b, &k) in picks.iter().enumerate() {
                 let src = &replay.obs[k * replay.ep_obs..(k + 1) * replay.ep_obs];
-                for (r, o) in src.chunks_exact(d).enumerate() {
-                    let dst = &mut input[(b * steps1 * n + r) * (d + n)..][..d + n];
-                    dst[..d].copy_from_slice(o);
-                    dst[d..].fill(0.0);
-                    dst[d + r % n] = 1.0;
-                }
+                let rows = b * steps1 * n * (d + n)..(b + 1) * steps1 * n * (d + n);
+                crate::policy::with_agent_ids(src, d, n, &mut input[rows]);
                 self.batch_actions
                     .slice_mut(s![b, .., ..])
                     .as_slice_mut()
