@@ -19,7 +19,14 @@ const OBS: usize = 18;
 const ACTIONS: usize = 5;
 
 fn bc_train_step(c: &mut Criterion) {
-    let cfg = Config::default();
+    // The perf-anchor shape: 256 episodes × 3 agents = 768 sequences, Linear 21→64,
+    // GRU 64, Linear 5 (no head layer), whatever the trainer's defaults are.
+    let cfg = Config {
+        batch_episodes: EPISODES,
+        hidden: 64,
+        head: Vec::new(),
+        ..Config::default()
+    };
     let mut rng = Rng::new(3);
     let obs: Vec<f32> = (0..EPISODES * EPISODE_LEN * AGENTS * OBS)
         .map(|_| rng.uniform_f32(-1.0, 1.0))

@@ -25,7 +25,6 @@ fn vdn(c: &mut Criterion) {
             .collect();
         replay.push(
             &block.obs[k * per..(k + 1) * per],
-            &block.final_obs[k * n * d..(k + 1) * n * d],
             &block.actions[k * EPISODE_LEN * n..(k + 1) * EPISODE_LEN * n],
             &team,
         );

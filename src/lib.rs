@@ -6,6 +6,7 @@
 pub mod data;
 pub mod env;
 pub mod nn;
+pub mod plot;
 pub mod policy;
 pub mod prefs;
 pub mod rng;

@@ -93,7 +93,7 @@ fn bc_imitates_the_heuristic_and_its_model_is_a_policy() {
         serde_json::from_str(&std::fs::read_to_string(model.join("card.json")).unwrap()).unwrap();
     assert_eq!(card["kind"], "bc-gru");
     assert_eq!(card["env"], "spread");
-    assert_eq!(card["sizes"], serde_json::json!([21, 64, 64, 5]));
+    assert_eq!(card["sizes"], serde_json::json!([21, 64, 64, 128, 5]));
     let manifest_hash = mpeds::data::manifest::sha256_file(&ds.join("manifest.json")).unwrap();
     assert_eq!(card["dataset"]["manifest_sha256"], manifest_hash.as_str());
     assert!(card["metrics"]["train_accuracy"].as_f64().unwrap() > 0.9);

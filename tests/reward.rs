@@ -322,6 +322,45 @@ fn training_lifts_held_out_pair_accuracy_well_above_chance() {
 }
 
 #[test]
+fn linear_baseline_fits_with_linfa_and_scores_like_any_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = labelled_spread(tmp.path(), 400);
+    let model = tmp.path().join("linear");
+    let summary = train(&ds, &model, &["--model", "linear"]);
+    assert_eq!(summary["model"], "linear");
+    let c = card(&model);
+    assert_eq!(c["config"]["model"], "linear");
+    let m = &c["metrics"];
+    // Heuristic against random episodes: a linear function of the summed features
+    // ranks held-out pairs well above chance (0.67 here; the MLP reaches 0.75+: spread's
+    // reward is a distance, not linear in the observation).
+    let accuracy = m["val_pair_accuracy"].as_f64().unwrap();
+    assert!(accuracy > 0.62, "held-out pair accuracy {accuracy}: {m}");
+    assert!(m["val_spearman"].as_f64().unwrap() > 0.4, "{m}");
+    // The fit is deterministic, and the model works in score and filter.
+    let again = tmp.path().join("linear2");
+    train(&ds, &again, &["--model", "linear"]);
+    assert_eq!(
+        std::fs::read(model.join("model.safetensors")).unwrap(),
+        std::fs::read(again.join("model.safetensors")).unwrap()
+    );
+    mpeds()
+        .arg("score")
+        .arg("--model")
+        .arg(&model)
+        .arg(&ds)
+        .assert()
+        .success();
+    mpeds()
+        .args(["filter", "--ratio", "0.5"])
+        .arg(&ds)
+        .arg("-o")
+        .arg(tmp.path().join("top"))
+        .assert()
+        .success();
+}
+
+#[test]
 fn same_seed_gives_identical_weights_whatever_the_thread_count() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = labelled_spread(tmp.path(), 120);
@@ -621,6 +660,11 @@ fn ground_truth_never_reaches_the_model_scores_or_filter() {
 
     for (ds, name) in [(&seen, "rm-seen"), (&blinded, "rm-blind")] {
         train(ds, &tmp.path().join(name), QUICK);
+        train(
+            ds,
+            &tmp.path().join(format!("{name}-linear")),
+            &["--model", "linear"],
+        );
         mpeds()
             .arg("score")
             .arg("--model")
@@ -635,12 +679,36 @@ fn ground_truth_never_reaches_the_model_scores_or_filter() {
             .arg(tmp.path().join(format!("{name}-top")))
             .assert()
             .success();
+        mpeds()
+            .args(["bc", "train", "--epochs", "2", "--batch-episodes", "32"])
+            .arg(tmp.path().join(format!("{name}-top")))
+            .arg("-o")
+            .arg(tmp.path().join(format!("{name}-bc")))
+            .assert()
+            .success();
+        mpeds()
+            .args(["vdn", "finetune", "--updates", "30"])
+            .arg(ds)
+            .arg("--reward-model")
+            .arg(tmp.path().join(name))
+            .arg("--reference")
+            .arg(tmp.path().join(format!("{name}-bc")))
+            .arg("-o")
+            .arg(tmp.path().join(format!("{name}-vdn")))
+            .assert()
+            .success();
     }
-    assert_eq!(
-        std::fs::read(tmp.path().join("rm-seen/model.safetensors")).unwrap(),
-        std::fs::read(tmp.path().join("rm-blind/model.safetensors")).unwrap(),
-        "weights"
-    );
+    for model in ["", "-linear", "-bc", "-vdn"] {
+        assert_eq!(
+            std::fs::read(tmp.path().join(format!("rm-seen{model}/model.safetensors"))).unwrap(),
+            std::fs::read(
+                tmp.path()
+                    .join(format!("rm-blind{model}/model.safetensors"))
+            )
+            .unwrap(),
+            "weights of rm{model}"
+        );
+    }
     // The blinded model's card cannot report true-return metrics; the other can.
     assert!(card(&tmp.path().join("rm-blind"))["metrics"]["val_spearman"].is_null());
     assert!(card(&tmp.path().join("rm-seen"))["metrics"]["val_spearman"].is_number());

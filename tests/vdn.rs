@@ -68,6 +68,15 @@ fn vdn_learns_and_its_checkpoints_are_policies() {
     ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
+    // The learning curve is plotted too: one point per test.
+    let svg = std::fs::read_to_string(out.join("curve.svg")).unwrap();
+    let tests = std::fs::read_to_string(out.join("curve.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(svg.starts_with("<svg") && svg.contains("test return per agent"));
+    assert!(svg.matches("<circle").count() >= tests, "{tests} points");
     let card: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("last/card.json")).unwrap())
             .unwrap();

@@ -42,6 +42,9 @@ pub struct TrainArgs {
     /// Width of the encoder and the GRU.
     #[arg(long, default_value_t = Config::default().hidden)]
     hidden: usize,
+    /// Widths of ReLU layers between the GRU and the logits (0: none, the perf-anchor shape).
+    #[arg(long, value_delimiter = ',', default_value = "128")]
+    head: Vec<usize>,
     /// Initial learning rate (decays linearly to a tenth over --epochs).
     #[arg(long, default_value_t = Config::default().lr)]
     lr: f32,
@@ -81,6 +84,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         epochs: a.epochs,
         batch_episodes: a.batch_episodes,
         hidden: a.hidden,
+        head: a.head.iter().copied().filter(|&w| w > 0).collect(),
         lr: a.lr,
         lr_end: a.lr / 10.0,
         val_fraction: a.val_fraction,

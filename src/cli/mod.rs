@@ -11,6 +11,7 @@ pub mod generate;
 pub mod inspect;
 pub mod label;
 pub mod mix;
+pub mod report;
 pub mod reward;
 pub mod score;
 pub mod vdn;
@@ -63,6 +64,8 @@ pub enum Command {
     Verify(verify::Args),
     /// Export a dataset's tables as CSV, JSON Lines or Arrow IPC.
     Export(export::Args),
+    /// Collect an experiment's eval results into the paper's Tables 2–7 and plots.
+    Report(report::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -78,6 +81,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Filter(a) => filter::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Vdn(c) => vdn::run(c),
+        Command::Report(a) => report::run(a),
         Command::Bc(c) => bc::run(c),
         Command::Verify(a) => verify::run(a),
         Command::Export(a) => export::run(a),

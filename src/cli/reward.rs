@@ -32,6 +32,7 @@ pub enum RewardCommand {
 /// episodes per minibatch; 60 epochs, patience 5.
 ///
 /// Example: mpeds reward train ds/spread/diversified -o models/spread-div-rm
+///          mpeds reward train ds/spread/diversified --model linear -o models/spread-div-linear
 #[derive(Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct TrainArgs {
@@ -40,7 +41,10 @@ pub struct TrainArgs {
     /// Output model directory.
     #[arg(short, long)]
     output: PathBuf,
-    /// mlp or gru (default: mlp for spread and reference, gru for tag).
+    /// mlp, gru or linear (default: mlp for spread and reference, gru for tag). linear is
+    /// the Bradley–Terry baseline: logistic regression (linfa) on differences of
+    /// episode-summed step features; --hidden, --alpha and the optimiser flags do not
+    /// apply to it.
     #[arg(long)]
     model: Option<ModelKind>,
     /// joint (all agents at once; default) or per-agent (r(o_i, a_i) summed over agents).

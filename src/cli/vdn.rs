@@ -1,4 +1,5 @@
 //! `mpeds vdn train`: online VDN on the ground-truth reward (the data's behaviour policies).
+//! `mpeds vdn finetune`: offline VDN on a dataset with a learned reward and a BC reference.
 
 use std::path::PathBuf;
 
@@ -16,11 +17,70 @@ pub enum VdnCommand {
     /// One run yields the whole ladder of policies the paper's data comes from:
     /// early checkpoints are the rookies, the last (or best threshold) the expert.
     /// Writes OUT/ret<threshold>/, OUT/best/ and OUT/last/ (model.safetensors + card.json each),
-    /// OUT/curve.csv (updates, env_steps, epsilon, loss, test_return, seconds) and
-    /// OUT/summary.json. Checkpoints work as `--policy OUT/last` in generate and eval.
+    /// OUT/curve.csv (updates, env_steps, epsilon, loss, test_return, seconds), its plot
+    /// OUT/curve.svg and OUT/summary.json. Checkpoints work as `--policy OUT/last` in generate and eval.
     ///
     /// Example: mpeds vdn train --env spread --timesteps 2000000 --save-at=-25,-20,-15,-12 -o policies/spread
     Train(TrainArgs),
+    /// Offline VDN on a dataset: the learned reward plus a KL pull towards a BC reference (paper §4.5).
+    ///
+    /// Per-step team reward = Σ_agents [ (r̂ − μ)/σ + 1 + clip(β·(log π_ref(a|o) + log|A|), −10, 1) ]:
+    /// r̂ the reward model's prediction (standardised over the dataset), π_ref the BC
+    /// model's probability of the dataset's action and 1/|A| the uniform stand-in for
+    /// the VDN policy. Double-Q targets, γ 0.9, Adam 1e-3; 1e4 updates (tag 5e4), β 1
+    /// (tag 10): the reference code's settings. Two changes, measured better offline: a
+    /// conservative penalty α·(logsumexp Q − Q(a_data)) per agent (--cql 3) and a hard
+    /// target copy every 200 updates, not 3 (`--cql 0 --target-update-interval 3` is
+    /// the reference code's form).
+    /// Reads observations, actions, the reward model and the reference only; the last
+    /// network is kept (choosing by test return would consult the environment).
+    /// Writes MODEL/model.safetensors + card.json (kind vdn-q, with the lineage of the
+    /// data, reward model and reference): it works in `mpeds eval` and `generate`.
+    ///
+    /// Example: mpeds vdn finetune ds/div-0.6 --reward-model models/rm --reference models/bc-0.6 -o models/vdn-0.6
+    Finetune(FinetuneArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct FinetuneArgs {
+    /// The dataset directory (its observations and actions).
+    dataset: PathBuf,
+    /// Reward model directory from `mpeds reward train`.
+    #[arg(long)]
+    reward_model: PathBuf,
+    /// Reference policy from `mpeds bc train` (π_ref of the KL term).
+    #[arg(long)]
+    reference: PathBuf,
+    /// KL coefficient β [default: 1; tag 10].
+    #[arg(long)]
+    beta: Option<f32>,
+    /// Gradient updates [default: 10000; tag 50000].
+    #[arg(long)]
+    updates: Option<u64>,
+    /// Episodes per update.
+    #[arg(long, default_value_t = 32)]
+    batch_episodes: usize,
+    /// Hidden widths of the agent network.
+    #[arg(long, value_delimiter = ',', default_value = "64,64")]
+    hidden: Vec<usize>,
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f32,
+    /// Updates between hard target-network copies (the reference code: 3).
+    #[arg(long, default_value_t = 200)]
+    target_update_interval: u64,
+    /// Weight of a conservative (CQL) penalty on Q of actions the data did not take (0: the reference code's plain double-Q).
+    #[arg(long, default_value_t = 3.0)]
+    cql: f32,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output model directory.
+    #[arg(short, long)]
+    output: PathBuf,
+    #[arg(long)]
+    force: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -65,6 +125,7 @@ pub struct TrainArgs {
 pub fn run(cmd: VdnCommand) -> anyhow::Result<()> {
     match cmd {
         VdnCommand::Train(a) => train_cmd(a),
+        VdnCommand::Finetune(a) => finetune_cmd(a),
     }
 }
 
@@ -109,6 +170,22 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         ));
     }
     std::fs::write(dir.file("curve.csv"), csv).context("writing curve.csv")?;
+    let line = mpeds::plot::Series {
+        name: "greedy test return".into(),
+        points: curve
+            .iter()
+            .map(|p| (p.env_steps as f64, p.test_return as f64))
+            .collect(),
+        dashed: false,
+    };
+    mpeds::plot::line_chart(
+        &dir.file("curve.svg"),
+        &format!("VDN on {}", a.env),
+        "env steps",
+        "test return per agent",
+        &[line],
+    )
+    .map_err(anyhow::Error::msg)?;
     // Checkpoint paths point into the final directory, not the temporary one.
     let mut summary = summary;
     for c in &mut summary.checkpoints {
@@ -137,6 +214,89 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
             summary.best_test_return,
             summary.final_test_return,
             cps.join(", ")
+        );
+    }
+    Ok(())
+}
+
+fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
+    use mpeds::data::manifest::sha256_file;
+    use mpeds::data::tensor::load_steps;
+    use mpeds::data::Dataset;
+    use mpeds::policy::bc::BcPolicy;
+    use mpeds::train::offline_vdn::{self as offline, Lineage, TrainSummary};
+    use mpeds::train::reward;
+
+    let ds = Dataset::open(&a.dataset)?;
+    let kind = ds.env();
+    let defaults = offline::Config::for_env(kind);
+    let cfg = offline::Config {
+        updates: a.updates.unwrap_or(defaults.updates),
+        beta: a.beta.unwrap_or(defaults.beta),
+        batch_episodes: a.batch_episodes,
+        hidden: a.hidden.clone(),
+        lr: a.lr,
+        target_update_interval: a.target_update_interval,
+        cql_alpha: a.cql,
+        seed: a.seed,
+        ..defaults
+    };
+    cfg.validate().map_err(anyhow::Error::msg)?;
+    let model = reward::load_model(&a.reward_model)?;
+    reward::check_model_fits(&model, &ds)?;
+    let reference = BcPolicy::load(&a.reference, kind, false).map_err(anyhow::Error::msg)?;
+    let data = load_steps(&ds, false)?;
+    if data.episodes == 0 {
+        anyhow::bail!("{}: the dataset has no episodes", a.dataset.display());
+    }
+    let start = std::time::Instant::now();
+    let (pred, _) = reward::score(&model, &data);
+    let log_probs = reference.action_log_probs(&data.obs, &data.actions);
+    let spec = kind.scenario().spec().clone();
+    let (rewards, stats) =
+        offline::team_rewards(&cfg, &pred, &log_probs, data.agents, spec.num_actions);
+    let lineage = Lineage {
+        dataset: mpeds::train::bc::Lineage::of(&a.dataset, data.episodes)?,
+        reward_model: a.reward_model.display().to_string(),
+        reward_model_sha256: sha256_file(&a.reward_model.join(mpeds::nn::WEIGHTS_FILE))?,
+        reference: a.reference.display().to_string(),
+        reference_sha256: sha256_file(&a.reference.join(mpeds::nn::WEIGHTS_FILE))?,
+    };
+    let dir = OutputDir::create(&a.output, a.force)?;
+    let bar = super::progress_bar(cfg.updates, "updates");
+    let (net, updates, loss) =
+        offline::train(&data, &rewards, spec.num_actions, &cfg, &mut |u, l| {
+            if let Some(b) = &bar {
+                b.set_position(u);
+                b.set_message(format!("TD loss {l:.4}"));
+            }
+        });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let summary = TrainSummary {
+        episodes: data.episodes,
+        updates,
+        final_loss: loss,
+        reward: stats,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    offline::save_checkpoint(&dir.tmp, kind, &net, &cfg, &summary, &lineage)?;
+    dir.commit()?;
+    if a.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!(
+            "fine-tuned VDN on {} ({} episodes, {} updates, β {}) in {:.1} s: final TD loss {:.4}, \
+             mean KL term {:+.3}; saved {}",
+            a.dataset.display(),
+            summary.episodes,
+            updates,
+            cfg.beta,
+            summary.seconds,
+            loss,
+            summary.reward.kl_mean,
+            a.output.display()
         );
     }
     Ok(())

@@ -61,9 +61,9 @@ impl BcPolicy {
         let (_, sizes) = super::read_checkpoint_card(dir, kind, CARD_KIND, "BC")?;
         let spec = kind.scenario().spec().clone();
         let (agents, obs_dim) = (spec.num_agents(), spec.max_obs_dim());
-        let &[inputs, embed, hidden, outputs] = sizes.as_slice() else {
+        let &[inputs, embed, hidden, ref head @ .., outputs] = sizes.as_slice() else {
             return Err(format!(
-                "{}: expected 4 sizes (in, embed, hidden, actions), got {sizes:?}",
+                "{}: expected at least 4 sizes (in, embed, hidden, [head...,] actions), got {sizes:?}",
                 card_path.display()
             ));
         };
@@ -74,7 +74,8 @@ impl BcPolicy {
                 kind.name()
             ));
         }
-        let mut net = GruNet::new(inputs, embed, hidden, &[outputs], &mut Rng::new(0));
+        let head: Vec<usize> = head.iter().copied().chain([outputs]).collect();
+        let mut net = GruNet::new(inputs, embed, hidden, &head, &mut Rng::new(0));
         nn::load(dir, &mut net).map_err(|e| e.to_string())?;
         let mode = if sample { "sampled" } else { "greedy" };
         Ok(BcPolicy::new(
@@ -154,5 +155,60 @@ mod tests {
         assert_eq!(sample_softmax(&logits, 0.24), 0);
         assert_eq!(sample_softmax(&logits, 0.26), 1);
         assert_eq!(sample_softmax(&logits, 0.999_999), 1);
+    }
+}
+
+impl BcPolicy {
+    /// log π(a | o) of each recorded action: `obs` `[E, 26, agents, obs_dim]`,
+    /// `actions` `[E, 26, agents]` → `[E, 26, agents]`, each agent's hidden state
+    /// zero at t = 0 as in a rollout. Chunks of episodes run in parallel; each value
+    /// depends only on its own episode, so the result is thread-count independent.
+    pub fn action_log_probs(&self, obs: &[f32], actions: &[u8]) -> Vec<f32> {
+        use crate::env::EPISODE_LEN;
+        use rayon::prelude::*;
+        let (n, d) = (self.agents, self.obs_dim);
+        let episodes = actions.len() / (EPISODE_LEN * n);
+        assert_eq!(
+            obs.len(),
+            episodes * EPISODE_LEN * n * d,
+            "obs/actions shapes"
+        );
+        const CHUNK: usize = 128;
+        let mut out = vec![0.0f32; actions.len()];
+        out.par_chunks_mut(CHUNK * EPISODE_LEN * n)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let first = c * CHUNK;
+                let count = out.len() / (EPISODE_LEN * n);
+                let rows = count * n;
+                let mut state = self.net.state(rows);
+                let mut input = Array2::<f32>::zeros((rows, d + n));
+                let mut step_obs = vec![0.0f32; rows * d];
+                for t in 0..EPISODE_LEN {
+                    for e in 0..count {
+                        let src = ((first + e) * EPISODE_LEN + t) * n * d;
+                        step_obs[e * n * d..(e + 1) * n * d]
+                            .copy_from_slice(&obs[src..src + n * d]);
+                    }
+                    super::with_agent_ids(
+                        &step_obs,
+                        d,
+                        n,
+                        input.as_slice_mut().expect("contiguous"),
+                    );
+                    let logits = self.net.step(input.view(), &mut state);
+                    for e in 0..count {
+                        for i in 0..n {
+                            let row = logits.row(e * n + i);
+                            let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+                            let log_z =
+                                max + row.iter().map(|&v| (v - max).exp()).sum::<f32>().ln();
+                            let a = actions[((first + e) * EPISODE_LEN + t) * n + i] as usize;
+                            out[(e * EPISODE_LEN + t) * n + i] = row[a] - log_z;
+                        }
+                    }
+                }
+            });
+        out
     }
 }

@@ -32,9 +32,16 @@ pub struct Config {
     /// Width of the encoder and of the GRU. 64 is the perf-anchor shape; the
     /// reference `ActorRNN` uses 128 (and a second Dense128 before the output).
     pub hidden: usize,
+    /// Widths of ReLU layers between the GRU and the logits. One of 128, as in the
+    /// reference `ActorRNN`: on a 3,840-episode spread expert source it lifted the
+    /// greedy return from −19.7 to −15.0 (val accuracy 0.675 → 0.696). None is the
+    /// perf-anchor shape.
+    pub head: Vec<usize>,
     /// Passes over the training episodes (at most; see `patience`).
     pub epochs: usize,
-    /// Episodes per update; each contributes one sequence per agent (256 × 3 = 768).
+    /// Episodes per update; each contributes one sequence per agent. 64 (with lr 5e-3):
+    /// four times the updates of the perf-anchor batch of 256 (768 sequences), which
+    /// left BC undertrained on few-thousand-episode datasets.
     pub batch_episodes: usize,
     /// Learning rate, decayed linearly to `lr_end` over `epochs` (reference: 1e-3 → 1e-4).
     pub lr: f32,
@@ -57,13 +64,14 @@ impl Default for Config {
         Config {
             hidden: 64,
             epochs: 100,
-            batch_episodes: 256,
-            lr: 1e-3,
-            lr_end: 1e-4,
+            head: vec![128],
+            batch_episodes: 64,
+            lr: 5e-3,
+            lr_end: 5e-4,
             adam_eps: 1e-5,
             max_grad_norm: 25.0,
             val_fraction: 0.1,
-            patience: 10,
+            patience: 8,
             shards: 2,
             seed: 0,
         }
@@ -129,13 +137,8 @@ pub struct PassStats {
 impl Learner {
     pub fn new(cfg: &Config, agents: usize, obs_dim: usize, actions: usize) -> Self {
         let mut rng = Rng::stream(cfg.seed, 1);
-        let net = GruNet::new(
-            obs_dim + agents,
-            cfg.hidden,
-            cfg.hidden,
-            &[actions],
-            &mut rng,
-        );
+        let head: Vec<usize> = cfg.head.iter().copied().chain([actions]).collect();
+        let net = GruNet::new(obs_dim + agents, cfg.hidden, cfg.hidden, &head, &mut rng);
         let shards = Shards::new(cfg.shards.max(1), |_| BcShard {
             input: Array3::zeros((0, 0, 0)),
             targets: Vec::new(),
@@ -403,10 +406,15 @@ pub fn save_checkpoint(
     lineage: &Lineage,
 ) -> Result<(), nn::NnError> {
     let spec = kind.scenario().spec().clone();
+    let sizes: Vec<usize> = [net.inputs(), cfg.hidden, cfg.hidden]
+        .into_iter()
+        .chain(cfg.head.iter().copied())
+        .chain([net.outputs()])
+        .collect();
     let card = serde_json::json!({
         "kind": CARD_KIND,
         "architecture": "parameter-shared GRU actor: input = observation + one-hot agent id, Linear-ReLU, GRU (zero state at t=0), Linear to action logits",
-        "sizes": [net.inputs(), cfg.hidden, cfg.hidden, net.outputs()],
+        "sizes": sizes,
         "note": "hidden 64 is the perf-anchor shape; the reference ActorRNN uses 128 and an extra Dense128-ReLU",
         "env": spec.name,
         "agents": spec.agents,

@@ -6,5 +6,7 @@
 //! reaches a gradient. Online VDN learns from the environment's reward by design.
 
 pub mod bc;
+pub mod offline_vdn;
 pub mod reward;
+pub mod reward_linear;
 pub mod vdn;

@@ -162,6 +162,9 @@ pub enum ModelKind {
     Mlp,
     /// Linear → ReLU → GRU → Linear → ReLU → Linear(1) over the episode.
     Gru,
+    /// One Linear(1) per step, fitted as a Bradley–Terry logistic regression with
+    /// linfa ([`super::reward_linear`]): the classical baseline.
+    Linear,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -177,7 +180,8 @@ impl std::str::FromStr for ModelKind {
         match s {
             "mlp" => Ok(ModelKind::Mlp),
             "gru" => Ok(ModelKind::Gru),
-            _ => Err(format!("unknown model '{s}': expected mlp or gru")),
+            "linear" => Ok(ModelKind::Linear),
+            _ => Err(format!("unknown model '{s}': expected mlp, gru or linear")),
         }
     }
 }
@@ -187,6 +191,7 @@ impl std::fmt::Display for ModelKind {
         f.write_str(match self {
             ModelKind::Mlp => "mlp",
             ModelKind::Gru => "gru",
+            ModelKind::Linear => "linear",
         })
     }
 }
@@ -323,6 +328,7 @@ impl RewardNet {
             ModelKind::Gru => {
                 RewardNet::Gru(GruNet::new(inputs, hidden, hidden, &[hidden, 1], rng))
             }
+            ModelKind::Linear => RewardNet::Mlp(Mlp::new(&[inputs, 1], rng)),
         }
     }
 }
@@ -1073,6 +1079,26 @@ impl<'d> Trainer<'d> {
         }
     }
 
+    /// Takes a network fitted elsewhere (the linear baseline) and evaluates it as the
+    /// one and only epoch.
+    pub fn adopt(mut self, net: RewardNet) -> Fitted {
+        self.learner.net = net;
+        let eval = self.evaluate();
+        Fitted {
+            net: self.learner.net,
+            layout: self.learner.layout,
+            best_epoch: 1,
+            epochs_run: 1,
+            updates: 0,
+            history: vec![EpochLog {
+                epoch: 1,
+                updates: 0,
+                train_loss: None,
+                eval,
+            }],
+        }
+    }
+
     /// Epochs until `cfg.epochs` or early stopping; returns the network with the lowest
     /// held-out preference loss (the last one when nothing is held out).
     pub fn fit(mut self, progress: &mut dyn FnMut(&Progress)) -> Fitted {
@@ -1375,7 +1401,19 @@ pub fn train_dataset(
     let trainer = Trainer::new(cfg.clone(), &data, &pairs, ds.manifest.env.num_actions)
         .map_err(|e| DataError::new(&ds.dir, e))?;
     let split = trainer.split.clone();
-    let fitted = trainer.fit(progress);
+    let fitted = if cfg.model == ModelKind::Linear {
+        let net = super::reward_linear::fit(
+            &super::reward_linear::Config::default(),
+            &trainer.learner.layout,
+            &data,
+            &pairs,
+            &split,
+        )
+        .map_err(RewardError::Config)?;
+        trainer.adopt(net)
+    } else {
+        trainer.fit(progress)
+    };
 
     // ---- report: true returns are read here, after training, for the card only ----
     let (ids, team, _) = crate::data::label::true_returns(ds)?;
@@ -1493,9 +1531,8 @@ pub fn score(model: &LoadedModel, data: &StepTensors) -> (Vec<f32>, Vec<f32>) {
     (per_step, returns)
 }
 
-/// `score`: fills `pred_reward` and `pred_return` of `ds` from `model` and records a
-/// `score` step whose parent is the model's weights.
-pub fn score_dataset(model: &LoadedModel, ds: &Dataset, args: &[String]) -> Result<ScoreSummary> {
+/// Checks that `model` was trained for `ds`'s env and shapes.
+pub fn check_model_fits(model: &LoadedModel, ds: &Dataset) -> Result<()> {
     let card_path = model.dir.join(CARD_FILE);
     let env = &ds.manifest.env;
     if model.card.env != env.name {
@@ -1530,6 +1567,13 @@ pub fn score_dataset(model: &LoadedModel, ds: &Dataset, args: &[String]) -> Resu
         )
         .into());
     }
+    Ok(())
+}
+
+/// `score`: fills `pred_reward` and `pred_return` of `ds` from `model` and records a
+/// `score` step whose parent is the model's weights.
+pub fn score_dataset(model: &LoadedModel, ds: &Dataset, args: &[String]) -> Result<ScoreSummary> {
+    check_model_fits(model, ds)?;
     let data = load_steps(ds, false)?;
     let (per_step, returns) = score(model, &data);
     let weights = model.dir.join(WEIGHTS_FILE);

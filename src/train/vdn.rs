@@ -52,6 +52,11 @@ pub struct Config {
     pub test_interval: u64,
     pub test_episodes: usize,
     pub seed: u64,
+    /// Weight of the conservative (CQL) penalty Σ_i [logsumexp_a Q_i(o_i, ·) − Q_i(o_i, a_i)]
+    /// on the replayed actions: 0 online; offline it keeps Q low on actions the data
+    /// never took.
+    #[serde(default)]
+    pub cql_alpha: f32,
 }
 
 impl Default for Config {
@@ -78,6 +83,7 @@ impl Default for Config {
             test_interval: 250,
             test_episodes: 128,
             seed: 0,
+            cql_alpha: 0.0,
         }
     }
 }
@@ -93,8 +99,9 @@ pub struct CurvePoint {
     pub seconds: f64,
 }
 
-/// Whole episodes, `[capacity, 27, agents, obs_dim]` observations (the 27th is the
-/// final one), `[capacity, 26, agents]` actions, `[capacity, 26]` team rewards.
+/// Whole episodes, `[capacity, 26, agents, obs_dim]` observations, `[capacity, 26,
+/// agents]` actions, `[capacity, 26]` team rewards. The final observation is not kept:
+/// it follows the terminal transition, which never bootstraps.
 pub struct Replay {
     obs: Vec<f32>,
     actions: Vec<u8>,
@@ -108,7 +115,7 @@ pub struct Replay {
 
 impl Replay {
     pub fn new(capacity: usize, agents: usize, obs_dim: usize) -> Self {
-        let ep_obs = (EPISODE_LEN + 1) * agents * obs_dim;
+        let ep_obs = EPISODE_LEN * agents * obs_dim;
         let ep_act = EPISODE_LEN * agents;
         Replay {
             obs: vec![0.0; capacity * ep_obs],
@@ -122,12 +129,10 @@ impl Replay {
         }
     }
 
-    /// Store one episode: `[26, agents, obs_dim]` obs, the final obs, actions, team rewards.
-    pub fn push(&mut self, obs: &[f32], final_obs: &[f32], actions: &[u8], rewards: &[f32]) {
+    /// Store one episode: `[26, agents, obs_dim]` obs, actions, team rewards.
+    pub fn push(&mut self, obs: &[f32], actions: &[u8], rewards: &[f32]) {
         let k = self.next;
-        let o = &mut self.obs[k * self.ep_obs..(k + 1) * self.ep_obs];
-        o[..obs.len()].copy_from_slice(obs);
-        o[obs.len()..].copy_from_slice(final_obs);
+        self.obs[k * self.ep_obs..(k + 1) * self.ep_obs].copy_from_slice(obs);
         self.actions[k * self.ep_act..(k + 1) * self.ep_act].copy_from_slice(actions);
         self.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN].copy_from_slice(rewards);
         self.next = (self.next + 1) % self.capacity;
@@ -166,7 +171,9 @@ impl Learner {
         sizes.push(num_actions);
         let online = Mlp::new(&sizes, rng);
         let target = online.clone();
-        let rows = cfg.batch_episodes * (EPISODE_LEN + 1) * agents;
+        // Rows t = 0..25 only: the final observation follows the terminal transition,
+        // which never bootstraps, so no network ever needs to see it.
+        let rows = cfg.batch_episodes * EPISODE_LEN * agents;
         Learner {
             grads: online.zeros_like(),
             online,
@@ -188,13 +195,13 @@ impl Learner {
     /// One double-Q TD update on the replay episodes `picks`; returns the loss.
     pub fn update(&mut self, replay: &Replay, picks: &[usize], lr: f32) -> f32 {
         let (n, d) = (self.agents, self.obs_dim);
-        let steps1 = EPISODE_LEN + 1;
+        let steps = EPISODE_LEN;
         // input rows (episode, t, agent): observation then one-hot agent id
         {
             let input = self.input.as_slice_mut().expect("contiguous");
             for (b, &k) in picks.iter().enumerate() {
                 let src = &replay.obs[k * replay.ep_obs..(k + 1) * replay.ep_obs];
-                let rows = b * steps1 * n * (d + n)..(b + 1) * steps1 * n * (d + n);
+                let rows = b * steps * n * (d + n)..(b + 1) * steps * n * (d + n);
                 crate::policy::with_agent_ids(src, d, n, &mut input[rows]);
                 self.batch_actions
                     .slice_mut(s![b, .., ..])
@@ -219,15 +226,18 @@ impl Learner {
         let mut loss = 0.0f64;
         for b in 0..batch {
             for t in 0..EPISODE_LEN {
-                let row = |t: usize, i: usize| (b * steps1 + t) * n + i;
+                let row = |t: usize, i: usize| (b * steps + t) * n + i;
                 let (mut q_taken, mut q_next) = (0.0f32, 0.0f32);
                 for i in 0..n {
                     q_taken += q[[row(t, i), self.batch_actions[[b, t, i]] as usize]];
-                    q_next += q_target[[row(t + 1, i), self.greedy[row(t + 1, i)]]];
                 }
                 // The 26th transition ends the episode: no bootstrap (JaxMARL's done).
-                let not_done = if t + 1 == EPISODE_LEN { 0.0 } else { 1.0 };
-                let td_target = self.batch_rewards[[b, t]] + self.cfg.gamma * not_done * q_next;
+                if t + 1 < EPISODE_LEN {
+                    for i in 0..n {
+                        q_next += q_target[[row(t + 1, i), self.greedy[row(t + 1, i)]]];
+                    }
+                }
+                let td_target = self.batch_rewards[[b, t]] + self.cfg.gamma * q_next;
                 let err = q_taken - td_target;
                 loss += (err * err) as f64;
                 for i in 0..n {
@@ -235,12 +245,45 @@ impl Learner {
                 }
             }
         }
+        if self.cfg.cql_alpha > 0.0 {
+            loss += self.conservative_penalty(batch) as f64;
+        }
         self.grads.set_zero();
         self.online
             .backward(&mut self.tape, self.d_q.view(), &mut self.grads);
         self.grads.clip_global_norm(self.cfg.max_grad_norm);
         self.adam.step(&mut self.online, &self.grads, lr);
         (loss * inv as f64) as f32
+    }
+}
+
+impl Learner {
+    /// Adds α·(logsumexp Q − Q(a_data)) per agent row, averaged like the TD error, to
+    /// `d_q`; returns its value scaled as the TD loss is (sum, then × batch·26 later).
+    fn conservative_penalty(&mut self, batch: usize) -> f32 {
+        let alpha = self.cfg.cql_alpha;
+        let n = self.agents;
+        let q = self.tape.output();
+        let inv = 1.0 / (batch * EPISODE_LEN) as f32;
+        let mut total = 0.0f32;
+        for b in 0..batch {
+            for t in 0..EPISODE_LEN {
+                for i in 0..n {
+                    let r = (b * EPISODE_LEN + t) * n + i;
+                    let a = self.batch_actions[[b, t, i]] as usize;
+                    let row = q.row(r);
+                    let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+                    let z: f32 = row.iter().map(|&v| (v - max).exp()).sum();
+                    total += alpha * (max + z.ln() - row[a]);
+                    for (j, &v) in row.iter().enumerate() {
+                        let p = (v - max).exp() / z;
+                        let g = p - if j == a { 1.0 } else { 0.0 };
+                        self.d_q[[r, j]] += alpha * g * inv;
+                    }
+                }
+            }
+        }
+        total
     }
 }
 
@@ -358,7 +401,6 @@ pub fn train(
                 .collect();
             replay.push(
                 &block.obs[k * per_ep..(k + 1) * per_ep],
-                &block.final_obs[k * n * d..(k + 1) * n * d],
                 &block.actions[k * EPISODE_LEN * n..(k + 1) * EPISODE_LEN * n],
                 &team,
             );

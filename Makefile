@@ -1,0 +1,148 @@
+# The paper's experiment (MARLHF, Tables 2–7) as a dependency graph of mpeds verbs.
+#
+#   make quick      reduced profile: 3,840 episodes per dataset, short training (≈15 min here)
+#   make paper      the full protocol: 38,400 episodes per dataset, 10× pairs (hours)
+#   make quick ENVS=spread          one env only
+#   make clean-quick / clean-paper  remove a profile's runs and results
+#
+# For each env: the shipped VDN policies (datasets/policies/) → generate the four
+# sources → mix Diversified, Mix-Expert, Pure-Expert → label (simulated human, the only
+# step that reads true returns) → reward train → score → filter at 1.0/0.8/0.6/0.4 →
+# BC → eval → offline VDN fine-tune (learned reward + KL to that BC) → eval →
+# results/<profile>/tables.md and plots (`mpeds report`). Steps that are up to date are
+# not rerun; every seed is on the command lines below and in each manifest and card.
+# Datasets and models go to runs/<profile>/ (not committed), eval results and tables
+# to results/<profile>/.
+
+PROFILE ?= quick
+ENVS ?= spread reference tag
+MIXES := diversified mix-expert pure-expert
+RATIOS := 1.0 0.8 0.6 0.4
+
+ifeq ($(PROFILE),paper)
+  EPISODES := 38400
+  BC_EPOCHS := 100
+  FT_UPDATES :=                 # the per-env defaults: 1e4, tag 5e4
+  EVAL_EPISODES := 1000
+else
+  EPISODES := 3840
+  BC_EPOCHS := 40
+  FT_UPDATES := --updates 3000
+  EVAL_EPISODES := 500
+endif
+# Sources: enough expert data for Pure-Expert; a quarter for the others (Diversified).
+SOURCE_EPISODES := $(shell echo $$(($(EPISODES) / 4)))
+
+TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
+MPEDS := $(TARGET_DIR)/release/mpeds
+RUNS := runs/$(PROFILE)
+RES := results/$(PROFILE)
+POL := datasets/policies
+
+.DELETE_ON_ERROR:
+.SECONDARY:
+.PHONY: quick paper all report bin clean-quick clean-paper
+
+# Build first (a no-op when up to date), so the runs never use a stale binary. The
+# build is the test command's (`cargo test --release` builds the same binary): a plain
+# `cargo build` resolves the dependencies' features without the dev-dependencies and
+# would compile polars a second time.
+BUILD := cargo test --release --no-run --quiet
+quick:
+	$(BUILD)
+	@$(MAKE) --no-print-directory PROFILE=quick report
+paper:
+	$(BUILD)
+	@$(MAKE) --no-print-directory PROFILE=paper report
+
+bin:
+	$(BUILD)
+$(MPEDS):
+	$(BUILD)
+
+# ---- per env: sources, mixes, labels, reward models --------------------------------
+
+# unilateral = the expert with agent 0 replaced by rookie1 (reference code: 149|198);
+# rookie = rookie2; trivial = uniform random (the paper's definition).
+define ENV_RULES
+$(RUNS)/$(1)/src/expert/manifest.json: | $(MPEDS)
+	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --source expert \
+	  --episodes $(EPISODES) --seed 11 -o $$(@D) --force
+$(RUNS)/$(1)/src/unilateral/manifest.json: | $(MPEDS)
+	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --deviate 0=$(POL)/$(1)/rookie1 \
+	  --episodes $(SOURCE_EPISODES) --seed 12 -o $$(@D) --force
+$(RUNS)/$(1)/src/rookie/manifest.json: | $(MPEDS)
+	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/rookie2 --epsilon 0.05 --source rookie \
+	  --episodes $(SOURCE_EPISODES) --seed 13 -o $$(@D) --force
+$(RUNS)/$(1)/src/trivial/manifest.json: | $(MPEDS)
+	$(MPEDS) generate --env $(1) --policy random --source trivial \
+	  --episodes $(SOURCE_EPISODES) --seed 14 -o $$(@D) --force
+
+$(RUNS)/$(1)/diversified/labelled: $(foreach s,expert unilateral rookie trivial,$(RUNS)/$(1)/src/$(s)/manifest.json)
+	$(MPEDS) mix --recipe diversified --total $(EPISODES) --seed 21 -o $$(@D)/data --force \
+	  $(foreach s,expert unilateral rookie trivial,$(s)=$(RUNS)/$(1)/src/$(s))
+	$(MPEDS) label $$(@D)/data --pairs-per-episode 10 --steepness 5 --normalize zscore --seed 31
+	touch $$@
+$(RUNS)/$(1)/mix-expert/labelled: $(foreach s,expert trivial,$(RUNS)/$(1)/src/$(s)/manifest.json)
+	$(MPEDS) mix --recipe mix-expert --total $(EPISODES) --seed 22 -o $$(@D)/data --force \
+	  $(foreach s,expert trivial,$(s)=$(RUNS)/$(1)/src/$(s))
+	$(MPEDS) label $$(@D)/data --pairs-per-episode 10 --steepness 5 --normalize zscore --seed 32
+	touch $$@
+$(RUNS)/$(1)/pure-expert/labelled: $(RUNS)/$(1)/src/expert/manifest.json
+	$(MPEDS) mix --recipe pure-expert --total $(EPISODES) --seed 23 -o $$(@D)/data --force \
+	  expert=$(RUNS)/$(1)/src/expert
+	$(MPEDS) label $$(@D)/data --pairs-per-episode 10 --steepness 5 --normalize zscore --seed 33
+	touch $$@
+endef
+
+# ---- per env and mix: reward model, score ------------------------------------------
+
+define MIX_RULES
+$(RUNS)/$(1)/$(2)/rm/card.json: $(RUNS)/$(1)/$(2)/labelled
+	@mkdir -p $(RES)/$(1)/$(2)
+	$(MPEDS) reward train $(RUNS)/$(1)/$(2)/data -o $$(@D) --seed 41 --force --json > $(RES)/$(1)/$(2)/rm.json
+$(RUNS)/$(1)/$(2)/scored: $(RUNS)/$(1)/$(2)/rm/card.json
+	$(MPEDS) score --model $(RUNS)/$(1)/$(2)/rm $(RUNS)/$(1)/$(2)/data
+	touch $$@
+endef
+
+# ---- per env, mix and ratio: filter, BC, fine-tune, evals --------------------------
+
+# The fine-tune learns from the whole mix (the learned reward is its signal; the
+# filter acts through the BC reference), as the reference code's offline VDN does.
+define RATIO_RULES
+$(RUNS)/$(1)/$(2)/$(3)/data/manifest.json: $(RUNS)/$(1)/$(2)/scored
+	$(MPEDS) filter --ratio $(3) $(RUNS)/$(1)/$(2)/data -o $$(@D) --force
+$(RUNS)/$(1)/$(2)/$(3)/bc/card.json: $(RUNS)/$(1)/$(2)/$(3)/data/manifest.json
+	$(MPEDS) bc train $$(<D) -o $$(@D) --epochs $(BC_EPOCHS) --seed 51 --force
+$(RUNS)/$(1)/$(2)/$(3)/vdn/card.json: $(RUNS)/$(1)/$(2)/$(3)/bc/card.json $(RUNS)/$(1)/$(2)/rm/card.json
+	$(MPEDS) vdn finetune $(RUNS)/$(1)/$(2)/data --reward-model $(RUNS)/$(1)/$(2)/rm \
+	  --reference $(RUNS)/$(1)/$(2)/$(3)/bc $(FT_UPDATES) --seed 61 -o $$(@D) --force
+$(RES)/$(1)/$(2)/$(3)/bc.json: $(RUNS)/$(1)/$(2)/$(3)/bc/card.json
+	@mkdir -p $$(@D)
+	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --json > $$@
+$(RES)/$(1)/$(2)/$(3)/bc-sample.json: $(RUNS)/$(1)/$(2)/$(3)/bc/card.json
+	@mkdir -p $$(@D)
+	$(MPEDS) eval --env $(1) $$(<D) --sample --episodes $(EVAL_EPISODES) --json > $$@
+$(RES)/$(1)/$(2)/$(3)/vdn.json: $(RUNS)/$(1)/$(2)/$(3)/vdn/card.json
+	@mkdir -p $$(@D)
+	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --json > $$@
+endef
+
+$(foreach e,$(ENVS),$(eval $(call ENV_RULES,$(e))))
+$(foreach e,$(ENVS),$(foreach m,$(MIXES),$(eval $(call MIX_RULES,$(e),$(m)))))
+$(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach r,$(RATIOS),$(eval $(call RATIO_RULES,$(e),$(m),$(r))))))
+
+EVALS := $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach r,$(RATIOS),\
+  $(foreach k,bc bc-sample vdn,$(RES)/$(e)/$(m)/$(r)/$(k).json))))
+
+all: $(EVALS)
+
+report: $(EVALS)
+	$(MPEDS) report $(RES) --note "Profile \`$(PROFILE)\`: $(EPISODES) episodes per dataset, 10 pairs per episode, steepness 5, BC ≤ $(BC_EPOCHS) epochs, eval $(EVAL_EPISODES) episodes."
+	@echo "see $(RES)/tables.md"
+
+clean-quick:
+	rm -rf runs/quick results/quick
+clean-paper:
+	rm -rf runs/paper results/paper

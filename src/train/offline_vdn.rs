@@ -1,0 +1,302 @@
+//! Offline VDN fine-tuning on a learned reward (the reference's `vdn_offline_rm.py`,
+//! paper §4.5): double-Q VDN on a dataset's transitions, where the per-step team
+//! reward is the standardised reward-model prediction plus the paper's KL stand-in.
+//!
+//! Reward of step t, summed over the agents i:
+//!   r_t = Σ_i [ (r̂_t − μ)/σ + shift + clip(β·(log π_ref(a_i,t | o_i,≤t) + log|A|), lo, hi) ]
+//! with r̂_t the reward model's (team) prediction for the step, μ and σ over every
+//! step of the dataset, π_ref the behaviour-cloned reference and log|A| the uniform
+//! stand-in for log π_w (VDN has no explicit policy). The KL term scores the
+//! *dataset's* action, so it rewards staying where the data is: the pessimism an
+//! offline Q-learner needs. Only observations, actions, the reward model and the
+//! reference reach this trainer — never the environment or a true reward.
+//!
+//! The agent network is the MLP of the online trainer ([`super::vdn`]); the
+//! result is an ordinary `vdn-q` checkpoint for `eval` and `generate`.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::data::tensor::StepTensors;
+use crate::env::{EnvKind, EPISODE_LEN};
+use crate::nn::{self, Mlp, Params};
+use crate::policy::q::CARD_KIND;
+use crate::rng::Rng;
+use crate::train::vdn::{self, Learner, Replay};
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Config {
+    /// Gradient updates (reference: 1e4 spread/reference, 5e4 tag).
+    pub updates: u64,
+    /// Episodes per update (reference: 32 rollouts).
+    pub batch_episodes: usize,
+    /// Hidden widths of the agent MLP.
+    pub hidden: Vec<usize>,
+    /// Adam, constant (reference: 1e-3, ε 1e-3).
+    pub lr: f32,
+    pub adam_eps: f32,
+    pub gamma: f32,
+    pub max_grad_norm: f32,
+    /// Updates between hard target copies. 200 (the online trainer's) rather than the
+    /// reference's 3: on a 3,840-episode spread Diversified mix, 3 left the TD loss
+    /// near 100 and the policy at −23.2; 200 with the CQL penalty reached −20.6.
+    pub target_update_interval: u64,
+    /// KL coefficient β (reference `REF_LOG_COEF`: spread 1, reference 1, tag 10).
+    pub beta: f32,
+    /// Clip of β·(log π_ref + log|A|) (reference: −10, 1).
+    pub kl_clip: (f32, f32),
+    /// Added to the standardised reward per agent (reference: 1).
+    pub reward_shift: f32,
+    /// Weight of the conservative Q penalty ([`vdn::Config::cql_alpha`]); 0 is the
+    /// reference code's plain double-Q. 3 measured best of 0/1/3/10 on the same mix
+    /// (−22.9 / −21.0 / −19.6 / −20.9, reference BC −20.2): without it Q-learning
+    /// chases actions the data never took.
+    pub cql_alpha: f32,
+    pub seed: u64,
+}
+
+impl Config {
+    /// The reference code's settings for `env`.
+    pub fn for_env(env: EnvKind) -> Config {
+        let tag = matches!(env, EnvKind::Tag | EnvKind::TagRaw);
+        Config {
+            updates: if tag { 50_000 } else { 10_000 },
+            batch_episodes: 32,
+            hidden: vec![64, 64],
+            lr: 1e-3,
+            adam_eps: 1e-3,
+            gamma: 0.9,
+            max_grad_norm: 25.0,
+            target_update_interval: 200,
+            beta: if tag { 10.0 } else { 1.0 },
+            kl_clip: (-10.0, 1.0),
+            reward_shift: 1.0,
+            cql_alpha: 3.0,
+            seed: 0,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.updates == 0 || self.batch_episodes == 0 || self.target_update_interval == 0 {
+            return Err(
+                "--updates, --batch-episodes and the target interval must be at least 1".into(),
+            );
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err("--hidden needs one or more positive widths, e.g. 64,64".into());
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err("--lr must be a positive number".into());
+        }
+        if !(self.cql_alpha >= 0.0 && self.cql_alpha.is_finite()) {
+            return Err("--cql must be a non-negative number".into());
+        }
+        if !(self.beta >= 0.0 && self.beta.is_finite()) {
+            return Err("--beta must be a non-negative number".into());
+        }
+        if !(self.kl_clip.0 <= self.kl_clip.1) {
+            return Err("the KL clip range must have lo ≤ hi".into());
+        }
+        Ok(())
+    }
+}
+
+/// What the training reward was made of, for the card.
+#[derive(Clone, Debug, Serialize)]
+pub struct RewardStats {
+    /// Mean and standard deviation of the reward model's per-step prediction.
+    pub pred_mean: f32,
+    pub pred_std: f32,
+    /// Mean of the clipped KL term per agent and step, and the share clipped at hi.
+    pub kl_mean: f32,
+    pub kl_clipped_high: f32,
+    /// Mean team reward per step as trained on.
+    pub team_reward_mean: f32,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainSummary {
+    pub episodes: usize,
+    pub updates: u64,
+    pub final_loss: f32,
+    pub reward: RewardStats,
+    pub seconds: f64,
+}
+
+/// Team rewards `[E, 26]` from per-step predictions `[E, 26]` and the reference's
+/// log-probabilities of the dataset actions `[E, 26, agents]`.
+pub fn team_rewards(
+    cfg: &Config,
+    pred: &[f32],
+    log_probs: &[f32],
+    agents: usize,
+    num_actions: usize,
+) -> (Vec<f32>, RewardStats) {
+    let steps = pred.len().max(1) as f64;
+    let mean = pred.iter().map(|&r| r as f64).sum::<f64>() / steps;
+    let var = pred.iter().map(|&r| (r as f64 - mean).powi(2)).sum::<f64>() / steps;
+    // A constant predictor carries no information; keep it finite rather than divide by 0.
+    let std = var.sqrt().max(1e-8);
+    let log_uniform = (num_actions as f32).ln();
+    let (mut kl_sum, mut clipped) = (0.0f64, 0usize);
+    let rewards: Vec<f32> = pred
+        .iter()
+        .zip(log_probs.chunks_exact(agents))
+        .map(|(&r, lp)| {
+            let z = ((r as f64 - mean) / std) as f32;
+            let mut team = 0.0;
+            for &l in lp {
+                let raw = cfg.beta * (l + log_uniform);
+                let kl = raw.clamp(cfg.kl_clip.0, cfg.kl_clip.1);
+                clipped += (raw >= cfg.kl_clip.1) as usize;
+                kl_sum += kl as f64;
+                team += z + cfg.reward_shift + kl;
+            }
+            team
+        })
+        .collect();
+    let terms = (pred.len() * agents).max(1) as f64;
+    let stats = RewardStats {
+        pred_mean: mean as f32,
+        pred_std: std as f32,
+        kl_mean: (kl_sum / terms) as f32,
+        kl_clipped_high: (clipped as f64 / terms) as f32,
+        team_reward_mean: (rewards.iter().map(|&r| r as f64).sum::<f64>() / steps) as f32,
+    };
+    (rewards, stats)
+}
+
+/// Fine-tune on `data` with team rewards `[E, 26]`; `report(updates, loss)` is called
+/// every few hundred updates. Returns the online network after the last update (no
+/// model selection: picking by test return would consult the environment).
+pub fn train(
+    data: &StepTensors,
+    rewards: &[f32],
+    num_actions: usize,
+    cfg: &Config,
+    report: &mut dyn FnMut(u64, f32),
+) -> (Mlp, u64, f32) {
+    let (n, d) = (data.agents, data.obs_dim);
+    assert_eq!(
+        rewards.len(),
+        data.episodes * EPISODE_LEN,
+        "rewards per step"
+    );
+    let learner_cfg = vdn::Config {
+        batch_episodes: cfg.batch_episodes,
+        hidden: cfg.hidden.clone(),
+        lr: cfg.lr,
+        lr_end: cfg.lr,
+        adam_eps: cfg.adam_eps,
+        gamma: cfg.gamma,
+        max_grad_norm: cfg.max_grad_norm,
+        target_update_interval: cfg.target_update_interval,
+        cql_alpha: cfg.cql_alpha,
+        seed: cfg.seed,
+        ..vdn::Config::default()
+    };
+    let mut rng = Rng::stream(cfg.seed, 0);
+    let mut learner = Learner::new(&learner_cfg, n, d, num_actions, &mut rng);
+    let mut replay = Replay::new(data.episodes, n, d);
+    let per_ep = EPISODE_LEN * n * d;
+    for e in 0..data.episodes {
+        replay.push(
+            &data.obs[e * per_ep..(e + 1) * per_ep],
+            &data.actions[e * EPISODE_LEN * n..(e + 1) * EPISODE_LEN * n],
+            &rewards[e * EPISODE_LEN..(e + 1) * EPISODE_LEN],
+        );
+    }
+    let mut sample_rng = Rng::stream(cfg.seed, 1);
+    let mut picks = vec![0usize; cfg.batch_episodes];
+    let mut loss = f32::NAN;
+    for update in 1..=cfg.updates {
+        for p in picks.iter_mut() {
+            *p = sample_rng.below(data.episodes as u32) as usize;
+        }
+        loss = learner.update(&replay, &picks, cfg.lr);
+        if update % cfg.target_update_interval == 0 {
+            learner.target.copy_from(&learner.online);
+        }
+        if update % 250 == 0 || update == cfg.updates {
+            report(update, loss);
+        }
+    }
+    (learner.online, cfg.updates, loss)
+}
+
+/// Where the data, reward model and reference came from, for the card.
+#[derive(Clone, Debug, Serialize)]
+pub struct Lineage {
+    pub dataset: crate::train::bc::Lineage,
+    pub reward_model: String,
+    pub reward_model_sha256: String,
+    pub reference: String,
+    pub reference_sha256: String,
+}
+
+/// Writes a `vdn-q` checkpoint (`model.safetensors` + `card.json`).
+pub fn save_checkpoint(
+    dir: &Path,
+    kind: EnvKind,
+    net: &Mlp,
+    cfg: &Config,
+    summary: &TrainSummary,
+    lineage: &Lineage,
+) -> Result<(), nn::NnError> {
+    let spec = kind.scenario().spec().clone();
+    let mut sizes = vec![net.inputs()];
+    sizes.extend(&cfg.hidden);
+    sizes.push(net.outputs());
+    let card = serde_json::json!({
+        "kind": CARD_KIND,
+        "architecture": "parameter-shared MLP, input = observation + one-hot agent id, ReLU, output = Q per action",
+        "sizes": sizes,
+        "env": spec.name,
+        "agents": spec.agents,
+        "obs_dim": spec.max_obs_dim(),
+        "trainer": "mpeds vdn finetune (offline VDN, double-Q, standardised learned reward + β·(log π_ref + log|A|))",
+        "mpeds_version": env!("CARGO_PKG_VERSION"),
+        "config": cfg,
+        "metrics": summary,
+        "lineage": lineage,
+    });
+    nn::save(dir, net, &card)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn team_reward_standardises_and_clips() {
+        let cfg = Config {
+            beta: 1.0,
+            ..Config::for_env(EnvKind::Spread)
+        };
+        // two steps, two agents; predictions ±1 → z = ±1
+        let pred = [1.0, -1.0];
+        let uniform = -(5.0f32).ln();
+        // agent terms: at uniform → 0; certain (log 1 = 0) → log 5 = 1.61, clipped to 1;
+        // very unlikely → clipped to −10
+        let lp = [uniform, 0.0, -100.0, uniform];
+        let (r, stats) = team_rewards(&cfg, &pred, &lp, 2, 5);
+        assert!(
+            (r[0] - (2.0 * (1.0 + 1.0) + 0.0 + 1.0)).abs() < 1e-5,
+            "{r:?}"
+        );
+        assert!(
+            (r[1] - (2.0 * (-1.0 + 1.0) - 10.0 + 0.0)).abs() < 1e-5,
+            "{r:?}"
+        );
+        assert!((stats.pred_std - 1.0).abs() < 1e-6);
+        assert!((stats.kl_clipped_high - 0.25).abs() < 1e-6);
+    }
+
+    #[test]
+    fn constant_prediction_stays_finite() {
+        let cfg = Config::for_env(EnvKind::Spread);
+        let (r, _) = team_rewards(&cfg, &[3.0; 4], &[-1.0; 12], 3, 5);
+        assert!(r.iter().all(|v| v.is_finite()));
+    }
+}

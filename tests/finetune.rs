@@ -1,0 +1,214 @@
+//! `mpeds vdn finetune`: offline VDN on a learned reward with a BC reference. It
+//! learns (beats random on the true return), its model is a policy, its card traces
+//! the data, reward model and reference, it is deterministic whatever the thread
+//! count, and bad input gives one line.
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+
+fn mpeds() -> Command {
+    Command::cargo_bin("mpeds").unwrap()
+}
+
+fn ok(cmd: &mut Command) -> Vec<u8> {
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o.stdout
+}
+
+fn one_line_error(cmd: &mut Command, needle: &str) {
+    let o = cmd.output().unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(needle), "expected '{needle}' in: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+}
+
+/// Heuristic (ε 0.3) and random spread episodes, labelled, a reward model and a BC
+/// reference on the top half: the inputs of a fine-tune.
+fn setup(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    for (name, policy, eps, seed) in [("h", "heuristic", "0.3", "1"), ("r", "random", "0", "2")] {
+        ok(mpeds()
+            .args([
+                "generate",
+                "--env",
+                "spread",
+                "--policy",
+                policy,
+                "--epsilon",
+                eps,
+            ])
+            .args(["--episodes", "150", "--seed", seed, "-o"])
+            .arg(dir.join(name)));
+    }
+    let ds = dir.join("mix");
+    ok(mpeds()
+        .args(["mix", "--ratios", "h=1,r=1", "--total", "300", "-o"])
+        .arg(&ds)
+        .arg(format!("h={}", dir.join("h").display()))
+        .arg(format!("r={}", dir.join("r").display())));
+    ok(mpeds().arg("label").arg(&ds).args(["--seed", "0"]));
+    let rm = dir.join("rm");
+    ok(mpeds()
+        .args([
+            "reward",
+            "train",
+            "--epochs",
+            "8",
+            "--batch-episodes",
+            "32",
+            "--hidden",
+            "32",
+        ])
+        .arg(&ds)
+        .arg("-o")
+        .arg(&rm));
+    ok(mpeds().arg("score").arg("--model").arg(&rm).arg(&ds));
+    ok(mpeds()
+        .args(["filter", "--ratio", "0.5"])
+        .arg(&ds)
+        .arg("-o")
+        .arg(dir.join("top")));
+    let bc = dir.join("bc");
+    ok(mpeds()
+        .args([
+            "bc",
+            "train",
+            "--epochs",
+            "15",
+            "--batch-episodes",
+            "32",
+            "--lr",
+            "0.01",
+        ])
+        .arg(dir.join("top"))
+        .arg("-o")
+        .arg(&bc));
+    (ds, rm, bc)
+}
+
+fn finetune(
+    ds: &Path,
+    rm: &Path,
+    bc: &Path,
+    out: &Path,
+    threads: &str,
+    extra: &[&str],
+) -> serde_json::Value {
+    let stdout = ok(mpeds()
+        .env("RAYON_NUM_THREADS", threads)
+        .args(["vdn", "finetune", "--json"])
+        .arg(ds)
+        .arg("--reward-model")
+        .arg(rm)
+        .arg("--reference")
+        .arg(bc)
+        .arg("-o")
+        .arg(out)
+        .args(extra));
+    serde_json::from_slice(&stdout).unwrap()
+}
+
+fn eval_return(policy: &Path) -> f64 {
+    let stdout = ok(mpeds()
+        .args(["eval", "--env", "spread", "--episodes", "300", "--json"])
+        .arg(policy));
+    let v: serde_json::Value = serde_json::from_slice(&stdout).unwrap();
+    v["return_mean"].as_f64().unwrap()
+}
+
+#[test]
+fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (ds, rm, bc) = setup(tmp.path());
+    let out = tmp.path().join("vdn");
+    let summary = finetune(&ds, &rm, &bc, &out, "2", &["--updates", "1500"]);
+    assert_eq!(summary["episodes"], 300);
+    assert_eq!(summary["updates"], 1500);
+    // The reward was standardised; the KL term is inside its clip range.
+    let r = &summary["reward"];
+    assert!(r["pred_std"].as_f64().unwrap() > 0.0, "{r}");
+    let kl = r["kl_mean"].as_f64().unwrap();
+    assert!((-10.0..=1.0).contains(&kl), "{r}");
+    // Random spread scores about −27.6; learning from half-heuristic data with the
+    // learned reward must do clearly better.
+    let ret = eval_return(&out);
+    assert!(ret > -24.0, "fine-tuned VDN return {ret}");
+    // Its card is a vdn-q checkpoint tracing all three inputs.
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("card.json")).unwrap()).unwrap();
+    assert_eq!(card["kind"], "vdn-q");
+    assert_eq!(card["config"]["beta"], 1.0);
+    assert_eq!(card["config"]["target_update_interval"], 200);
+    assert_eq!(card["config"]["cql_alpha"], 3.0);
+    let lineage = &card["lineage"];
+    assert_eq!(
+        lineage["reward_model_sha256"].as_str().unwrap(),
+        mpeds::data::manifest::sha256_file(&rm.join("model.safetensors")).unwrap()
+    );
+    assert_eq!(
+        lineage["reference_sha256"].as_str().unwrap(),
+        mpeds::data::manifest::sha256_file(&bc.join("model.safetensors")).unwrap()
+    );
+    assert_eq!(lineage["dataset"]["episodes"], 300);
+    // It is a policy for generate too.
+    ok(mpeds()
+        .args(["generate", "--env", "spread", "--policy"])
+        .arg(&out)
+        .args(["--episodes", "8", "-o"])
+        .arg(tmp.path().join("gen")));
+
+    // Same seed, same weights, with one thread or two.
+    let a = tmp.path().join("a");
+    let b = tmp.path().join("b");
+    finetune(&ds, &rm, &bc, &a, "1", &["--updates", "40"]);
+    finetune(&ds, &rm, &bc, &b, "2", &["--updates", "40"]);
+    assert_eq!(
+        std::fs::read(a.join("model.safetensors")).unwrap(),
+        std::fs::read(b.join("model.safetensors")).unwrap()
+    );
+
+    // Bad input: one line naming the problem, nothing written.
+    let bad = tmp.path().join("bad");
+    let base = |cmd: &mut Command, ds: &Path, rm: &Path, bc: &Path| {
+        cmd.args(["vdn", "finetune"])
+            .arg(ds)
+            .arg("--reward-model")
+            .arg(rm)
+            .arg("--reference")
+            .arg(bc)
+            .arg("-o")
+            .arg(&bad);
+    };
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &rm, &rm);
+    one_line_error(&mut cmd, "card.json");
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &bc, &bc);
+    one_line_error(&mut cmd, "not a reward-model card");
+    let mut cmd = mpeds();
+    base(&mut cmd, &tmp.path().join("nowhere"), &rm, &bc);
+    one_line_error(&mut cmd, "nowhere");
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &rm, &bc);
+    cmd.arg("--beta=-1");
+    one_line_error(&mut cmd, "--beta");
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &rm, &bc);
+    cmd.args(["--updates", "0"]);
+    one_line_error(&mut cmd, "--updates");
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &rm, &tmp.path().join("vdn"));
+    one_line_error(&mut cmd, "not a BC checkpoint");
+    assert!(!bad.exists());
+    // An existing output needs --force.
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &rm, &bc);
+    cmd.arg("--updates").arg("5");
+    ok(&mut cmd);
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &rm, &bc);
+    one_line_error(&mut cmd, "--force");
+}
