@@ -40,7 +40,6 @@ RES := results/$(PROFILE)
 POL := datasets/policies
 
 .DELETE_ON_ERROR:
-.SECONDARY:
 .PHONY: quick paper all report bin clean-quick clean-paper
 
 # Build first (a no-op when up to date), so the runs never use a stale binary. The
@@ -99,8 +98,10 @@ endef
 
 define MIX_RULES
 $(RUNS)/$(1)/$(2)/rm/card.json: $(RUNS)/$(1)/$(2)/labelled
-	@mkdir -p $(RES)/$(1)/$(2)
-	$(MPEDS) reward train $(RUNS)/$(1)/$(2)/data -o $$(@D) --seed 41 --force --json > $(RES)/$(1)/$(2)/rm.json
+	$(MPEDS) reward train $(RUNS)/$(1)/$(2)/data -o $$(@D) --seed 41 --force
+$(RES)/$(1)/$(2)/rm.json: $(RUNS)/$(1)/$(2)/rm/card.json
+	@mkdir -p $$(@D)
+	cp $$< $$@
 $(RUNS)/$(1)/$(2)/scored: $(RUNS)/$(1)/$(2)/rm/card.json
 	$(MPEDS) score --model $(RUNS)/$(1)/$(2)/rm $(RUNS)/$(1)/$(2)/data
 	touch $$@
@@ -133,7 +134,7 @@ $(foreach e,$(ENVS),$(eval $(call ENV_RULES,$(e))))
 $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(eval $(call MIX_RULES,$(e),$(m)))))
 $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach r,$(RATIOS),$(eval $(call RATIO_RULES,$(e),$(m),$(r))))))
 
-EVALS := $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach r,$(RATIOS),\
+EVALS := $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(RES)/$(e)/$(m)/rm.json $(foreach r,$(RATIOS),\
   $(foreach k,bc bc-sample vdn,$(RES)/$(e)/$(m)/$(r)/$(k).json))))
 
 all: $(EVALS)
