@@ -6,8 +6,13 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use mpeds::data::OutputDir;
+use mpeds::data::manifest::sha256_file;
+use mpeds::data::tensor::load_steps;
+use mpeds::data::{Dataset, OutputDir};
 use mpeds::env::EnvKind;
+use mpeds::policy::bc::BcPolicy;
+use mpeds::train::offline_vdn::{self as offline, Lineage, TrainSummary};
+use mpeds::train::reward;
 use mpeds::train::vdn::{train, Config};
 
 #[derive(Subcommand, Debug)]
@@ -220,13 +225,6 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
 }
 
 fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
-    use mpeds::data::manifest::sha256_file;
-    use mpeds::data::tensor::load_steps;
-    use mpeds::data::Dataset;
-    use mpeds::policy::bc::BcPolicy;
-    use mpeds::train::offline_vdn::{self as offline, Lineage, TrainSummary};
-    use mpeds::train::reward;
-
     let ds = Dataset::open(&a.dataset)?;
     let kind = ds.env();
     let defaults = offline::Config::for_env(kind);
