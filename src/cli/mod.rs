@@ -22,7 +22,7 @@ use clap::{Parser, Subcommand};
 /// mpeds: offline multi-agent RL from human feedback on the Multi-Agent Particle Environment.
 ///
 /// Datasets of multi-agent trajectories are Arrow/Parquet tables; each verb reads and
-/// writes files. Start with `mpeds demo`, then `mpeds env list`.
+/// writes files. Start with `mpeds demo`; `make quick` runs the paper's whole experiment.
 #[derive(Parser, Debug)]
 #[command(name = "mpeds", version, propagate_version = true)]
 pub struct Cli {
@@ -52,7 +52,7 @@ pub enum Command {
     Score(score::Args),
     /// Keep the episodes with the highest predicted return.
     Filter(filter::Args),
-    /// VDN: train the behaviour policies online on the ground-truth reward.
+    /// VDN: train the behaviour policies online (`vdn train`), fine-tune offline on a learned reward (`vdn finetune`).
     #[command(subcommand)]
     Vdn(vdn::VdnCommand),
     /// Behaviour cloning: fit a recurrent policy to a dataset's actions.
