@@ -21,7 +21,6 @@ use serde::{Deserialize, Serialize};
 use crate::data::tensor::StepTensors;
 use crate::env::{EnvKind, EPISODE_LEN};
 use crate::nn::{self, Mlp, Params};
-use crate::policy::q::CARD_KIND;
 use crate::rng::Rng;
 use crate::train::vdn::{self, Learner, Replay};
 
@@ -244,23 +243,12 @@ pub fn save_checkpoint(
     summary: &TrainSummary,
     lineage: &Lineage,
 ) -> Result<(), nn::NnError> {
-    let spec = kind.scenario().spec().clone();
-    let mut sizes = vec![net.inputs()];
-    sizes.extend(&cfg.hidden);
-    sizes.push(net.outputs());
-    let card = serde_json::json!({
-        "kind": CARD_KIND,
-        "architecture": "parameter-shared MLP, input = observation + one-hot agent id, ReLU, output = Q per action",
-        "sizes": sizes,
-        "env": spec.name,
-        "agents": spec.agents,
-        "obs_dim": spec.max_obs_dim(),
-        "trainer": "mpeds vdn finetune (offline VDN, double-Q, standardised learned reward + β·(log π_ref + log|A|))",
-        "mpeds_version": env!("CARGO_PKG_VERSION"),
-        "config": cfg,
-        "metrics": summary,
-        "lineage": lineage,
-    });
+    let card = vdn::q_card(
+        kind,
+        net,
+        "mpeds vdn finetune (offline VDN, double-Q, standardised learned reward + β·(log π_ref + log|A|))",
+        serde_json::json!({ "config": cfg, "metrics": summary, "lineage": lineage }),
+    );
     nn::save(dir, net, &card)
 }
 

@@ -322,27 +322,45 @@ pub fn save_checkpoint(
     cfg: &Config,
     metrics: serde_json::Value,
 ) -> Result<(), nn::NnError> {
+    let card = q_card(
+        kind,
+        net,
+        "mpeds vdn train (online VDN, double-Q, ground-truth reward)",
+        serde_json::json!({ "config": cfg, "metrics": metrics }),
+    );
+    std::fs::create_dir_all(dir).map_err(|e| nn::NnError::Io {
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
+    nn::save(dir, net, &card)
+}
+
+/// The card of a `vdn-q` checkpoint (what [`QPolicy::load`] checks), with the
+/// trainer's own fields (config, metrics, lineage) merged in.
+pub fn q_card(
+    kind: EnvKind,
+    net: &Mlp,
+    trainer: &str,
+    fields: serde_json::Value,
+) -> serde_json::Value {
     let spec = kind.scenario().spec().clone();
-    let mut sizes = vec![net.inputs()];
-    sizes.extend(&cfg.hidden);
-    sizes.push(net.outputs());
-    let card = serde_json::json!({
+    let sizes: Vec<usize> = std::iter::once(net.inputs())
+        .chain(net.layers.iter().map(|l| l.weight.nrows()))
+        .collect();
+    let mut card = serde_json::json!({
         "kind": CARD_KIND,
         "architecture": "parameter-shared MLP, input = observation + one-hot agent id, ReLU, output = Q per action",
         "sizes": sizes,
         "env": spec.name,
         "agents": spec.agents,
         "obs_dim": spec.max_obs_dim(),
-        "trainer": "mpeds vdn train (online VDN, double-Q, ground-truth reward)",
+        "trainer": trainer,
         "mpeds_version": env!("CARGO_PKG_VERSION"),
-        "config": cfg,
-        "metrics": metrics,
     });
-    std::fs::create_dir_all(dir).map_err(|e| nn::NnError::Io {
-        path: dir.to_path_buf(),
-        source: e,
-    })?;
-    nn::save(dir, net, &card)
+    if let (Some(card), serde_json::Value::Object(fields)) = (card.as_object_mut(), fields) {
+        card.extend(fields);
+    }
+    card
 }
 
 /// Train; `save_at` are ascending test-return thresholds: the first time the greedy
