@@ -64,19 +64,21 @@ $(MPEDS):
 # ---- per env: sources, mixes, labels, reward models --------------------------------
 
 # unilateral = the expert with agent 0 replaced by rookie1 (reference code: 149|198);
-# rookie = rookie2; trivial = uniform random (the paper's definition).
+# rookie = rookie2; trivial = the shipped weak checkpoint (the reference code's
+# "trivial" is its worst saved checkpoint, worse than random on spread and reference;
+# the paper's tables come from that data — `--policy random` is the paper's wording).
 define ENV_RULES
-$(RUNS)/$(1)/src/expert/manifest.json: | $(MPEDS)
+$(RUNS)/$(1)/src/expert/manifest.json: $(POL)/$(1)/expert/card.json | $(MPEDS)
 	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --source expert \
 	  --episodes $(EPISODES) --seed 11 -o $$(@D) --force
-$(RUNS)/$(1)/src/unilateral/manifest.json: | $(MPEDS)
+$(RUNS)/$(1)/src/unilateral/manifest.json: $(POL)/$(1)/expert/card.json $(POL)/$(1)/rookie1/card.json | $(MPEDS)
 	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --deviate 0=$(POL)/$(1)/rookie1 \
 	  --episodes $(SOURCE_EPISODES) --seed 12 -o $$(@D) --force
-$(RUNS)/$(1)/src/rookie/manifest.json: | $(MPEDS)
+$(RUNS)/$(1)/src/rookie/manifest.json: $(POL)/$(1)/rookie2/card.json | $(MPEDS)
 	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/rookie2 --epsilon 0.05 --source rookie \
 	  --episodes $(SOURCE_EPISODES) --seed 13 -o $$(@D) --force
-$(RUNS)/$(1)/src/trivial/manifest.json: | $(MPEDS)
-	$(MPEDS) generate --env $(1) --policy random --source trivial \
+$(RUNS)/$(1)/src/trivial/manifest.json: $(POL)/$(1)/trivial/card.json | $(MPEDS)
+	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/trivial --epsilon 0.05 --source trivial \
 	  --episodes $(SOURCE_EPISODES) --seed 14 -o $$(@D) --force
 
 $(RUNS)/$(1)/diversified/labelled: $(foreach s,expert unilateral rookie trivial,$(RUNS)/$(1)/src/$(s)/manifest.json)

@@ -121,3 +121,53 @@ fn vdn_learns_and_its_checkpoints_are_policies() {
         std::fs::read(again.join("last/model.safetensors")).unwrap()
     );
 }
+
+#[test]
+fn a_guide_collects_part_of_the_replay_and_is_recorded() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |out: &Path, guide: &[&str]| {
+        mpeds()
+            .args(["vdn", "train", "--env", "reference", "--timesteps", "40000"])
+            .args(["--test-interval", "100"])
+            .args(guide)
+            .arg("-o")
+            .arg(out)
+            .assert()
+            .success();
+        std::fs::read(out.join("last/model.safetensors")).unwrap()
+    };
+    let guided = run(&tmp.path().join("g"), &["--guide", "heuristic"]);
+    let own = run(&tmp.path().join("o"), &[]);
+    assert_ne!(guided, own, "the guide's episodes change what is learned");
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("g/last/card.json")).unwrap())
+            .unwrap();
+    assert_eq!(card["config"]["guide"], "heuristic");
+    assert_eq!(card["config"]["guide_steps"], 40000);
+    assert_eq!(card["config"]["guide_fraction"], 0.5);
+    // Misuse: one line naming the problem.
+    for (args, message) in [
+        (vec!["--guide-steps", "10"], "--guide-steps needs --guide"),
+        (vec!["--guide", "nonsense"], "unknown policy 'nonsense'"),
+        (
+            vec!["--guide", "heuristic", "--guide-fraction", "2"],
+            "--guide-fraction must be in [0, 1]",
+        ),
+    ] {
+        mpeds()
+            .args([
+                "vdn",
+                "train",
+                "--env",
+                "reference",
+                "--timesteps",
+                "1000",
+                "-o",
+            ])
+            .arg(tmp.path().join("bad"))
+            .args(&args)
+            .assert()
+            .failure()
+            .stderr(predicate::str::contains(message));
+    }
+}

@@ -116,6 +116,18 @@ pub struct TrainArgs {
     /// Updates between greedy tests.
     #[arg(long, default_value_t = Config::default().test_interval)]
     test_interval: u64,
+    /// A policy that collects --guide-fraction of the episodes (e.g. heuristic, or a
+    /// checkpoint), with the same ε noise: demonstrations in the replay, which
+    /// off-policy Q-learning learns from like its own data. The shipped reference
+    /// expert was trained with `--guide heuristic`.
+    #[arg(long)]
+    guide: Option<String>,
+    /// Env steps during which the guide collects [default: all of --timesteps].
+    #[arg(long)]
+    guide_steps: Option<u64>,
+    /// Share of the iterations the guide collects.
+    #[arg(long, default_value_t = 0.5)]
+    guide_fraction: f64,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output directory.
@@ -144,6 +156,19 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     if !(a.lr > 0.0 && a.lr.is_finite()) {
         anyhow::bail!("--lr must be a positive number");
     }
+    if !(0.0..=1.0).contains(&a.guide_fraction) {
+        anyhow::bail!(
+            "--guide-fraction must be in [0, 1], got {}",
+            a.guide_fraction
+        );
+    }
+    if a.guide.is_none() && a.guide_steps.is_some() {
+        anyhow::bail!("--guide-steps needs --guide POLICY (e.g. --guide heuristic)");
+    }
+    let guide = match &a.guide {
+        Some(spec) => Some(mpeds::policy::load(spec, a.env).map_err(anyhow::Error::msg)?),
+        None => None,
+    };
     let cfg = Config {
         timesteps: a.timesteps,
         num_envs: a.num_envs,
@@ -153,12 +178,18 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         lr_end: a.lr / 10.0,
         epsilon_decay_steps: a.epsilon_decay_steps,
         test_interval: a.test_interval,
+        guide: a.guide.clone(),
+        guide_steps: match a.guide {
+            Some(_) => a.guide_steps.unwrap_or(a.timesteps),
+            None => 0,
+        },
+        guide_fraction: a.guide_fraction,
         seed: a.seed,
         ..Config::default()
     };
     let dir = OutputDir::create(&a.output, a.force)?;
     let bar = super::progress_bar(a.timesteps, "env steps");
-    let (summary, curve) = train(a.env, &cfg, &a.save_at, &dir.tmp, &mut |p| {
+    let (summary, curve) = train(a.env, &cfg, guide, &a.save_at, &dir.tmp, &mut |p| {
         if let Some(b) = &bar {
             b.set_position(p.env_steps);
             b.set_message(format!("test return {:+.2}", p.test_return));

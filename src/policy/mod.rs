@@ -23,7 +23,8 @@ pub trait Policy: Send {
     fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]);
 }
 
-/// Uniform over the env's actions: the paper's "trivial" policy.
+/// Uniform over the env's actions: the paper's "trivial" policy (the reference code's
+/// trivial is a weak checkpoint instead: `datasets/policies/ENV/trivial`).
 pub struct RandomPolicy {
     agents: usize,
     num_actions: u32,
@@ -246,6 +247,16 @@ pub fn with_agent_ids(obs: &[f32], obs_dim: usize, agents: usize, out: &mut [f32
 }
 
 impl Policy for Box<dyn Policy> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+    fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
+        (**self).act(obs, starts, rngs, out)
+    }
+}
+
+/// A borrowed policy, so wrappers such as [`EpsilonNoise`] can lend one for a rollout.
+impl<P: Policy + ?Sized> Policy for &mut P {
     fn name(&self) -> String {
         (**self).name()
     }

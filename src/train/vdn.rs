@@ -57,6 +57,19 @@ pub struct Config {
     /// never took.
     #[serde(default)]
     pub cql_alpha: f32,
+    /// A policy (`heuristic`, or a checkpoint) that collects `guide_fraction` of the
+    /// episodes during the first `guide_steps` env steps, with the same ε noise;
+    /// Q-learning is off-policy, so its episodes teach values like any other. It seeds
+    /// the replay with a working speaker/listener protocol on reference, which ε-greedy
+    /// exploration over 50 actions does not find (VDN plateaus near −18 there, also
+    /// with a factored Q_move + Q_word head and 40 M steps). None: every episode is
+    /// the learner's own.
+    #[serde(default)]
+    pub guide: Option<String>,
+    #[serde(default)]
+    pub guide_steps: u64,
+    #[serde(default)]
+    pub guide_fraction: f64,
 }
 
 impl Default for Config {
@@ -84,6 +97,9 @@ impl Default for Config {
             test_episodes: 128,
             seed: 0,
             cql_alpha: 0.0,
+            guide: None,
+            guide_steps: 0,
+            guide_fraction: 0.5,
         }
     }
 }
@@ -363,13 +379,15 @@ pub fn q_card(
     card
 }
 
-/// Train; `save_at` are ascending test-return thresholds: the first time the greedy
+/// Train; `guide` is the policy `cfg.guide` names, resolved by the caller. `save_at`
+/// are ascending test-return thresholds: the first time the greedy
 /// test return reaches one, the network is saved as `out/ret<threshold>`; the
 /// best-testing network as `out/best`, the last as `out/last`. `report` sees every
 /// curve point.
 pub fn train(
     kind: EnvKind,
     cfg: &Config,
+    mut guide: Option<Box<dyn crate::policy::Policy>>,
     save_at: &[f32],
     out: &Path,
     report: &mut dyn FnMut(&CurvePoint),
@@ -379,6 +397,7 @@ pub fn train(
     let (n, d, na) = (spec.num_agents(), spec.max_obs_dim(), spec.num_actions);
     let mut rng = Rng::stream(cfg.seed, 0);
     let mut learner = Learner::new(cfg, n, d, na, &mut rng);
+    let mut iteration = 0u64;
     let mut replay = Replay::new(cfg.buffer_episodes, n, d);
     let mut sample_rng = Rng::stream(cfg.seed, 1);
     let (mut env_steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
@@ -401,13 +420,26 @@ pub fn train(
     while env_steps < cfg.timesteps {
         // act: ε-greedy rollouts of whole episodes with the current network
         let eps = epsilon(cfg, env_steps);
-        let mut policy = EpsilonNoise::new(
-            QPolicy::new(learner.online.clone(), n, d, "vdn"),
-            &spec,
-            eps,
-            None,
-        );
-        let block = rollout(kind, &mut policy, cfg.seed, episodes, cfg.num_envs);
+        // Guided iterations are spread evenly: iteration k is guided when ⌊(k+1)·f⌋ > ⌊k·f⌋.
+        let guided = env_steps < cfg.guide_steps
+            && ((iteration + 1) as f64 * cfg.guide_fraction).floor()
+                > (iteration as f64 * cfg.guide_fraction).floor();
+        iteration += 1;
+        let block = match guide.as_mut() {
+            Some(g) if guided => {
+                let mut policy = EpsilonNoise::new(g, &spec, eps, None);
+                rollout(kind, &mut policy, cfg.seed, episodes, cfg.num_envs)
+            }
+            _ => {
+                let mut policy = EpsilonNoise::new(
+                    QPolicy::new(learner.online.clone(), n, d, "vdn"),
+                    &spec,
+                    eps,
+                    None,
+                );
+                rollout(kind, &mut policy, cfg.seed, episodes, cfg.num_envs)
+            }
+        };
         episodes += cfg.num_envs as u64;
         env_steps += (cfg.num_envs * EPISODE_LEN) as u64;
         // store
