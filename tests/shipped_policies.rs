@@ -1,6 +1,7 @@
 //! The trained policies shipped in datasets/policies/ load and perform as their
 //! cards say: the expert reaches the bar, the rookies sit between random
-//! and expert, in order.
+//! and expert, in order, and the trivial checkpoint is where the reference code's is
+//! (below random on spread and reference, between random and the rookies on tag).
 
 use std::path::Path;
 
@@ -17,7 +18,7 @@ fn team_return(kind: EnvKind, policy: &str) -> f32 {
         / 1000.0
 }
 
-fn check(kind: EnvKind, expert_at_least: f32, rookie_names: &[&str]) {
+fn check(kind: EnvKind, expert_at_least: f32, rookie_names: &[&str], trivial_below_random: bool) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("datasets/policies")
         .join(kind.name());
@@ -28,7 +29,16 @@ fn check(kind: EnvKind, expert_at_least: f32, rookie_names: &[&str]) {
         .map(|r| team_return(kind, &path(r)))
         .collect();
     let random = team_return(kind, "random");
-    println!("{kind}: expert {expert:.2}, rookies {rookies:?}, random {random:.2}");
+    let trivial = team_return(kind, &path("trivial"));
+    println!("{kind}: expert {expert:.2}, rookies {rookies:?}, random {random:.2}, trivial {trivial:.2}");
+    if trivial_below_random {
+        assert!(trivial < random, "{kind}: trivial {trivial}, random {random}");
+    } else {
+        assert!(
+            random < trivial && trivial < rookies[rookies.len() - 1],
+            "{kind}: trivial {trivial}, random {random}, rookies {rookies:?}"
+        );
+    }
     assert!(expert >= expert_at_least, "{kind} expert {expert}");
     let mut ladder = vec![expert];
     ladder.extend(&rookies);
@@ -43,18 +53,19 @@ const ROOKIES: [&str; 3] = ["rookie1", "rookie2", "rookie3"];
 
 #[test]
 fn spread_policies() {
-    check(EnvKind::Spread, -11.0, &ROOKIES);
+    check(EnvKind::Spread, -11.0, &ROOKIES, true);
 }
 
 #[test]
 fn tag_policies() {
     // against the scripted evader; the released experts reach +42.9 against their learned prey
-    check(EnvKind::Tag, 30.0, &ROOKIES);
+    check(EnvKind::Tag, 30.0, &ROOKIES, false);
 }
 
-/// The reference expert misses the issue's −11.5 (VDN's ε-greedy exploration of
-/// 50 joint move × word actions stalls at about −18.5); this pins what is shipped.
+/// The reference expert (trained with half of its episodes from the scripted
+/// heuristic, `vdn train --guide heuristic`) measures −12.0, short of the issue's
+/// −11.5; this pins what is shipped.
 #[test]
 fn reference_policies() {
-    check(EnvKind::Reference, -19.5, &ROOKIES[..2]);
+    check(EnvKind::Reference, -12.5, &ROOKIES, true);
 }

@@ -26,6 +26,10 @@ pub enum VdnCommand {
     /// OUT/curve.svg and OUT/summary.json. Checkpoints work as `--policy OUT/last` in generate and eval.
     ///
     /// Example: mpeds vdn train --env spread --timesteps 2000000 --save-at=-25,-20,-15,-12 -o policies/spread
+    ///
+    /// Reference (ε-greedy alone does not find the speaker/listener protocol; half of the
+    /// episodes from the scripted heuristic do):
+    /// mpeds vdn train --env reference --timesteps 12000000 --guide heuristic --save-at=-20,-16,-13 -o policies/reference
     Train(TrainArgs),
     /// Offline VDN on a dataset: the learned reward plus a KL pull towards a BC reference (paper §4.5).
     ///
