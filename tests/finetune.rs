@@ -143,6 +143,13 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     assert_eq!(card["config"]["beta"], 1.0);
     assert_eq!(card["config"]["target_update_interval"], 200);
     assert_eq!(card["config"]["cql_alpha"], 3.0);
+    // It acts within its reference's support, so it carries a copy of that reference.
+    let tau = card["support"]["threshold"].as_f64().unwrap();
+    assert!((tau - 0.6).abs() < 1e-6, "{}", card["support"]);
+    assert_eq!(
+        std::fs::read(out.join("support/model.safetensors")).unwrap(),
+        std::fs::read(bc.join("model.safetensors")).unwrap()
+    );
     let lineage = &card["lineage"];
     assert_eq!(
         lineage["reward_model_sha256"].as_str().unwrap(),
@@ -159,6 +166,32 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
         .arg(&out)
         .args(["--episodes", "8", "-o"])
         .arg(tmp.path().join("gen")));
+
+    // τ = 1 leaves only the reference's own argmax: the fine-tuned policy then acts
+    // exactly as the greedy BC on the same episodes. τ = 0 stores no support.
+    let only_bc = tmp.path().join("only-bc");
+    finetune(
+        &ds,
+        &rm,
+        &bc,
+        &only_bc,
+        "2",
+        &["--updates", "40", "--support-threshold", "1"],
+    );
+    assert_eq!(eval_return(&only_bc), eval_return(&bc));
+    let free = tmp.path().join("free");
+    finetune(
+        &ds,
+        &rm,
+        &bc,
+        &free,
+        "2",
+        &["--updates", "40", "--support-threshold", "0"],
+    );
+    assert!(!free.join("support").exists());
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(free.join("card.json")).unwrap()).unwrap();
+    assert!(card["support"].is_null());
 
     // Same seed, same weights, with one thread or two.
     let a = tmp.path().join("a");
@@ -199,6 +232,10 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     base(&mut cmd, &ds, &rm, &bc);
     cmd.args(["--updates", "0"]);
     one_line_error(&mut cmd, "--updates");
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &rm, &bc);
+    cmd.args(["--support-threshold", "2"]);
+    one_line_error(&mut cmd, "--support-threshold");
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &tmp.path().join("vdn"));
     one_line_error(&mut cmd, "not a BC checkpoint");

@@ -30,9 +30,14 @@ fn check(kind: EnvKind, expert_at_least: f32, rookie_names: &[&str], trivial_bel
         .collect();
     let random = team_return(kind, "random");
     let trivial = team_return(kind, &path("trivial"));
-    println!("{kind}: expert {expert:.2}, rookies {rookies:?}, random {random:.2}, trivial {trivial:.2}");
+    println!(
+        "{kind}: expert {expert:.2}, rookies {rookies:?}, random {random:.2}, trivial {trivial:.2}"
+    );
     if trivial_below_random {
-        assert!(trivial < random, "{kind}: trivial {trivial}, random {random}");
+        assert!(
+            trivial < random,
+            "{kind}: trivial {trivial}, random {random}"
+        );
     } else {
         assert!(
             random < trivial && trivial < rookies[rookies.len() - 1],

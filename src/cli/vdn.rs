@@ -37,10 +37,13 @@ pub enum VdnCommand {
     /// r̂ the reward model's prediction (standardised over the dataset), π_ref the BC
     /// model's probability of the dataset's action and 1/|A| the uniform stand-in for
     /// the VDN policy. Double-Q targets, γ 0.9, Adam 1e-3; 1e4 updates (tag 5e4), β 1
-    /// (tag 10): the reference code's settings. Two changes, measured better offline: a
-    /// conservative penalty α·(logsumexp Q − Q(a_data)) per agent (--cql 3) and a hard
-    /// target copy every 200 updates, not 3 (`--cql 0 --target-update-interval 3` is
-    /// the reference code's form).
+    /// (tag 10): the reference code's settings. Three changes, measured better offline: a
+    /// conservative penalty α·(logsumexp Q − Q(a_data)) per agent (--cql 3), a hard
+    /// target copy every 200 updates, not 3, and discrete BCQ's support constraint
+    /// (--support-threshold 0.6: the target's argmax and the checkpoint's greedy action
+    /// consider only actions with π_ref(a|o) ≥ 0.6·max π_ref; the checkpoint keeps a
+    /// copy of the reference in support/ for that). `--cql 0 --target-update-interval 3
+    /// --support-threshold 0` is the reference code's form.
     /// Reads observations, actions, the reward model and the reference only; the last
     /// network is kept (choosing by test return would consult the environment).
     /// Writes MODEL/model.safetensors + card.json (kind vdn-q, with the lineage of the
@@ -80,6 +83,10 @@ pub struct FinetuneArgs {
     /// Weight of a conservative (CQL) penalty on Q of actions the data did not take (0: the reference code's plain double-Q).
     #[arg(long, default_value_t = 3.0)]
     cql: f32,
+    /// Discrete BCQ's τ: targets and the greedy action use only actions with
+    /// π_ref(a|o) ≥ τ·max π_ref (0: off, the reference code's unconstrained argmax).
+    #[arg(long, default_value_t = 0.6)]
+    support_threshold: f32,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output model directory.
@@ -271,6 +278,7 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
         lr: a.lr,
         target_update_interval: a.target_update_interval,
         cql_alpha: a.cql,
+        support_threshold: a.support_threshold,
         seed: a.seed,
         ..defaults
     };
@@ -288,6 +296,8 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
     let spec = kind.scenario().spec().clone();
     let (rewards, stats) =
         offline::team_rewards(&cfg, &pred, &log_probs, data.agents, spec.num_actions);
+    let support = (cfg.support_threshold > 0.0)
+        .then(|| reference.support_masks(&data.obs, data.actions.len(), cfg.support_threshold));
     let lineage = Lineage {
         dataset: mpeds::train::bc::Lineage::of(&a.dataset, data.episodes)?,
         reward_model: a.reward_model.display().to_string(),
@@ -297,13 +307,19 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
     };
     let dir = OutputDir::create(&a.output, a.force)?;
     let bar = super::progress_bar(cfg.updates, "updates");
-    let (net, updates, loss) =
-        offline::train(&data, &rewards, spec.num_actions, &cfg, &mut |u, l| {
+    let (net, updates, loss) = offline::train(
+        &data,
+        &rewards,
+        support,
+        spec.num_actions,
+        &cfg,
+        &mut |u, l| {
             if let Some(b) = &bar {
                 b.set_position(u);
                 b.set_message(format!("TD loss {l:.4}"));
             }
-        });
+        },
+    );
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -314,7 +330,7 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
         reward: stats,
         seconds: start.elapsed().as_secs_f64(),
     };
-    offline::save_checkpoint(&dir.tmp, kind, &net, &cfg, &summary, &lineage)?;
+    offline::save_checkpoint(&dir.tmp, kind, &net, &cfg, &summary, &lineage, &a.reference)?;
     dir.commit()?;
     if a.json {
         println!("{}", serde_json::to_string(&summary)?);

@@ -88,6 +88,38 @@ impl BcPolicy {
     }
 }
 
+impl BcPolicy {
+    /// One rollout step's logits `[B·agents, actions]` for `obs` `[B, agents, obs_dim]`,
+    /// advancing the recurrent state (reset where `starts[b]`).
+    pub fn step_logits(&mut self, obs: &[f32], starts: &[bool]) -> ndarray::ArrayView2<'_, f32> {
+        let (n, d) = (self.agents, self.obs_dim);
+        let rows = starts.len() * n;
+        if self.state.gru.hidden.nrows() != rows {
+            self.state = self.net.state(rows);
+            self.input = Array2::zeros((rows, d + n));
+        }
+        self.row_starts.clear();
+        self.row_starts
+            .extend(starts.iter().flat_map(|&s| std::iter::repeat_n(s, n)));
+        self.state.reset(&self.row_starts);
+        let input = self.input.as_slice_mut().expect("contiguous");
+        super::with_agent_ids(obs, d, n, input);
+        self.net.step(self.input.view(), &mut self.state)
+    }
+}
+
+/// The actions BC deems plausible (discrete BCQ's support, Fujimoto et al. 2019): bit a
+/// is set when π(a|o) ≥ τ · max π, i.e. logit_a − max logit ≥ ln τ. `ln_tau` = −∞
+/// allows every action.
+pub fn support_bits(logits: ndarray::ArrayView1<f32>, ln_tau: f32) -> u64 {
+    let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+    logits
+        .iter()
+        .enumerate()
+        .filter(|&(_, &v)| v - max >= ln_tau)
+        .fold(0u64, |bits, (a, _)| bits | 1 << a)
+}
+
 /// Index drawn from softmax(`logits`) with one uniform `u` in [0, 1).
 fn sample_softmax(logits: &[f32], u: f32) -> usize {
     let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
@@ -112,20 +144,10 @@ impl Policy for BcPolicy {
         self.name.clone()
     }
     fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
-        let (n, d) = (self.agents, self.obs_dim);
-        let rows = out.len();
-        if self.state.gru.hidden.nrows() != rows {
-            self.state = self.net.state(rows);
-            self.input = Array2::zeros((rows, d + n));
-        }
-        self.row_starts.clear();
-        self.row_starts
-            .extend(starts.iter().flat_map(|&s| std::iter::repeat_n(s, n)));
-        self.state.reset(&self.row_starts);
-        let input = self.input.as_slice_mut().expect("contiguous");
-        super::with_agent_ids(obs, d, n, input);
-        let logits = self.net.step(self.input.view(), &mut self.state);
-        if self.sample {
+        let (n, rows, sample) = (self.agents, out.len(), self.sample);
+        let mut greedy = std::mem::take(&mut self.greedy);
+        let logits = self.step_logits(obs, starts);
+        if sample {
             for (b, rng) in rngs.iter_mut().enumerate().take(rows / n) {
                 for i in 0..n {
                     let row = logits.row(b * n + i);
@@ -134,12 +156,13 @@ impl Policy for BcPolicy {
                 }
             }
         } else {
-            self.greedy.resize(rows, 0);
-            argmax_rows(logits, &mut self.greedy);
-            for (o, &g) in out.iter_mut().zip(&self.greedy) {
+            greedy.resize(rows, 0);
+            argmax_rows(logits, &mut greedy);
+            for (o, &g) in out.iter_mut().zip(&greedy) {
                 *o = g as u8;
             }
         }
+        self.greedy = greedy;
     }
 }
 
@@ -161,20 +184,38 @@ mod tests {
 impl BcPolicy {
     /// log π(a | o) of each recorded action: `obs` `[E, 26, agents, obs_dim]`,
     /// `actions` `[E, 26, agents]` → `[E, 26, agents]`, each agent's hidden state
-    /// zero at t = 0 as in a rollout. Chunks of episodes run in parallel; each value
-    /// depends only on its own episode, so the result is thread-count independent.
+    /// zero at t = 0 as in a rollout.
     pub fn action_log_probs(&self, obs: &[f32], actions: &[u8]) -> Vec<f32> {
+        self.over_episodes(obs, actions.len(), |row, logits| {
+            let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+            let log_z = max + logits.iter().map(|&v| (v - max).exp()).sum::<f32>().ln();
+            logits[actions[row] as usize] - log_z
+        })
+    }
+
+    /// [`support_bits`] of every recorded step `[E, 26, agents]`, as in a rollout.
+    pub fn support_masks(&self, obs: &[f32], rows: usize, threshold: f32) -> Vec<u64> {
+        let ln_tau = threshold.ln();
+        self.over_episodes(obs, rows, |_, logits| support_bits(logits, ln_tau))
+    }
+
+    /// `f(row, logits)` for every (episode, t, agent) row of `obs` `[E, 26, agents,
+    /// obs_dim]` (`rows` = E·26·agents), in that order. Chunks of episodes run in
+    /// parallel; each value depends only on its own episode, so the result is
+    /// thread-count independent.
+    fn over_episodes<T: Copy + Default + Send>(
+        &self,
+        obs: &[f32],
+        rows: usize,
+        f: impl Fn(usize, ndarray::ArrayView1<f32>) -> T + Sync,
+    ) -> Vec<T> {
         use crate::env::EPISODE_LEN;
         use rayon::prelude::*;
         let (n, d) = (self.agents, self.obs_dim);
-        let episodes = actions.len() / (EPISODE_LEN * n);
-        assert_eq!(
-            obs.len(),
-            episodes * EPISODE_LEN * n * d,
-            "obs/actions shapes"
-        );
+        let episodes = rows / (EPISODE_LEN * n);
+        assert_eq!(obs.len(), episodes * EPISODE_LEN * n * d, "obs/rows shapes");
         const CHUNK: usize = 128;
-        let mut out = vec![0.0f32; actions.len()];
+        let mut out = vec![T::default(); rows];
         out.par_chunks_mut(CHUNK * EPISODE_LEN * n)
             .enumerate()
             .for_each(|(c, out)| {
@@ -199,12 +240,9 @@ impl BcPolicy {
                     let logits = self.net.step(input.view(), &mut state);
                     for e in 0..count {
                         for i in 0..n {
-                            let row = logits.row(e * n + i);
-                            let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-                            let log_z =
-                                max + row.iter().map(|&v| (v - max).exp()).sum::<f32>().ln();
-                            let a = actions[((first + e) * EPISODE_LEN + t) * n + i] as usize;
-                            out[(e * EPISODE_LEN + t) * n + i] = row[a] - log_z;
+                            let local = (e * EPISODE_LEN + t) * n + i;
+                            let row = ((first + e) * EPISODE_LEN + t) * n + i;
+                            out[local] = f(row, logits.row(e * n + i));
                         }
                     }
                 }

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use ndarray::Array2;
 
+use super::bc::{support_bits, BcPolicy};
 use super::Policy;
 use crate::env::EnvKind;
 use crate::nn::{self, argmax_rows, Mlp, MlpWorkspace};
@@ -12,6 +13,40 @@ use crate::rng::Rng;
 
 /// The `kind` a Q-network checkpoint's card carries.
 pub const CARD_KIND: &str = "vdn-q";
+
+/// The first maximum of `row` among the set bits of `allowed` (all if none is set).
+pub fn masked_argmax(row: ndarray::ArrayView1<f32>, allowed: u64) -> usize {
+    let allowed = if allowed == 0 { u64::MAX } else { allowed };
+    let mut best = (0, f32::NEG_INFINITY);
+    for (j, &v) in row.iter().enumerate() {
+        if (allowed >> j) & 1 == 1 && v > best.1 {
+            best = (j, v);
+        }
+    }
+    best.0
+}
+
+/// A behaviour-cloned policy that limits the argmax to the actions it finds plausible
+/// ([`super::bc::support_bits`]): how `vdn finetune` checkpoints act, as they were
+/// trained (discrete BCQ). Stored in the checkpoint's `support/` directory.
+pub struct Support {
+    pub policy: BcPolicy,
+    pub threshold: f32,
+    masks: Vec<u64>,
+}
+
+/// Where a checkpoint keeps its [`Support`] policy.
+pub const SUPPORT_DIR: &str = "support";
+
+impl Support {
+    pub fn new(policy: BcPolicy, threshold: f32) -> Self {
+        Support {
+            policy,
+            threshold,
+            masks: Vec::new(),
+        }
+    }
+}
 
 pub struct QPolicy {
     pub net: Mlp,
@@ -21,6 +56,8 @@ pub struct QPolicy {
     input: Array2<f32>,
     workspace: MlpWorkspace,
     greedy: Vec<usize>,
+    /// Restricts the argmax when set (fine-tuned checkpoints).
+    pub support: Option<Support>,
 }
 
 impl QPolicy {
@@ -38,6 +75,7 @@ impl QPolicy {
             input: Array2::zeros((0, obs_dim + agents)),
             workspace: MlpWorkspace::default(),
             greedy: Vec::new(),
+            support: None,
         }
     }
 
@@ -45,7 +83,7 @@ impl QPolicy {
     /// network for `kind`.
     pub fn load(dir: &Path, kind: EnvKind) -> Result<QPolicy, String> {
         let card_path = dir.join(nn::CARD_FILE);
-        let (_, sizes) = super::read_checkpoint_card(dir, kind, CARD_KIND, "Q-network")?;
+        let (card, sizes) = super::read_checkpoint_card(dir, kind, CARD_KIND, "Q-network")?;
         let spec = kind.scenario().spec().clone();
         let (agents, obs_dim) = (spec.num_agents(), spec.max_obs_dim());
         if sizes.first() != Some(&(obs_dim + agents)) || sizes.last() != Some(&spec.num_actions) {
@@ -57,12 +95,18 @@ impl QPolicy {
         }
         let mut net = Mlp::new(&sizes, &mut Rng::new(0));
         nn::load(dir, &mut net).map_err(|e| e.to_string())?;
-        Ok(QPolicy::new(
-            net,
-            agents,
-            obs_dim,
-            dir.display().to_string(),
-        ))
+        let mut policy = QPolicy::new(net, agents, obs_dim, dir.display().to_string());
+        if let Some(support) = card.get("support").filter(|v| !v.is_null()) {
+            let threshold = support["threshold"].as_f64().ok_or_else(|| {
+                format!(
+                    "{}: support.threshold must be a number",
+                    card_path.display()
+                )
+            })? as f32;
+            let bc = BcPolicy::load(&dir.join(SUPPORT_DIR), kind, false)?;
+            policy.support = Some(Support::new(bc, threshold));
+        }
+        Ok(policy)
     }
 
     /// Q values for `[B, agents, obs_dim]` observations: `[B·agents, actions]`.
@@ -82,13 +126,49 @@ impl Policy for QPolicy {
     fn name(&self) -> String {
         self.name.clone()
     }
-    fn act(&mut self, obs: &[f32], _starts: &[bool], _rngs: &mut [Rng], out: &mut [u8]) {
+    fn act(&mut self, obs: &[f32], starts: &[bool], _rngs: &mut [Rng], out: &mut [u8]) {
         self.greedy.resize(out.len(), 0);
         let mut greedy = std::mem::take(&mut self.greedy);
-        argmax_rows(self.q_values(obs), &mut greedy);
+        if let Some(mut support) = self.support.take() {
+            let ln_tau = support.threshold.ln();
+            let logits = support.policy.step_logits(obs, starts);
+            let masks = logits.rows().into_iter().map(|r| support_bits(r, ln_tau));
+            support.masks.clear();
+            support.masks.extend(masks);
+            let q = self.q_values(obs);
+            for ((g, row), &mask) in greedy.iter_mut().zip(q.rows()).zip(&support.masks) {
+                *g = masked_argmax(row, mask);
+            }
+            self.support = Some(support);
+        } else {
+            argmax_rows(self.q_values(obs), &mut greedy);
+        }
         for (o, &g) in out.iter_mut().zip(&greedy) {
             *o = g as u8;
         }
         self.greedy = greedy;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::arr1;
+
+    #[test]
+    fn the_support_keeps_actions_near_the_most_likely() {
+        // π ∝ exp(logits) = [1, 0.5, 0.25, 1]·e^2: τ = 0.6 keeps 0 and 3, τ = 0.4 also 1.
+        let logits = arr1(&[2.0f32, 2.0 - 2f32.ln(), 2.0 - 4f32.ln(), 2.0]);
+        assert_eq!(support_bits(logits.view(), 0.6f32.ln()), 0b1001);
+        assert_eq!(support_bits(logits.view(), 0.4f32.ln()), 0b1011);
+        assert_eq!(support_bits(logits.view(), 0f32.ln()), 0b1111);
+        let q = arr1(&[0.0f32, 5.0, 9.0, 1.0]);
+        assert_eq!(masked_argmax(q.view(), 0b1001), 3);
+        assert_eq!(masked_argmax(q.view(), 0b1011), 1);
+        assert_eq!(
+            masked_argmax(q.view(), 0),
+            2,
+            "an empty mask allows everything"
+        );
     }
 }

@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::data::tensor::StepTensors;
 use crate::env::{EnvKind, EPISODE_LEN};
 use crate::nn::{self, Mlp, Params};
+use crate::policy::q::SUPPORT_DIR;
 use crate::rng::Rng;
 use crate::train::vdn::{self, Learner, Replay};
 
@@ -52,6 +53,15 @@ pub struct Config {
     /// (−22.9 / −21.0 / −19.6 / −20.9, reference BC −20.2): without it Q-learning
     /// chases actions the data never took.
     pub cql_alpha: f32,
+    /// Discrete BCQ's support threshold τ (Fujimoto et al. 2019): the double-Q target
+    /// and the checkpoint's greedy action consider only actions with
+    /// π_ref(a|o) ≥ τ · max_a π_ref(a|o), so Q is never bootstrapped from, nor acted
+    /// on, actions the data does not support. 0 turns it off (the reference code).
+    /// 0.6 measured best of 0/0.1/0.3/0.6 on the quick profile's Diversified mixes
+    /// (reference 0.4: −19.5 / – / −10.1 / −10.0, BC −10.3; tag 0.4: – / +21.7 / +29.2
+    /// / +35.1, BC +35.2; spread 0.4 −19.8 (0.3) / −19.6 (0.6), BC −20.1).
+    #[serde(default)]
+    pub support_threshold: f32,
     pub seed: u64,
 }
 
@@ -72,6 +82,7 @@ impl Config {
             kl_clip: (-10.0, 1.0),
             reward_shift: 1.0,
             cql_alpha: 3.0,
+            support_threshold: 0.6,
             seed: 0,
         }
     }
@@ -90,6 +101,9 @@ impl Config {
         }
         if !(self.cql_alpha >= 0.0 && self.cql_alpha.is_finite()) {
             return Err("--cql must be a non-negative number".into());
+        }
+        if !(0.0..=1.0).contains(&self.support_threshold) {
+            return Err("--support-threshold must be in [0, 1]".into());
         }
         if !(self.beta >= 0.0 && self.beta.is_finite()) {
             return Err("--beta must be a non-negative number".into());
@@ -166,12 +180,14 @@ pub fn team_rewards(
     (rewards, stats)
 }
 
-/// Fine-tune on `data` with team rewards `[E, 26]`; `report(updates, loss)` is called
-/// every few hundred updates. Returns the online network after the last update (no
+/// Fine-tune on `data` with team rewards `[E, 26]` and, if given, the reference's
+/// support masks `[E, 26, agents]` ([`crate::policy::bc::BcPolicy::support_masks`]);
+/// `report(updates, loss)` is called every few hundred updates. Returns the online network after the last update (no
 /// model selection: picking by test return would consult the environment).
 pub fn train(
     data: &StepTensors,
     rewards: &[f32],
+    support: Option<Vec<u64>>,
     num_actions: usize,
     cfg: &Config,
     report: &mut dyn FnMut(u64, f32),
@@ -206,6 +222,9 @@ pub fn train(
             &rewards[e * EPISODE_LEN..(e + 1) * EPISODE_LEN],
         );
     }
+    if let Some(masks) = support {
+        replay.set_support(masks);
+    }
     let mut sample_rng = Rng::stream(cfg.seed, 1);
     let mut picks = vec![0usize; cfg.batch_episodes];
     let mut loss = f32::NAN;
@@ -234,7 +253,9 @@ pub struct Lineage {
     pub reference_sha256: String,
 }
 
-/// Writes a `vdn-q` checkpoint (`model.safetensors` + `card.json`).
+/// Writes a `vdn-q` checkpoint (`model.safetensors` + `card.json`); with a support
+/// threshold, a copy of the reference (`reference_dir`) goes to `support/`, so the
+/// checkpoint acts as it was trained.
 pub fn save_checkpoint(
     dir: &Path,
     kind: EnvKind,
@@ -242,13 +263,31 @@ pub fn save_checkpoint(
     cfg: &Config,
     summary: &TrainSummary,
     lineage: &Lineage,
+    reference_dir: &Path,
 ) -> Result<(), nn::NnError> {
+    let support = (cfg.support_threshold > 0.0)
+        .then(|| serde_json::json!({ "policy": SUPPORT_DIR, "threshold": cfg.support_threshold }));
     let card = vdn::q_card(
         kind,
         net,
         "mpeds vdn finetune (offline VDN, double-Q, standardised learned reward + β·(log π_ref + log|A|))",
-        serde_json::json!({ "config": cfg, "metrics": summary, "lineage": lineage }),
+        serde_json::json!({ "config": cfg, "metrics": summary, "lineage": lineage, "support": support }),
     );
+    if support.is_some() {
+        let to = dir.join(SUPPORT_DIR);
+        std::fs::create_dir_all(&to).map_err(|e| nn::NnError::Io {
+            path: to.clone(),
+            source: e,
+        })?;
+        for file in [nn::WEIGHTS_FILE, nn::CARD_FILE] {
+            std::fs::copy(reference_dir.join(file), to.join(file)).map_err(|e| {
+                nn::NnError::Io {
+                    path: reference_dir.join(file),
+                    source: e,
+                }
+            })?;
+        }
+    }
     nn::save(dir, net, &card)
 }
 

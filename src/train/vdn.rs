@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{EnvKind, EPISODE_LEN};
 use crate::nn::{self, argmax_rows, Adam, Mlp, MlpTape, MlpWorkspace, Params};
-use crate::policy::q::{QPolicy, CARD_KIND};
+use crate::policy::q::{masked_argmax, QPolicy, CARD_KIND};
 use crate::policy::rollout::{evaluate, rollout};
 use crate::policy::EpsilonNoise;
 use crate::rng::Rng;
@@ -122,6 +122,9 @@ pub struct Replay {
     obs: Vec<f32>,
     actions: Vec<u8>,
     rewards: Vec<f32>,
+    /// Offline only: `[capacity, 26, agents]` bit masks of the actions a target may
+    /// bootstrap from (discrete BCQ's support; see [`Replay::set_support`]). Empty: all.
+    support: Vec<u64>,
     capacity: usize,
     len: usize,
     next: usize,
@@ -137,6 +140,7 @@ impl Replay {
             obs: vec![0.0; capacity * ep_obs],
             actions: vec![0; capacity * ep_act],
             rewards: vec![0.0; capacity * EPISODE_LEN],
+            support: Vec::new(),
             capacity,
             len: 0,
             next: 0,
@@ -153,6 +157,18 @@ impl Replay {
         self.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN].copy_from_slice(rewards);
         self.next = (self.next + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Restrict the double-Q argmax at every stored step to the set bits of its mask
+    /// (`[capacity, 26, agents]`, as the episodes were pushed): the target then values
+    /// only actions the behaviour data supports.
+    pub fn set_support(&mut self, masks: Vec<u64>) {
+        assert_eq!(
+            masks.len(),
+            self.capacity * self.ep_act,
+            "one mask per stored step and agent"
+        );
+        self.support = masks;
     }
 }
 
@@ -234,7 +250,17 @@ impl Learner {
         // One online forward covers Q(o_t) and, for double Q, argmax Q(o_{t+1}).
         self.online.forward_train(self.input.view(), &mut self.tape);
         let q = self.tape.output();
-        argmax_rows(q, &mut self.greedy);
+        if replay.support.is_empty() {
+            argmax_rows(q, &mut self.greedy);
+        } else {
+            for (b, &k) in picks.iter().enumerate() {
+                let masks = &replay.support[k * replay.ep_act..(k + 1) * replay.ep_act];
+                for (j, &mask) in masks.iter().enumerate() {
+                    let r = b * steps * n + j;
+                    self.greedy[r] = masked_argmax(q.row(r), mask);
+                }
+            }
+        }
         let q_target = self.target.infer(self.input.view(), &mut self.target_ws);
         self.d_q.fill(0.0);
         let batch = picks.len();
