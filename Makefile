@@ -24,7 +24,7 @@ ifeq ($(PROFILE),paper)
   # 40 epochs of 540 updates on the full mix: 100 took 7.4 min for one BC here, which
   # would put the 36 BC runs alone past the 3-hour budget.
   BC_EPOCHS := 40
-  FT_UPDATES :=                 # the per-env defaults: 1e4, tag 5e4
+  FT_UPDATES :=                 # the default, 1e4 (the reference code: tag 5e4)
   EVAL_EPISODES := 1000
 else
   EPISODES := 3840

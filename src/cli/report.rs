@@ -197,7 +197,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
          paper's in brackets. Δ is the change from keeping all data (1.0) to the best 40 %. \
          IL = behaviour cloning on the data filtered by the learned reward (greedy; sampled \
          actions in the last table per env); VDN = offline VDN fine-tuned on the learned \
-         reward with that IL model as the KL reference. Written by `mpeds report`.\n\n",
+         reward with that IL model as the KL reference and as its action support (BCQ). \
+         Written by `mpeds report`.\n\n",
     );
     let mut plots = Vec::new();
     for (e, (env, name)) in ENVS.iter().enumerate() {

@@ -36,8 +36,9 @@ pub enum VdnCommand {
     /// Per-step team reward = Σ_agents [ (r̂ − μ)/σ + 1 + clip(β·(log π_ref(a|o) + log|A|), −10, 1) ]:
     /// r̂ the reward model's prediction (standardised over the dataset), π_ref the BC
     /// model's probability of the dataset's action and 1/|A| the uniform stand-in for
-    /// the VDN policy. Double-Q targets, γ 0.9, Adam 1e-3; 1e4 updates (tag 5e4), β 1
-    /// (tag 10): the reference code's settings. Three changes, measured better offline: a
+    /// the VDN policy. Double-Q targets, γ 0.9, Adam 1e-3, β 1 (tag 10): the reference
+    /// code's settings. Four changes, measured better offline: 1e4 updates for tag too
+    /// (the reference: 5e4), a
     /// conservative penalty α·(logsumexp Q − Q(a_data)) per agent (--cql 3), a hard
     /// target copy every 200 updates, not 3, and discrete BCQ's support constraint
     /// (--support-threshold 0.6: the target's argmax and the checkpoint's greedy action
@@ -66,7 +67,7 @@ pub struct FinetuneArgs {
     /// KL coefficient β [default: 1; tag 10].
     #[arg(long)]
     beta: Option<f32>,
-    /// Gradient updates [default: 10000; tag 50000].
+    /// Gradient updates [default: 10000].
     #[arg(long)]
     updates: Option<u64>,
     /// Episodes per update.

@@ -1,5 +1,6 @@
 //! A greedy policy over a parameter-shared Q network (VDN's agent network): each
-//! agent's observation plus a one-hot agent id in, one Q value per action out.
+//! agent's observation plus a one-hot agent id in, one Q value per action out; a
+//! fine-tuned checkpoint also limits its argmax to its BC reference's support.
 
 use std::path::Path;
 

@@ -12,7 +12,10 @@
 //! reference reach this trainer — never the environment or a true reward.
 //!
 //! The agent network is the MLP of the online trainer ([`super::vdn`]); the
-//! result is an ordinary `vdn-q` checkpoint for `eval` and `generate`.
+//! result is a `vdn-q` checkpoint for `eval` and `generate` that also carries the
+//! reference in `support/`: with discrete BCQ's support constraint (the default) the
+//! targets during training and the greedy action afterwards use only actions the
+//! reference finds plausible.
 
 use std::path::Path;
 
@@ -27,7 +30,10 @@ use crate::train::vdn::{self, Learner, Replay};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Config {
-    /// Gradient updates (reference: 1e4 spread/reference, 5e4 tag).
+    /// Gradient updates (reference: 1e4 spread/reference, 5e4 tag). 1e4 everywhere:
+    /// with the support constraint, tag at 5e4 drifted below its BC reference (full
+    /// scale, Pure-Expert 1.0: +31.3 at 5e4, +37.9 at 1e4, BC +37.2; Diversified 0.8:
+    /// +22.9 / +30.8, BC +30.1).
     pub updates: u64,
     /// Episodes per update (reference: 32 rollouts).
     pub batch_episodes: usize,
@@ -70,7 +76,7 @@ impl Config {
     pub fn for_env(env: EnvKind) -> Config {
         let tag = matches!(env, EnvKind::Tag | EnvKind::TagRaw);
         Config {
-            updates: if tag { 50_000 } else { 10_000 },
+            updates: 10_000,
             batch_episodes: 32,
             hidden: vec![64, 64],
             lr: 1e-3,
