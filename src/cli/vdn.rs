@@ -44,11 +44,12 @@ pub enum VdnCommand {
     /// (--support-threshold 0.6: the target's argmax and the checkpoint's greedy action
     /// consider only actions with π_ref(a|o) ≥ 0.6·max π_ref; the checkpoint keeps a
     /// copy of the reference in support/ for that). `--cql 0 --target-update-interval 3
-    /// --support-threshold 0` is the reference code's form.
+    /// --support-threshold 0` (and `--updates 50000` on tag) is the reference code's form.
     /// Reads observations, actions, the reward model and the reference only; the last
     /// network is kept (choosing by test return would consult the environment).
     /// Writes MODEL/model.safetensors + card.json (kind vdn-q, with the lineage of the
-    /// data, reward model and reference): it works in `mpeds eval` and `generate`.
+    /// data, reward model and reference) + support/ (the reference): it works in
+    /// `mpeds eval` and `generate`.
     ///
     /// Example: mpeds vdn finetune ds/div-0.6 --reward-model models/rm --reference models/bc-0.6 -o models/vdn-0.6
     Finetune(FinetuneArgs),
