@@ -294,12 +294,12 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
     }
     let start = std::time::Instant::now();
     let (pred, _) = reward::score(&model, &data);
-    let log_probs = reference.action_log_probs(&data.obs, &data.actions);
+    let (log_probs, masks) =
+        reference.log_probs_and_support(&data.obs, &data.actions, cfg.support_threshold);
     let spec = kind.scenario().spec().clone();
     let (rewards, stats) =
         offline::team_rewards(&cfg, &pred, &log_probs, data.agents, spec.num_actions);
-    let support = (cfg.support_threshold > 0.0)
-        .then(|| reference.support_masks(&data.obs, data.actions.len(), cfg.support_threshold));
+    let support = (cfg.support_threshold > 0.0).then_some(masks);
     let lineage = Lineage {
         dataset: mpeds::train::bc::Lineage::of(&a.dataset, data.episodes)?,
         reward_model: a.reward_model.display().to_string(),

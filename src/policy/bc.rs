@@ -182,21 +182,26 @@ mod tests {
 }
 
 impl BcPolicy {
-    /// log π(a | o) of each recorded action: `obs` `[E, 26, agents, obs_dim]`,
-    /// `actions` `[E, 26, agents]` → `[E, 26, agents]`, each agent's hidden state
-    /// zero at t = 0 as in a rollout.
-    pub fn action_log_probs(&self, obs: &[f32], actions: &[u8]) -> Vec<f32> {
-        self.over_episodes(obs, actions.len(), |row, logits| {
+    /// For each recorded step and agent (`obs` `[E, 26, agents, obs_dim]`, `actions`
+    /// `[E, 26, agents]`), in one pass of the network with each agent's hidden state
+    /// zero at t = 0 as in a rollout: log π(a | o) of the recorded action, and the
+    /// [`support_bits`] at `threshold` (0: every action).
+    pub fn log_probs_and_support(
+        &self,
+        obs: &[f32],
+        actions: &[u8],
+        threshold: f32,
+    ) -> (Vec<f32>, Vec<u64>) {
+        let ln_tau = threshold.ln();
+        let scored = self.over_episodes(obs, actions.len(), |row, logits| {
             let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
             let log_z = max + logits.iter().map(|&v| (v - max).exp()).sum::<f32>().ln();
-            logits[actions[row] as usize] - log_z
-        })
-    }
-
-    /// [`support_bits`] of every recorded step `[E, 26, agents]`, as in a rollout.
-    pub fn support_masks(&self, obs: &[f32], rows: usize, threshold: f32) -> Vec<u64> {
-        let ln_tau = threshold.ln();
-        self.over_episodes(obs, rows, |_, logits| support_bits(logits, ln_tau))
+            (
+                logits[actions[row] as usize] - log_z,
+                support_bits(logits, ln_tau),
+            )
+        });
+        scored.into_iter().unzip()
     }
 
     /// `f(row, logits)` for every (episode, t, agent) row of `obs` `[E, 26, agents,

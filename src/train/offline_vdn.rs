@@ -187,7 +187,7 @@ pub fn team_rewards(
 }
 
 /// Fine-tune on `data` with team rewards `[E, 26]` and, if given, the reference's
-/// support masks `[E, 26, agents]` ([`crate::policy::bc::BcPolicy::support_masks`]);
+/// support masks `[E, 26, agents]` ([`crate::policy::bc::BcPolicy::log_probs_and_support`]);
 /// `report(updates, loss)` is called every few hundred updates. Returns the online network after the last update (no
 /// model selection: picking by test return would consult the environment).
 pub fn train(

@@ -423,7 +423,6 @@ pub fn train(
     let (n, d, na) = (spec.num_agents(), spec.max_obs_dim(), spec.num_actions);
     let mut rng = Rng::stream(cfg.seed, 0);
     let mut learner = Learner::new(cfg, n, d, na, &mut rng);
-    let mut iteration = 0u64;
     let mut replay = Replay::new(cfg.buffer_episodes, n, d);
     let mut sample_rng = Rng::stream(cfg.seed, 1);
     let (mut env_steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
@@ -447,10 +446,9 @@ pub fn train(
         // act: ε-greedy rollouts of whole episodes with the current network
         let eps = epsilon(cfg, env_steps);
         // Guided iterations are spread evenly: iteration k is guided when ⌊(k+1)·f⌋ > ⌊k·f⌋.
+        let k = (episodes / cfg.num_envs as u64) as f64;
         let guided = env_steps < cfg.guide_steps
-            && ((iteration + 1) as f64 * cfg.guide_fraction).floor()
-                > (iteration as f64 * cfg.guide_fraction).floor();
-        iteration += 1;
+            && ((k + 1.0) * cfg.guide_fraction).floor() > (k * cfg.guide_fraction).floor();
         let block = match guide.as_mut() {
             Some(g) if guided => {
                 let mut policy = EpsilonNoise::new(g, &spec, eps, None);
