@@ -67,10 +67,10 @@ fn tag_policies() {
     check(EnvKind::Tag, 30.0, &ROOKIES, false);
 }
 
-/// The reference expert (trained with half of its episodes from the scripted
-/// heuristic, `vdn train --guide heuristic`) measures −12.0, short of the issue's
-/// −11.5; this pins what is shipped.
+/// The reference expert: `vdn train --guide heuristic` (half of the episodes from the
+/// scripted heuristic), then continued with `--init` at a tenth of the learning rate;
+/// −10.7, the issue asks for −11.5.
 #[test]
 fn reference_policies() {
-    check(EnvKind::Reference, -12.5, &ROOKIES, true);
+    check(EnvKind::Reference, -11.5, &ROOKIES, true);
 }

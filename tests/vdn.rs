@@ -171,3 +171,64 @@ fn a_guide_collects_part_of_the_replay_and_is_recorded() {
             .stderr(predicate::str::contains(message));
     }
 }
+
+#[test]
+fn init_continues_from_a_checkpoint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let train = |out: &Path, extra: &[&str]| -> f64 {
+        mpeds()
+            .args(["vdn", "train", "--env", "spread", "--test-interval", "100"])
+            .args(extra)
+            .arg("-o")
+            .arg(out)
+            .assert()
+            .success();
+        // the first greedy test of the run
+        let curve = std::fs::read_to_string(out.join("curve.csv")).unwrap();
+        let first = curve.lines().nth(1).unwrap().split(',').nth(4).unwrap();
+        first.parse().unwrap()
+    };
+    let card = |dir: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.join("last/card.json")).unwrap()).unwrap()
+    };
+    let start = tmp.path().join("start");
+    train(&start, &["--timesteps", "100000", "--hidden", "32,32"]);
+    let trained = card(&start)["metrics"]["test_return"].as_f64().unwrap();
+    let init = start.join("last");
+    let init = init.to_str().unwrap();
+    // With a negligible learning rate the continued run tests like its start from the
+    // first test on; a fresh run starts near uniform random (−27.5).
+    let cont = tmp.path().join("cont");
+    let tiny = ["--timesteps", "20000", "--lr", "1e-9", "--lr-end", "1e-9"];
+    let first = train(&cont, &[&tiny[..], &["--init", init]].concat());
+    let fresh = train(&tmp.path().join("fresh"), &tiny);
+    assert!(
+        (first - trained).abs() < 0.5,
+        "continued {first} vs its start {trained}"
+    );
+    assert!(trained > fresh + 2.0, "trained {trained} vs fresh {fresh}");
+    // The start's widths win over --hidden; the card names the start and ε stays low.
+    let c = card(&cont);
+    assert_eq!(c["sizes"], serde_json::json!([21, 32, 32, 5]));
+    assert_eq!(c["config"]["init"], init);
+    assert_eq!(c["config"]["epsilon_start"], 0.05);
+    // A checkpoint of another env is refused with one line naming it.
+    mpeds()
+        .args([
+            "vdn",
+            "train",
+            "--env",
+            "tag",
+            "--timesteps",
+            "1000",
+            "--init",
+            init,
+            "-o",
+        ])
+        .arg(tmp.path().join("bad"))
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains(
+            "trained for env \"spread\", not tag",
+        ));
+}

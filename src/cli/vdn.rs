@@ -11,6 +11,7 @@ use mpeds::data::tensor::load_steps;
 use mpeds::data::{Dataset, OutputDir};
 use mpeds::env::EnvKind;
 use mpeds::policy::bc::BcPolicy;
+use mpeds::policy::q::QPolicy;
 use mpeds::train::offline_vdn::{self as offline, Lineage, TrainSummary};
 use mpeds::train::reward;
 use mpeds::train::vdn::{train, Config};
@@ -28,8 +29,10 @@ pub enum VdnCommand {
     /// Example: mpeds vdn train --env spread --timesteps 2000000 --save-at=-25,-20,-15,-12 -o policies/spread
     ///
     /// Reference (ε-greedy alone does not find the speaker/listener protocol; half of the
-    /// episodes from the scripted heuristic do):
+    /// episodes from the scripted heuristic do), then continued at a tenth of the
+    /// learning rate:
     /// mpeds vdn train --env reference --timesteps 12000000 --guide heuristic --save-at=-20,-16,-13 -o policies/reference
+    /// mpeds vdn train --env reference --init policies/reference/best --lr 0.0005 --lr-end 0.00005 --test-episodes 512 --guide heuristic -o policies/reference-2
     Train(TrainArgs),
     /// Offline VDN on a dataset: the learned reward plus a KL pull towards a BC reference (paper §4.5).
     ///
@@ -120,19 +123,33 @@ pub struct TrainArgs {
     /// Hidden widths of the agent network, e.g. 64,64.
     #[arg(long, value_delimiter = ',', default_value = "64,64")]
     hidden: Vec<usize>,
-    /// Initial learning rate (decays linearly to a tenth over the run).
+    /// Initial learning rate (decays linearly to --lr-end over the run).
     #[arg(long, default_value_t = Config::default().lr)]
     lr: f32,
-    /// Env steps over which ε falls from 1 to 0.05.
+    /// Final learning rate [default: a tenth of --lr].
+    #[arg(long)]
+    lr_end: Option<f32>,
+    /// Final ε of the exploration schedule.
+    #[arg(long, default_value_t = Config::default().epsilon_end)]
+    epsilon_end: f64,
+    /// Env steps over which ε falls from 1 to --epsilon-end.
     #[arg(long, default_value_t = Config::default().epsilon_decay_steps)]
     epsilon_decay_steps: u64,
     /// Updates between greedy tests.
     #[arg(long, default_value_t = Config::default().test_interval)]
     test_interval: u64,
+    /// Episodes per greedy test (more: a steadier choice of `best` and thresholds).
+    #[arg(long, default_value_t = Config::default().test_episodes)]
+    test_episodes: usize,
+    /// Continue from this checkpoint (`mpeds vdn train` output, e.g. OUT/best): its
+    /// weights start the online and target networks, its widths replace --hidden,
+    /// and ε stays at --epsilon-end.
+    #[arg(long)]
+    init: Option<PathBuf>,
     /// A policy that collects --guide-fraction of the episodes (e.g. heuristic, or a
     /// checkpoint), with the same ε noise: demonstrations in the replay, which
     /// off-policy Q-learning learns from like its own data. The shipped reference
-    /// expert was trained with `--guide heuristic`.
+    /// expert was trained with `--guide heuristic` (and continued with `--init`).
     #[arg(long)]
     guide: Option<String>,
     /// Env steps during which the guide collects [default: all of --timesteps].
@@ -163,11 +180,19 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     if a.hidden.is_empty() || a.hidden.contains(&0) {
         anyhow::bail!("--hidden needs one or more positive widths, e.g. 64,64");
     }
-    if a.num_envs == 0 || a.updates_per_iteration == 0 || a.test_interval == 0 {
-        anyhow::bail!("--num-envs, --updates-per-iteration and --test-interval must be at least 1");
+    if a.num_envs == 0
+        || a.updates_per_iteration == 0
+        || a.test_interval == 0
+        || a.test_episodes == 0
+    {
+        anyhow::bail!("--num-envs, --updates-per-iteration, --test-interval and --test-episodes must be at least 1");
     }
-    if !(a.lr > 0.0 && a.lr.is_finite()) {
-        anyhow::bail!("--lr must be a positive number");
+    let lr_end = a.lr_end.unwrap_or(a.lr / 10.0);
+    if !(a.lr > 0.0 && a.lr.is_finite() && lr_end > 0.0 && lr_end.is_finite()) {
+        anyhow::bail!("--lr and --lr-end must be positive numbers");
+    }
+    if !(0.0..=1.0).contains(&a.epsilon_end) {
+        anyhow::bail!("--epsilon-end must be in [0, 1], got {}", a.epsilon_end);
     }
     if !(0.0..=1.0).contains(&a.guide_fraction) {
         anyhow::bail!(
@@ -182,15 +207,41 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         Some(spec) => Some(mpeds::policy::load(spec, a.env).map_err(anyhow::Error::msg)?),
         None => None,
     };
+    let init = match &a.init {
+        Some(dir) => Some(QPolicy::load(dir, a.env).map_err(anyhow::Error::msg)?),
+        None => None,
+    };
+    if init.as_ref().is_some_and(|p| p.support.is_some()) {
+        anyhow::bail!(
+            "--init {}: a fine-tuned checkpoint (its greedy action is tied to a BC support); continue from a `vdn train` checkpoint",
+            a.init.as_ref().map(|p| p.display().to_string()).unwrap_or_default()
+        );
+    }
+    let init = init.map(|p| p.net);
+    let hidden = match &init {
+        Some(net) => {
+            let sizes = net.sizes();
+            sizes[1..sizes.len() - 1].to_vec()
+        }
+        None => a.hidden.clone(),
+    };
     let cfg = Config {
         timesteps: a.timesteps,
         num_envs: a.num_envs,
-        hidden: a.hidden.clone(),
+        hidden,
         updates_per_iteration: a.updates_per_iteration,
         lr: a.lr,
-        lr_end: a.lr / 10.0,
+        lr_end,
+        epsilon_start: if init.is_some() {
+            a.epsilon_end
+        } else {
+            Config::default().epsilon_start
+        },
+        epsilon_end: a.epsilon_end,
         epsilon_decay_steps: a.epsilon_decay_steps,
         test_interval: a.test_interval,
+        test_episodes: a.test_episodes,
+        init: a.init.as_ref().map(|p| p.display().to_string()),
         guide: a.guide.clone(),
         guide_steps: match a.guide {
             Some(_) => a.guide_steps.unwrap_or(a.timesteps),
@@ -202,7 +253,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     };
     let dir = OutputDir::create(&a.output, a.force)?;
     let bar = super::progress_bar(a.timesteps, "env steps");
-    let (summary, curve) = train(a.env, &cfg, guide, &a.save_at, &dir.tmp, &mut |p| {
+    let (summary, curve) = train(a.env, &cfg, guide, init, &a.save_at, &dir.tmp, &mut |p| {
         if let Some(b) = &bar {
             b.set_position(p.env_steps);
             b.set_message(format!("test return {:+.2}", p.test_return));

@@ -91,6 +91,13 @@ impl Mlp {
         self.layers[self.layers.len() - 1].outputs()
     }
 
+    /// `[in, hidden…, out]`, as [`Mlp::new`] takes them.
+    pub fn sizes(&self) -> Vec<usize> {
+        std::iter::once(self.inputs())
+            .chain(self.layers.iter().map(|l| l.outputs()))
+            .collect()
+    }
+
     /// Training forward: fills `tape` (read the result with [`MlpTape::output`]).
     pub fn forward_train(&self, x: ArrayView2<f32>, tape: &mut MlpTape) {
         ensure_shape(&mut tape.input, x.nrows(), self.inputs());

@@ -70,6 +70,11 @@ pub struct Config {
     pub guide_steps: u64,
     #[serde(default)]
     pub guide_fraction: f64,
+    /// A checkpoint whose weights start both networks (training continued at a lower
+    /// learning rate, say; the CLI then starts ε at `epsilon_end`). None: a fresh
+    /// network.
+    #[serde(default)]
+    pub init: Option<String>,
 }
 
 impl Default for Config {
@@ -100,6 +105,7 @@ impl Default for Config {
             guide: None,
             guide_steps: 0,
             guide_fraction: 0.5,
+            init: None,
         }
     }
 }
@@ -386,9 +392,7 @@ pub fn q_card(
     fields: serde_json::Value,
 ) -> serde_json::Value {
     let spec = kind.scenario().spec().clone();
-    let sizes: Vec<usize> = std::iter::once(net.inputs())
-        .chain(net.layers.iter().map(|l| l.weight.nrows()))
-        .collect();
+    let sizes = net.sizes();
     let mut card = serde_json::json!({
         "kind": CARD_KIND,
         "architecture": "parameter-shared MLP, input = observation + one-hot agent id, ReLU, output = Q per action",
@@ -405,7 +409,8 @@ pub fn q_card(
     card
 }
 
-/// Train; `guide` is the policy `cfg.guide` names, resolved by the caller. `save_at`
+/// Train; `guide` is the policy `cfg.guide` names and `init` the network `cfg.init`
+/// names, both resolved by the caller. `save_at`
 /// are ascending test-return thresholds: the first time the greedy
 /// test return reaches one, the network is saved as `out/ret<threshold>`; the
 /// best-testing network as `out/best`, the last as `out/last`. `report` sees every
@@ -414,6 +419,7 @@ pub fn train(
     kind: EnvKind,
     cfg: &Config,
     mut guide: Option<Box<dyn crate::policy::Policy>>,
+    init: Option<Mlp>,
     save_at: &[f32],
     out: &Path,
     report: &mut dyn FnMut(&CurvePoint),
@@ -423,9 +429,20 @@ pub fn train(
     let (n, d, na) = (spec.num_agents(), spec.max_obs_dim(), spec.num_actions);
     let mut rng = Rng::stream(cfg.seed, 0);
     let mut learner = Learner::new(cfg, n, d, na, &mut rng);
+    if let Some(net) = init {
+        // The caller takes `cfg.hidden` from the checkpoint, so the shapes agree.
+        assert_eq!(
+            net.sizes(),
+            learner.online.sizes(),
+            "initial network = cfg's architecture"
+        );
+        learner.online.copy_from(&net);
+        learner.target.copy_from(&net);
+    }
     let mut replay = Replay::new(cfg.buffer_episodes, n, d);
     let mut sample_rng = Rng::stream(cfg.seed, 1);
     let (mut env_steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
+
     let mut thresholds: Vec<f32> = save_at.to_vec();
     thresholds.sort_by(f32::total_cmp);
     let mut curve = Vec::new();
