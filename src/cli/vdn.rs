@@ -208,16 +208,18 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         None => None,
     };
     let init = match &a.init {
-        Some(dir) => Some(QPolicy::load(dir, a.env).map_err(anyhow::Error::msg)?),
+        Some(dir) => {
+            let policy = QPolicy::load(dir, a.env).map_err(anyhow::Error::msg)?;
+            if policy.support.is_some() {
+                anyhow::bail!(
+                    "--init {}: a fine-tuned checkpoint (its greedy action is tied to a BC support); continue from a `vdn train` checkpoint",
+                    dir.display()
+                );
+            }
+            Some(policy.net)
+        }
         None => None,
     };
-    if init.as_ref().is_some_and(|p| p.support.is_some()) {
-        anyhow::bail!(
-            "--init {}: a fine-tuned checkpoint (its greedy action is tied to a BC support); continue from a `vdn train` checkpoint",
-            a.init.as_ref().map(|p| p.display().to_string()).unwrap_or_default()
-        );
-    }
-    let init = init.map(|p| p.net);
     let hidden = match &init {
         Some(net) => {
             let sizes = net.sizes();
