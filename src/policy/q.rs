@@ -33,7 +33,6 @@ pub fn masked_argmax(row: ndarray::ArrayView1<f32>, allowed: u64) -> usize {
 pub struct Support {
     pub policy: BcPolicy,
     pub threshold: f32,
-    masks: Vec<u64>,
 }
 
 /// Where a checkpoint keeps its [`Support`] policy.
@@ -41,11 +40,7 @@ pub const SUPPORT_DIR: &str = "support";
 
 impl Support {
     pub fn new(policy: BcPolicy, threshold: f32) -> Self {
-        Support {
-            policy,
-            threshold,
-            masks: Vec::new(),
-        }
+        Support { policy, threshold }
     }
 }
 
@@ -133,12 +128,9 @@ impl Policy for QPolicy {
         if let Some(mut support) = self.support.take() {
             let ln_tau = support.threshold.ln();
             let logits = support.policy.step_logits(obs, starts);
-            let masks = logits.rows().into_iter().map(|r| support_bits(r, ln_tau));
-            support.masks.clear();
-            support.masks.extend(masks);
             let q = self.q_values(obs);
-            for ((g, row), &mask) in greedy.iter_mut().zip(q.rows()).zip(&support.masks) {
-                *g = masked_argmax(row, mask);
+            for ((g, q_row), logit_row) in greedy.iter_mut().zip(q.rows()).zip(logits.rows()) {
+                *g = masked_argmax(q_row, support_bits(logit_row, ln_tau));
             }
             self.support = Some(support);
         } else {

@@ -188,8 +188,9 @@ pub fn team_rewards(
 
 /// Fine-tune on `data` with team rewards `[E, 26]` and, if given, the reference's
 /// support masks `[E, 26, agents]` ([`crate::policy::bc::BcPolicy::log_probs_and_support`]);
-/// `report(updates, loss)` is called every few hundred updates. Returns the online network after the last update (no
-/// model selection: picking by test return would consult the environment).
+/// `report(updates, loss)` is called every few hundred updates. Returns the online
+/// network after the last update (no model selection: picking by test return would
+/// consult the environment).
 pub fn train(
     data: &StepTensors,
     rewards: &[f32],

@@ -410,11 +410,10 @@ pub fn q_card(
 }
 
 /// Train; `guide` is the policy `cfg.guide` names and `init` the network `cfg.init`
-/// names, both resolved by the caller. `save_at`
-/// are ascending test-return thresholds: the first time the greedy
-/// test return reaches one, the network is saved as `out/ret<threshold>`; the
-/// best-testing network as `out/best`, the last as `out/last`. `report` sees every
-/// curve point.
+/// names, both resolved by the caller. `save_at` are ascending test-return
+/// thresholds: the first time the greedy test return reaches one, the network is
+/// saved as `out/ret<threshold>`; the best-testing network as `out/best`, the last
+/// as `out/last`. `report` sees every curve point.
 pub fn train(
     kind: EnvKind,
     cfg: &Config,
@@ -442,7 +441,6 @@ pub fn train(
     let mut replay = Replay::new(cfg.buffer_episodes, n, d);
     let mut sample_rng = Rng::stream(cfg.seed, 1);
     let (mut env_steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
-
     let mut thresholds: Vec<f32> = save_at.to_vec();
     thresholds.sort_by(f32::total_cmp);
     let mut curve = Vec::new();
