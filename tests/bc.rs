@@ -95,7 +95,9 @@ fn bc_imitates_the_heuristic_and_its_model_is_a_policy() {
     assert_eq!(card["env"], "spread");
     assert_eq!(card["sizes"], serde_json::json!([21, 64, 64, 128, 5]));
     let manifest_hash = mpeds::data::manifest::sha256_file(&ds.join("manifest.json")).unwrap();
-    assert_eq!(card["dataset"]["manifest_sha256"], manifest_hash.as_str());
+    let parent = &card["parents"][0];
+    assert_eq!(parent["name"], "dataset");
+    assert_eq!(parent["sha256"], manifest_hash.as_str());
     assert!(card["metrics"]["train_accuracy"].as_f64().unwrap() > 0.9);
 
     // Heuristic ≈ −11.8, uniform random ≈ −27.5 on spread.

@@ -222,7 +222,7 @@ fn full_objective_gradient_through_the_network_matches_finite_differences() {
             t.data.iter_mut().for_each(|w| *w *= 20.0);
         }
         drop(tensors);
-        let mut learner = Learner::new(&cfg, layout, net);
+        let mut learner = Learner::new(&cfg.update(), layout, net);
         let batch = [4u32, 1, 3];
         let pairs = BatchPairs {
             pairs: vec![(0, 1), (2, 3), (1, 4)],

@@ -2,12 +2,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use mpeds::data::tensor::load_steps;
-use mpeds::data::{Dataset, OutputDir};
-use mpeds::train::bc::{save_checkpoint, train, Config, Lineage};
+use mpeds::train::bc::{train_dataset, Config};
 
 #[derive(Subcommand, Debug)]
 pub enum BcCommand {
@@ -42,7 +39,7 @@ pub struct TrainArgs {
     /// Width of the encoder and the GRU.
     #[arg(long, default_value_t = Config::default().hidden)]
     hidden: usize,
-    /// Widths of ReLU layers between the GRU and the logits (0: none, the perf-anchor shape).
+    /// Widths of ReLU layers between the GRU and the logits (0: none).
     #[arg(long, value_delimiter = ',', default_value = "128")]
     head: Vec<usize>,
     /// Initial learning rate (decays linearly to a tenth over --epochs).
@@ -51,7 +48,7 @@ pub struct TrainArgs {
     /// Share of episodes held out for validation and early stopping.
     #[arg(long, default_value_t = Config::default().val_fraction)]
     val_fraction: f64,
-    /// Epochs without a better validation loss before stopping.
+    /// Epochs without a better validation loss before stopping (0: never stop early).
     #[arg(long, default_value_t = Config::default().patience)]
     patience: usize,
     #[arg(long, default_value_t = 0)]
@@ -71,15 +68,6 @@ pub fn run(cmd: BcCommand) -> anyhow::Result<()> {
 }
 
 fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
-    if a.epochs == 0 || a.batch_episodes == 0 || a.hidden == 0 || a.patience == 0 {
-        anyhow::bail!("--epochs, --batch-episodes, --hidden and --patience must be at least 1");
-    }
-    if !(a.lr > 0.0 && a.lr.is_finite()) {
-        anyhow::bail!("--lr must be a positive number");
-    }
-    if !(0.0..1.0).contains(&a.val_fraction) {
-        anyhow::bail!("--val-fraction must be in [0, 1)");
-    }
     let cfg = Config {
         epochs: a.epochs,
         batch_episodes: a.batch_episodes,
@@ -92,17 +80,9 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         seed: a.seed,
         ..Config::default()
     };
-    let ds = Dataset::open(&a.dataset)?;
-    let kind = ds.env();
-    let data = load_steps(&ds, false)?;
-    if data.episodes == 0 {
-        anyhow::bail!("{}: the dataset has no episodes", a.dataset.display());
-    }
-    let lineage = Lineage::of(&a.dataset, data.episodes)?;
-    let dir = OutputDir::create(&a.output, a.force)?;
-    let spec = kind.scenario().spec().clone();
+    cfg.validate().map_err(anyhow::Error::msg)?;
     let bar = super::progress_bar(cfg.epochs as u64, "epochs");
-    let (net, summary, curve) = train(&data, &cfg, spec.num_actions, &mut |p| {
+    let summary = train_dataset(&a.dataset, &cfg, &a.output, a.force, &mut |p| {
         if let Some(b) = &bar {
             b.set_position(p.epoch as u64);
             b.set_message(format!(
@@ -110,20 +90,10 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
                 p.val_loss, p.val_accuracy
             ));
         }
-    });
+    })?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    save_checkpoint(&dir.tmp, kind, &net, &cfg, &summary, &lineage)?;
-    let mut csv = String::from("epoch,updates,train_loss,val_loss,val_accuracy,seconds\n");
-    for p in &curve {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{:.2}\n",
-            p.epoch, p.updates, p.train_loss, p.val_loss, p.val_accuracy, p.seconds
-        ));
-    }
-    std::fs::write(dir.file("curve.csv"), csv).context("writing curve.csv")?;
-    dir.commit()?;
     if a.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use mpeds::data::Dataset;
-use mpeds::train::reward::{load_model, score_dataset};
+use mpeds::reward_model::RewardModel;
 
 /// Fill pred_reward (per step) and pred_return (per episode) from a reward model.
 ///
@@ -30,9 +30,9 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let model = load_model(&args.model)?;
+    let model = RewardModel::load(&args.model)?;
     let ds = Dataset::open(&args.dir)?;
-    let s = score_dataset(&model, &ds, &super::command_line())?;
+    let s = model.score_dataset(&ds, &super::command_line())?;
     if args.json {
         println!("{}", serde_json::to_string(&s)?);
     } else {

@@ -3,18 +3,12 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use mpeds::data::manifest::sha256_file;
-use mpeds::data::tensor::load_steps;
-use mpeds::data::{Dataset, OutputDir};
+use mpeds::data::Dataset;
 use mpeds::env::EnvKind;
-use mpeds::policy::bc::BcPolicy;
-use mpeds::policy::q::QPolicy;
-use mpeds::train::offline_vdn::{self as offline, Lineage, TrainSummary};
-use mpeds::train::reward;
-use mpeds::train::vdn::{train, Config};
+use mpeds::train::offline_vdn as offline;
+use mpeds::train::vdn::{train_dir, Config, UpdateConfig};
 
 #[derive(Subcommand, Debug)]
 pub enum VdnCommand {
@@ -22,17 +16,20 @@ pub enum VdnCommand {
     ///
     /// One run yields the whole ladder of policies the paper's data comes from:
     /// early checkpoints are the rookies, the last (or best threshold) the expert.
-    /// Writes OUT/ret<threshold>/, OUT/best/ and OUT/last/ (model.safetensors + card.json each),
-    /// OUT/curve.csv (updates, env_steps, epsilon, loss, test_return, seconds), its plot
-    /// OUT/curve.svg and OUT/summary.json. Checkpoints work as `--policy OUT/last` in generate and eval.
+    /// Writes OUT/ret<threshold>/, OUT/best/ and OUT/last/ (model.safetensors +
+    /// card.json each), OUT/curve.csv (updates, env_steps, epsilon, loss, test_return,
+    /// seconds), its plot OUT/curve.svg and OUT/summary.json. Checkpoints work as
+    /// `--policy OUT/last` in generate and eval.
     ///
-    /// Example: mpeds vdn train --env spread --timesteps 2000000 --save-at=-25,-20,-15,-12 -o policies/spread
+    /// On reference, ε-greedy exploration alone does not find the speaker/listener
+    /// protocol; half of the episodes from the scripted heuristic (--guide heuristic)
+    /// do, and --init continues such a run at a lower learning rate.
     ///
-    /// Reference (ε-greedy alone does not find the speaker/listener protocol; half of the
-    /// episodes from the scripted heuristic do), then continued at a tenth of the
-    /// learning rate:
-    /// mpeds vdn train --env reference --timesteps 12000000 --guide heuristic --save-at=-20,-16,-13 -o policies/reference
-    /// mpeds vdn train --env reference --init policies/reference/best --lr 0.0005 --lr-end 0.00005 --test-episodes 512 --guide heuristic -o policies/reference-2
+    /// Examples:
+    ///   mpeds vdn train --env spread --timesteps 2000000 --save-at=-25,-20,-15,-12 -o policies/spread
+    ///   mpeds vdn train --env reference --timesteps 12000000 --guide heuristic --save-at=-20,-16,-13 -o policies/reference
+    ///   mpeds vdn train --env reference --init policies/reference/best --lr 0.0005 --lr-end 0.00005 --test-episodes 512 --guide heuristic -o policies/reference-2
+    #[command(verbatim_doc_comment)]
     Train(TrainArgs),
     /// Offline VDN on a dataset: the learned reward plus a KL pull towards a BC reference (paper §4.5).
     ///
@@ -40,21 +37,24 @@ pub enum VdnCommand {
     /// r̂ the reward model's prediction (standardised over the dataset), π_ref the BC
     /// model's probability of the dataset's action and 1/|A| the uniform stand-in for
     /// the VDN policy. Double-Q targets, γ 0.9, Adam 1e-3, β 1 (tag 10): the reference
-    /// code's settings. Four changes, measured better offline: 1e4 updates for tag too
-    /// (the reference: 5e4), a
-    /// conservative penalty α·(logsumexp Q − Q(a_data)) per agent (--cql 3), a hard
-    /// target copy every 200 updates, not 3, and discrete BCQ's support constraint
-    /// (--support-threshold 0.6: the target's argmax and the checkpoint's greedy action
-    /// consider only actions with π_ref(a|o) ≥ 0.6·max π_ref; the checkpoint keeps a
-    /// copy of the reference in support/ for that). `--cql 0 --target-update-interval 3
-    /// --support-threshold 0` (and `--updates 50000` on tag) is the reference code's form.
-    /// Reads observations, actions, the reward model and the reference only; the last
-    /// network is kept (choosing by test return would consult the environment).
-    /// Writes MODEL/model.safetensors + card.json (kind vdn-q, with the lineage of the
-    /// data, reward model and reference) + support/ (the reference): it works in
-    /// `mpeds eval` and `generate`.
+    /// code's settings, with four changes that work better offline:
+    ///   - 1e4 updates on tag too (the reference: 5e4);
+    ///   - a conservative penalty α·(logsumexp Q − Q(a_data)) per agent (--cql 3);
+    ///   - a hard target copy every 200 updates, not 3 (--target-update-interval);
+    ///   - discrete BCQ's support constraint (--support-threshold 0.6): the target's
+    ///     argmax and the checkpoint's greedy action consider only actions with
+    ///     π_ref(a|o) ≥ 0.6·max π_ref; the checkpoint keeps a copy of the reference in
+    ///     support/ for that.
+    /// `--cql 0 --target-update-interval 3 --support-threshold 0` (and `--updates 50000`
+    /// on tag) is the reference code's form. Reads observations, actions, the reward
+    /// model and the reference only; the last network is kept (choosing by test return
+    /// would consult the environment). Writes MODEL/model.safetensors + card.json (kind
+    /// vdn-q, with the dataset, reward model and reference as parents) + support/ (the
+    /// reference): it works in `mpeds eval` and `generate`.
     ///
-    /// Example: mpeds vdn finetune ds/div-0.6 --reward-model models/rm --reference models/bc-0.6 -o models/vdn-0.6
+    /// Example:
+    ///   mpeds vdn finetune ds/div-0.6 --reward-model models/rm --reference models/bc-0.6 -o models/vdn-0.6
+    #[command(verbatim_doc_comment)]
     Finetune(FinetuneArgs),
 }
 
@@ -177,85 +177,34 @@ pub fn run(cmd: VdnCommand) -> anyhow::Result<()> {
 }
 
 fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
-    if a.hidden.is_empty() || a.hidden.contains(&0) {
-        anyhow::bail!("--hidden needs one or more positive widths, e.g. 64,64");
-    }
-    if a.num_envs == 0
-        || a.updates_per_iteration == 0
-        || a.test_interval == 0
-        || a.test_episodes == 0
-    {
-        anyhow::bail!("--num-envs, --updates-per-iteration, --test-interval and --test-episodes must be at least 1");
-    }
-    let lr_end = a.lr_end.unwrap_or(a.lr / 10.0);
-    if !(a.lr > 0.0 && a.lr.is_finite() && lr_end > 0.0 && lr_end.is_finite()) {
-        anyhow::bail!("--lr and --lr-end must be positive numbers");
-    }
-    if !(0.0..=1.0).contains(&a.epsilon_end) {
-        anyhow::bail!("--epsilon-end must be in [0, 1], got {}", a.epsilon_end);
-    }
-    if !(0.0..=1.0).contains(&a.guide_fraction) {
-        anyhow::bail!(
-            "--guide-fraction must be in [0, 1], got {}",
-            a.guide_fraction
-        );
-    }
-    if a.guide.is_none() && a.guide_steps.is_some() {
-        anyhow::bail!("--guide-steps needs --guide POLICY (e.g. --guide heuristic)");
-    }
-    let guide = match &a.guide {
-        Some(spec) => Some(mpeds::policy::load(spec, a.env).map_err(anyhow::Error::msg)?),
-        None => None,
-    };
-    let init = match &a.init {
-        Some(dir) => {
-            let policy = QPolicy::load(dir, a.env).map_err(anyhow::Error::msg)?;
-            if policy.support.is_some() {
-                anyhow::bail!(
-                    "--init {}: a fine-tuned checkpoint (its greedy action is tied to a BC support); continue from a `vdn train` checkpoint",
-                    dir.display()
-                );
-            }
-            Some(policy.net)
-        }
-        None => None,
-    };
-    let hidden = match &init {
-        Some(net) => {
-            let sizes = net.sizes();
-            sizes[1..sizes.len() - 1].to_vec()
-        }
-        None => a.hidden.clone(),
-    };
     let cfg = Config {
         timesteps: a.timesteps,
         num_envs: a.num_envs,
-        hidden,
+        learner: UpdateConfig {
+            hidden: a.hidden.clone(),
+            ..Config::default().learner
+        },
         updates_per_iteration: a.updates_per_iteration,
         lr: a.lr,
-        lr_end,
-        epsilon_start: if init.is_some() {
-            a.epsilon_end
-        } else {
-            Config::default().epsilon_start
-        },
+        lr_end: a.lr_end.unwrap_or(a.lr / 10.0),
         epsilon_end: a.epsilon_end,
         epsilon_decay_steps: a.epsilon_decay_steps,
         test_interval: a.test_interval,
         test_episodes: a.test_episodes,
         init: a.init.as_ref().map(|p| p.display().to_string()),
         guide: a.guide.clone(),
-        guide_steps: match a.guide {
-            Some(_) => a.guide_steps.unwrap_or(a.timesteps),
-            None => 0,
+        guide_steps: match (&a.guide, a.guide_steps) {
+            (Some(_), steps) => steps.unwrap_or(a.timesteps),
+            // Kept, so that validation names the missing --guide.
+            (None, steps) => steps.unwrap_or(0),
         },
         guide_fraction: a.guide_fraction,
         seed: a.seed,
         ..Config::default()
     };
-    let dir = OutputDir::create(&a.output, a.force)?;
+    cfg.validate().map_err(anyhow::Error::msg)?;
     let bar = super::progress_bar(a.timesteps, "env steps");
-    let (summary, curve) = train(a.env, &cfg, guide, init, &a.save_at, &dir.tmp, &mut |p| {
+    let summary = train_dir(a.env, cfg, &a.save_at, &a.output, a.force, &mut |p| {
         if let Some(b) = &bar {
             b.set_position(p.env_steps);
             b.set_message(format!("test return {:+.2}", p.test_return));
@@ -264,41 +213,6 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let mut csv = String::from("updates,env_steps,epsilon,loss,test_return,seconds\n");
-    for p in &curve {
-        csv.push_str(&format!(
-            "{},{},{:.4},{},{},{:.2}\n",
-            p.updates, p.env_steps, p.epsilon, p.loss, p.test_return, p.seconds
-        ));
-    }
-    std::fs::write(dir.file("curve.csv"), csv).context("writing curve.csv")?;
-    let line = mpeds::plot::Series {
-        name: "greedy test return".into(),
-        points: curve
-            .iter()
-            .map(|p| (p.env_steps as f64, p.test_return as f64))
-            .collect(),
-        dashed: false,
-    };
-    mpeds::plot::line_chart(
-        &dir.file("curve.svg"),
-        &format!("VDN on {}", a.env),
-        "env steps",
-        "test return per agent",
-        &[line],
-    )
-    .map_err(anyhow::Error::msg)?;
-    // Checkpoint paths point into the final directory, not the temporary one.
-    let mut summary = summary;
-    for c in &mut summary.checkpoints {
-        c.path = a.output.join(c.path.file_name().unwrap_or_default());
-    }
-    std::fs::write(
-        dir.file("summary.json"),
-        serde_json::to_string_pretty(&summary)?,
-    )
-    .context("writing summary.json")?;
-    dir.commit()?;
     if a.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
@@ -322,71 +236,42 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
 }
 
 fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
-    let ds = Dataset::open(&a.dataset)?;
-    let kind = ds.env();
+    let kind = Dataset::open(&a.dataset)?.env();
     let defaults = offline::Config::for_env(kind);
     let cfg = offline::Config {
         updates: a.updates.unwrap_or(defaults.updates),
         beta: a.beta.unwrap_or(defaults.beta),
-        batch_episodes: a.batch_episodes,
-        hidden: a.hidden.clone(),
+        learner: UpdateConfig {
+            batch_episodes: a.batch_episodes,
+            hidden: a.hidden.clone(),
+            cql_alpha: a.cql,
+            ..defaults.learner.clone()
+        },
         lr: a.lr,
         target_update_interval: a.target_update_interval,
-        cql_alpha: a.cql,
         support_threshold: a.support_threshold,
         seed: a.seed,
         ..defaults
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
-    let model = reward::load_model(&a.reward_model)?;
-    reward::check_model_fits(&model, &ds)?;
-    let reference = BcPolicy::load(&a.reference, kind, false).map_err(anyhow::Error::msg)?;
-    let data = load_steps(&ds, false)?;
-    if data.episodes == 0 {
-        anyhow::bail!("{}: the dataset has no episodes", a.dataset.display());
-    }
-    let start = std::time::Instant::now();
-    let (pred, _) = reward::score(&model, &data);
-    let (log_probs, masks) =
-        reference.log_probs_and_support(&data.obs, &data.actions, cfg.support_threshold);
-    let spec = kind.scenario().spec().clone();
-    let (rewards, stats) =
-        offline::team_rewards(&cfg, &pred, &log_probs, data.agents, spec.num_actions);
-    let support = (cfg.support_threshold > 0.0).then_some(masks);
-    let lineage = Lineage {
-        dataset: mpeds::train::bc::Lineage::of(&a.dataset, data.episodes)?,
-        reward_model: a.reward_model.display().to_string(),
-        reward_model_sha256: sha256_file(&a.reward_model.join(mpeds::nn::WEIGHTS_FILE))?,
-        reference: a.reference.display().to_string(),
-        reference_sha256: sha256_file(&a.reference.join(mpeds::nn::WEIGHTS_FILE))?,
-    };
-    let dir = OutputDir::create(&a.output, a.force)?;
     let bar = super::progress_bar(cfg.updates, "updates");
-    let (net, updates, loss) = offline::train(
-        &data,
-        &rewards,
-        support,
-        spec.num_actions,
+    let summary = offline::finetune_dir(
+        &a.dataset,
+        &a.reward_model,
+        &a.reference,
         &cfg,
+        &a.output,
+        a.force,
         &mut |u, l| {
             if let Some(b) = &bar {
                 b.set_position(u);
                 b.set_message(format!("TD loss {l:.4}"));
             }
         },
-    );
+    )?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let summary = TrainSummary {
-        episodes: data.episodes,
-        updates,
-        final_loss: loss,
-        reward: stats,
-        seconds: start.elapsed().as_secs_f64(),
-    };
-    offline::save_checkpoint(&dir.tmp, kind, &net, &cfg, &summary, &lineage, &a.reference)?;
-    dir.commit()?;
     if a.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
@@ -395,10 +280,10 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
              mean KL term {:+.3}; saved {}",
             a.dataset.display(),
             summary.episodes,
-            updates,
+            summary.updates,
             cfg.beta,
             summary.seconds,
-            loss,
+            summary.final_loss,
             summary.reward.kl_mean,
             a.output.display()
         );

@@ -17,31 +17,34 @@ use std::path::Path;
 use ndarray::{Array2, Array3};
 use serde::{Deserialize, Serialize};
 
-use crate::data::manifest::sha256_file;
-use crate::data::tensor::StepTensors;
-use crate::data::MANIFEST_FILE;
+use super::scaffold::{
+    positive, require, shuffle, Card, CurveCsv, EarlyStopping, EpisodeSplit, Fixed, PolicyHeader,
+    Result, TrainError, Verdict,
+};
+use crate::data::manifest::{dataset_parent, Parent};
+use crate::data::tensor::{load_steps, StepTensors};
+use crate::data::{DataError, Dataset, OutputDir};
 use crate::env::{EnvKind, EPISODE_LEN};
 use crate::nn::{
-    self, shard_ranges, softmax_cross_entropy, Adam, GruNet, GruNetTape, LrSchedule, Params, Shards,
+    shard_ranges, softmax_cross_entropy, Adam, GruNet, GruNetTape, LrSchedule, NnError, Params,
+    Shards,
 };
 use crate::policy::bc::CARD_KIND;
 use crate::rng::Rng;
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Config {
-    /// Width of the encoder and of the GRU. 64 is the perf-anchor shape; the
-    /// reference `ActorRNN` uses 128 (and a second Dense128 before the output).
+    /// Width of the encoder and of the GRU (the reference `ActorRNN` uses 128).
     pub hidden: usize,
     /// Widths of ReLU layers between the GRU and the logits. One of 128, as in the
-    /// reference `ActorRNN`: on a 3,840-episode spread expert source it lifted the
-    /// greedy return from −19.7 to −15.0 (val accuracy 0.675 → 0.696). None is the
-    /// perf-anchor shape.
+    /// reference `ActorRNN` (it imitates markedly better than none; results/README.md
+    /// has the numbers).
     pub head: Vec<usize>,
     /// Passes over the training episodes (at most; see `patience`).
     pub epochs: usize,
-    /// Episodes per update; each contributes one sequence per agent. 64 (with lr 5e-3):
-    /// four times the updates of the perf-anchor batch of 256 (768 sequences), which
-    /// left BC undertrained on few-thousand-episode datasets.
+    /// Episodes per update; each contributes one sequence per agent. 64 (with lr 5e-3)
+    /// rather than 256: four times the updates per epoch, which few-thousand-episode
+    /// datasets need.
     pub batch_episodes: usize,
     /// Learning rate, decayed linearly to `lr_end` over `epochs` (reference: 1e-3 → 1e-4).
     pub lr: f32,
@@ -52,7 +55,7 @@ pub struct Config {
     pub max_grad_norm: f32,
     /// Share of episodes held out for validation (split by episode, never by step).
     pub val_fraction: f64,
-    /// Epochs without a better validation loss before stopping.
+    /// Epochs without a better validation loss before stopping (0: never stop early).
     pub patience: usize,
     /// Fixed number of batch shards (the parallelism; results do not depend on threads).
     pub shards: usize,
@@ -75,6 +78,32 @@ impl Default for Config {
             shards: 2,
             seed: 0,
         }
+    }
+}
+
+impl Config {
+    /// The first invalid setting, as the flag a user would fix.
+    pub fn validate(&self) -> Result<(), String> {
+        require(self.epochs > 0, "--epochs must be at least 1")?;
+        require(self.batch_episodes > 0, "--batch-episodes must be at least 1")?;
+        require(self.hidden > 0, "--hidden must be at least 1")?;
+        require(
+            !self.head.contains(&0),
+            "--head widths must be positive (0 alone: no head layers)",
+        )?;
+        require(
+            positive(self.lr) && positive(self.lr_end),
+            "--lr must be a positive number",
+        )?;
+        require(
+            (0.0..1.0).contains(&self.val_fraction),
+            "--val-fraction must be in [0, 1)",
+        )?;
+        require(
+            positive(self.adam_eps) && positive(self.max_grad_norm),
+            "adam_eps and max_grad_norm must be positive",
+        )?;
+        require(self.shards > 0, "shards must be at least 1")
     }
 }
 
@@ -273,58 +302,25 @@ impl Learner {
     }
 }
 
-fn shuffle(items: &mut [usize], rng: &mut Rng) {
-    for i in (1..items.len()).rev() {
-        let j = rng.below(i as u32 + 1) as usize;
-        items.swap(i, j);
-    }
-}
-
-/// Episodes held out for validation: `round(episodes · fraction)`, at least one when
-/// the fraction is positive and at least two episodes exist.
-pub fn val_count(episodes: usize, fraction: f64) -> usize {
-    if fraction <= 0.0 || episodes < 2 {
-        return 0;
-    }
-    ((episodes as f64 * fraction).round() as usize).clamp(1, episodes - 1)
-}
-
-/// Where the training data came from, for the card.
-#[derive(Clone, Debug, Serialize)]
-pub struct Lineage {
-    pub path: String,
-    pub manifest_sha256: String,
-    pub episodes: usize,
-}
-
-impl Lineage {
-    pub fn of(dir: &Path, episodes: usize) -> Result<Lineage, crate::data::DataError> {
-        Ok(Lineage {
-            path: dir.display().to_string(),
-            manifest_sha256: sha256_file(&dir.join(MANIFEST_FILE))?,
-            episodes,
-        })
-    }
-}
-
 /// Train on `data`; `report` sees every epoch. Returns the kept network.
 pub fn train(
     data: &StepTensors,
     cfg: &Config,
     num_actions: usize,
     report: &mut dyn FnMut(&EpochPoint),
-) -> (GruNet, TrainSummary, Vec<EpochPoint>) {
+) -> Result<(GruNet, TrainSummary, Vec<EpochPoint>)> {
+    cfg.validate().map_err(TrainError::Config)?;
+    if let Some(&a) = data.actions.iter().find(|&&a| a as usize >= num_actions) {
+        return Err(TrainError::Config(format!(
+            "action {a} out of range 0..{num_actions}"
+        )));
+    }
     let start = std::time::Instant::now();
     let (n, d) = (data.agents, data.obs_dim);
     let (obs, actions) = (&data.obs[..], &data.actions[..]);
-    // Split by episode.
-    let mut all: Vec<usize> = (0..data.episodes).collect();
-    shuffle(&mut all, &mut Rng::stream(cfg.seed, 0));
-    let n_val = val_count(data.episodes, cfg.val_fraction);
-    let mut val = all[..n_val].to_vec();
-    val.sort_unstable();
-    let mut train_eps = all[n_val..].to_vec();
-    train_eps.sort_unstable();
+    let split = EpisodeSplit::new(data.episodes, cfg.val_fraction, &mut Rng::stream(cfg.seed, 0));
+    let as_indices = |episodes: &[u32]| episodes.iter().map(|&e| e as usize).collect::<Vec<_>>();
+    let (train_eps, val) = (as_indices(&split.train), as_indices(&split.val));
 
     let mut learner = Learner::new(cfg, n, d, num_actions);
     let batch = cfg.batch_episodes.max(1);
@@ -337,7 +333,7 @@ pub fn train(
     let mut order_rng = Rng::stream(cfg.seed, 2);
     let mut order = train_eps.clone();
     let mut best_net = learner.net.clone();
-    let (mut best_loss, mut best_epoch, mut since_best) = (f64::INFINITY, 0, 0);
+    let mut stopping = EarlyStopping::new(cfg.patience, f64::INFINITY);
     let mut updates = 0u64;
     let mut curve = Vec::new();
     let mut epochs_run = 0;
@@ -365,17 +361,10 @@ pub fn train(
         };
         report(&point);
         curve.push(point);
-        // Without a validation set the last network is kept.
-        if val.is_empty() || val_loss < best_loss {
-            best_loss = val_loss;
-            best_epoch = epoch;
-            best_net.copy_from(&learner.net);
-            since_best = 0;
-        } else {
-            since_best += 1;
-            if since_best >= cfg.patience {
-                break;
-            }
+        match stopping.observe(epoch, val_loss, !val.is_empty()) {
+            Verdict::Improved => best_net.copy_from(&learner.net),
+            Verdict::Worse => {}
+            Verdict::Stop => break,
         }
     }
     learner.net.copy_from(&best_net);
@@ -385,7 +374,7 @@ pub fn train(
         train_episodes: train_eps.len(),
         val_episodes: val.len(),
         epochs: epochs_run,
-        best_epoch,
+        best_epoch: stopping.best_epoch(),
         updates,
         train_loss,
         train_accuracy,
@@ -393,7 +382,14 @@ pub fn train(
         val_accuracy,
         seconds: start.elapsed().as_secs_f64(),
     };
-    (best_net, summary, curve)
+    Ok((best_net, summary, curve))
+}
+
+/// The sections of a BC card beyond header, config and metrics.
+#[derive(Clone, Debug, Serialize)]
+pub struct CardSections {
+    /// The dataset imitated (`dataset`: its path and manifest hash).
+    pub parents: Vec<Parent>,
 }
 
 /// Writes `dir/model.safetensors` and `dir/card.json` (kind `bc-gru`).
@@ -403,29 +399,73 @@ pub fn save_checkpoint(
     net: &GruNet,
     cfg: &Config,
     summary: &TrainSummary,
-    lineage: &Lineage,
-) -> Result<(), nn::NnError> {
-    let spec = kind.scenario().spec().clone();
+    dataset: Parent,
+) -> Result<(), NnError> {
     let sizes: Vec<usize> = [net.inputs(), cfg.hidden, cfg.hidden]
         .into_iter()
         .chain(cfg.head.iter().copied())
         .chain([net.outputs()])
         .collect();
-    let card = serde_json::json!({
-        "kind": CARD_KIND,
-        "architecture": "parameter-shared GRU actor: input = observation + one-hot agent id, Linear-ReLU, GRU (zero state at t=0), Linear to action logits",
-        "sizes": sizes,
-        "note": "hidden 64 is the perf-anchor shape; the reference ActorRNN uses 128 and an extra Dense128-ReLU",
-        "env": spec.name,
-        "agents": spec.agents,
-        "obs_dim": spec.max_obs_dim(),
-        "trainer": "mpeds bc train (recurrent behaviour cloning, cross-entropy on dataset actions)",
-        "mpeds_version": env!("CARGO_PKG_VERSION"),
-        "config": cfg,
-        "metrics": summary,
-        "dataset": lineage,
-    });
-    nn::save(dir, net, &card)
+    let card = Card {
+        header: PolicyHeader::new(
+            CARD_KIND,
+            "parameter-shared GRU actor: input = observation + one-hot agent id, Linear-ReLU, GRU (zero state at t=0), ReLU head layers, Linear to action logits",
+            sizes,
+            kind,
+            "mpeds bc train (recurrent behaviour cloning, cross-entropy on dataset actions)",
+        ),
+        config: cfg,
+        metrics: summary,
+        sections: CardSections {
+            parents: vec![dataset],
+        },
+    };
+    card.save(dir, net)
+}
+
+/// `bc train`: imitates the dataset at `dir` with `cfg` and writes `out/`
+/// (`model.safetensors`, `card.json`, `curve.csv`) through a temporary directory
+/// renamed into place at the end. `report` sees every epoch.
+pub fn train_dataset(
+    dir: &Path,
+    cfg: &Config,
+    out: &Path,
+    force: bool,
+    report: &mut dyn FnMut(&EpochPoint),
+) -> Result<TrainSummary> {
+    cfg.validate().map_err(TrainError::Config)?;
+    let ds = Dataset::open(dir)?;
+    let kind = ds.env();
+    let data = load_steps(&ds, false)?;
+    if data.episodes == 0 {
+        return Err(DataError::new(dir, "the dataset has no episodes").into());
+    }
+    let dataset = dataset_parent(Some("dataset"), dir)?;
+    let output = OutputDir::create(out, force)?;
+    let num_actions = kind.scenario().spec().num_actions;
+    let (net, summary, curve) = train(&data, cfg, num_actions, report)?;
+    save_checkpoint(&output.tmp, kind, &net, cfg, &summary, dataset)?;
+    let mut csv = CurveCsv::new(&[
+        "epoch",
+        "updates",
+        "train_loss",
+        "val_loss",
+        "val_accuracy",
+        "seconds",
+    ]);
+    for p in &curve {
+        csv.row(&[
+            &p.epoch,
+            &p.updates,
+            &p.train_loss,
+            &p.val_loss,
+            &p.val_accuracy,
+            &Fixed(p.seconds, 2),
+        ]);
+    }
+    csv.write(&output.file("curve.csv"))?;
+    output.commit()?;
+    Ok(summary)
 }
 
 #[cfg(test)]
@@ -433,11 +473,45 @@ mod tests {
     use super::*;
 
     #[test]
-    fn validation_split_sizes() {
-        assert_eq!(val_count(400, 0.1), 40);
-        assert_eq!(val_count(5, 0.1), 1);
-        assert_eq!(val_count(1, 0.5), 0);
-        assert_eq!(val_count(10, 0.0), 0);
-        assert_eq!(val_count(3, 0.99), 2);
+    fn every_invalid_setting_is_refused_by_name() {
+        let ok = Config::default();
+        assert_eq!(ok.validate(), Ok(()));
+        for (bad, flag) in [
+            (Config { epochs: 0, ..ok.clone() }, "--epochs"),
+            (Config { batch_episodes: 0, ..ok.clone() }, "--batch-episodes"),
+            (Config { hidden: 0, ..ok.clone() }, "--hidden"),
+            (Config { head: vec![0], ..ok.clone() }, "--head"),
+            (Config { lr: 0.0, ..ok.clone() }, "--lr"),
+            (Config { val_fraction: -0.1, ..ok.clone() }, "--val-fraction"),
+            (Config { shards: 0, ..ok.clone() }, "shards"),
+        ] {
+            assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
+        }
+    }
+
+    #[test]
+    fn tiny_datasets_and_patience_zero_train_without_panicking() {
+        let episodes = 1;
+        let data = StepTensors {
+            episodes,
+            agents: 2,
+            obs_dim: 3,
+            ids: vec![0],
+            obs: vec![0.25; episodes * EPISODE_LEN * 2 * 3],
+            actions: vec![2; episodes * EPISODE_LEN * 2],
+            pred_reward: None,
+        };
+        let cfg = Config {
+            hidden: 4,
+            head: vec![],
+            epochs: 3,
+            patience: 0,
+            ..Config::default()
+        };
+        let (_, summary, curve) = train(&data, &cfg, 5, &mut |_| {}).unwrap();
+        assert_eq!((summary.val_episodes, summary.train_episodes), (0, 1));
+        assert_eq!((curve.len(), summary.best_epoch), (3, 3));
+        let err = train(&data, &cfg, 2, &mut |_| {}).unwrap_err().to_string();
+        assert!(err.contains("action 2 out of range"), "{err}");
     }
 }

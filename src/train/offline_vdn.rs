@@ -11,7 +11,7 @@
 //! offline Q-learner needs. Only observations, actions, the reward model and the
 //! reference reach this trainer — never the environment or a true reward.
 //!
-//! The agent network is the MLP of the online trainer ([`super::vdn`]); the
+//! The agent network and its update are the online trainer's ([`super::vdn_update`]); the
 //! result is a `vdn-q` checkpoint for `eval` and `generate` that also carries the
 //! reference in `support/`: with discrete BCQ's support constraint (the default) the
 //! targets during training and the greedy action afterwards use only actions the
@@ -21,32 +21,33 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::data::tensor::StepTensors;
+use super::scaffold::{non_negative, positive, require, Card, Result, TrainError};
+use super::vdn_update::{q_header, Learner, Replay, UpdateConfig};
+use crate::data::manifest::{dataset_parent, sha256_file, Parent};
+use crate::data::tensor::{load_steps, StepTensors};
+use crate::data::{DataError, Dataset, OutputDir};
 use crate::env::{EnvKind, EPISODE_LEN};
-use crate::nn::{self, Mlp, Params};
+use crate::nn::{self, Mlp, NnError, Params};
+use crate::policy::bc::BcPolicy;
 use crate::policy::q::SUPPORT_DIR;
+use crate::reward_model::RewardModel;
 use crate::rng::Rng;
-use crate::train::vdn::{self, Learner, Replay};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Config {
     /// Gradient updates (reference: 1e4 spread/reference, 5e4 tag). 1e4 everywhere:
-    /// with the support constraint, tag at 5e4 drifted below its BC reference (full
-    /// scale, Pure-Expert 1.0: +31.3 at 5e4, +37.9 at 1e4, BC +37.2; Diversified 0.8:
-    /// +22.9 / +30.8, BC +30.1).
+    /// with the support constraint, tag at 5e4 drifts below its BC reference.
     pub updates: u64,
-    /// Episodes per update (reference: 32 rollouts).
-    pub batch_episodes: usize,
-    /// Hidden widths of the agent MLP.
-    pub hidden: Vec<usize>,
-    /// Adam, constant (reference: 1e-3, ε 1e-3).
+    /// The update (the online trainer's): 32 episodes per update (the reference's 32
+    /// rollouts), widths 64, 64, Adam ε 1e-3, γ 0.9, clip 25, and the conservative Q
+    /// penalty's weight `cql_alpha`: 0 is the reference code's plain double-Q, which
+    /// chases actions the data never took; 3 measured best of 0, 1, 3 and 10.
+    #[serde(flatten)]
+    pub learner: UpdateConfig,
+    /// Adam's learning rate, constant (reference: 1e-3).
     pub lr: f32,
-    pub adam_eps: f32,
-    pub gamma: f32,
-    pub max_grad_norm: f32,
     /// Updates between hard target copies. 200 (the online trainer's) rather than the
-    /// reference's 3: on a 3,840-episode spread Diversified mix, 3 left the TD loss
-    /// near 100 and the policy at −23.2; 200 with the CQL penalty reached −20.6.
+    /// reference's 3, with which the TD loss does not settle.
     pub target_update_interval: u64,
     /// KL coefficient β (reference `REF_LOG_COEF`: spread 1, reference 1, tag 10).
     pub beta: f32,
@@ -54,18 +55,11 @@ pub struct Config {
     pub kl_clip: (f32, f32),
     /// Added to the standardised reward per agent (reference: 1).
     pub reward_shift: f32,
-    /// Weight of the conservative Q penalty ([`vdn::Config::cql_alpha`]); 0 is the
-    /// reference code's plain double-Q. 3 measured best of 0/1/3/10 on the same mix
-    /// (−22.9 / −21.0 / −19.6 / −20.9, reference BC −20.2): without it Q-learning
-    /// chases actions the data never took.
-    pub cql_alpha: f32,
     /// Discrete BCQ's support threshold τ (Fujimoto et al. 2019): the double-Q target
     /// and the checkpoint's greedy action consider only actions with
     /// π_ref(a|o) ≥ τ · max_a π_ref(a|o), so Q is never bootstrapped from, nor acted
     /// on, actions the data does not support. 0 turns it off (the reference code).
-    /// 0.6 measured best of 0/0.1/0.3/0.6 on the quick profile's Diversified mixes
-    /// (reference 0.4: −19.5 / – / −10.1 / −10.0, BC −10.3; tag 0.4: – / +21.7 / +29.2
-    /// / +35.1, BC +35.2; spread 0.4 −19.8 (0.3) / −19.6 (0.6), BC −20.1).
+    /// 0.6 measured best of 0, 0.1, 0.3 and 0.6.
     #[serde(default)]
     pub support_threshold: f32,
     pub seed: u64,
@@ -77,47 +71,45 @@ impl Config {
         let tag = matches!(env, EnvKind::Tag | EnvKind::TagRaw);
         Config {
             updates: 10_000,
-            batch_episodes: 32,
-            hidden: vec![64, 64],
+            learner: UpdateConfig {
+                batch_episodes: 32,
+                hidden: vec![64, 64],
+                adam_eps: 1e-3,
+                gamma: 0.9,
+                max_grad_norm: 25.0,
+                cql_alpha: 3.0,
+            },
             lr: 1e-3,
-            adam_eps: 1e-3,
-            gamma: 0.9,
-            max_grad_norm: 25.0,
             target_update_interval: 200,
             beta: if tag { 10.0 } else { 1.0 },
             kl_clip: (-10.0, 1.0),
             reward_shift: 1.0,
-            cql_alpha: 3.0,
             support_threshold: 0.6,
             seed: 0,
         }
     }
 
+    /// The first invalid setting, as the flag a user would fix.
     pub fn validate(&self) -> Result<(), String> {
-        if self.updates == 0 || self.batch_episodes == 0 || self.target_update_interval == 0 {
-            return Err(
-                "--updates, --batch-episodes and the target interval must be at least 1".into(),
-            );
-        }
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return Err("--hidden needs one or more positive widths, e.g. 64,64".into());
-        }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return Err("--lr must be a positive number".into());
-        }
-        if !(self.cql_alpha >= 0.0 && self.cql_alpha.is_finite()) {
-            return Err("--cql must be a non-negative number".into());
-        }
-        if !(0.0..=1.0).contains(&self.support_threshold) {
-            return Err("--support-threshold must be in [0, 1]".into());
-        }
-        if !(self.beta >= 0.0 && self.beta.is_finite()) {
-            return Err("--beta must be a non-negative number".into());
-        }
-        if !(self.kl_clip.0 <= self.kl_clip.1) {
-            return Err("the KL clip range must have lo ≤ hi".into());
-        }
-        Ok(())
+        self.learner.validate()?;
+        require(
+            self.updates > 0 && self.target_update_interval > 0,
+            "--updates and --target-update-interval must be at least 1",
+        )?;
+        require(positive(self.lr), "--lr must be a positive number")?;
+        require(
+            (0.0..=1.0).contains(&self.support_threshold),
+            "--support-threshold must be in [0, 1]",
+        )?;
+        require(non_negative(self.beta), "--beta must be a non-negative number")?;
+        require(
+            self.kl_clip.0 <= self.kl_clip.1,
+            "the KL clip range must have lo ≤ hi",
+        )?;
+        require(
+            self.reward_shift.is_finite(),
+            "the reward shift must be a finite number",
+        )
     }
 }
 
@@ -198,28 +190,25 @@ pub fn train(
     num_actions: usize,
     cfg: &Config,
     report: &mut dyn FnMut(u64, f32),
-) -> (Mlp, u64, f32) {
+) -> Result<(Mlp, u64, f32)> {
+    cfg.validate().map_err(TrainError::Config)?;
     let (n, d) = (data.agents, data.obs_dim);
-    assert_eq!(
-        rewards.len(),
-        data.episodes * EPISODE_LEN,
-        "rewards per step"
-    );
-    let learner_cfg = vdn::Config {
-        batch_episodes: cfg.batch_episodes,
-        hidden: cfg.hidden.clone(),
-        lr: cfg.lr,
-        lr_end: cfg.lr,
-        adam_eps: cfg.adam_eps,
-        gamma: cfg.gamma,
-        max_grad_norm: cfg.max_grad_norm,
-        target_update_interval: cfg.target_update_interval,
-        cql_alpha: cfg.cql_alpha,
-        seed: cfg.seed,
-        ..vdn::Config::default()
-    };
+    let bad = |msg: String| Err(TrainError::Config(msg));
+    if data.episodes == 0 {
+        return bad("no episodes to fine-tune on".into());
+    }
+    if rewards.len() != data.episodes * EPISODE_LEN {
+        return bad(format!(
+            "{} team rewards for {} steps",
+            rewards.len(),
+            data.episodes * EPISODE_LEN
+        ));
+    }
+    if let Some(&a) = data.actions.iter().find(|&&a| a as usize >= num_actions) {
+        return bad(format!("action {a} out of range 0..{num_actions}"));
+    }
     let mut rng = Rng::stream(cfg.seed, 0);
-    let mut learner = Learner::new(&learner_cfg, n, d, num_actions, &mut rng);
+    let mut learner = Learner::new(&cfg.learner, n, d, num_actions, &mut rng);
     let mut replay = Replay::new(data.episodes, n, d);
     let per_ep = EPISODE_LEN * n * d;
     for e in 0..data.episodes {
@@ -230,10 +219,10 @@ pub fn train(
         );
     }
     if let Some(masks) = support {
-        replay.set_support(masks);
+        replay.set_support(masks).map_err(TrainError::Config)?;
     }
     let mut sample_rng = Rng::stream(cfg.seed, 1);
-    let mut picks = vec![0usize; cfg.batch_episodes];
+    let mut picks = vec![0usize; cfg.learner.batch_episodes];
     let mut loss = f32::NAN;
     for update in 1..=cfg.updates {
         for p in picks.iter_mut() {
@@ -247,17 +236,24 @@ pub fn train(
             report(update, loss);
         }
     }
-    (learner.online, cfg.updates, loss)
+    Ok((learner.online, cfg.updates, loss))
 }
 
-/// Where the data, reward model and reference came from, for the card.
+/// The sections of a fine-tuned checkpoint's card beyond header, config and metrics.
 #[derive(Clone, Debug, Serialize)]
-pub struct Lineage {
-    pub dataset: crate::train::bc::Lineage,
-    pub reward_model: String,
-    pub reward_model_sha256: String,
-    pub reference: String,
-    pub reference_sha256: String,
+pub struct CardSections {
+    /// The dataset (its manifest's hash), the reward model and the reference (their
+    /// weights' hashes).
+    pub parents: Vec<Parent>,
+    /// The reference copy the greedy action is restricted by, and τ; none without a
+    /// support constraint.
+    pub support: Option<SupportCard>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct SupportCard {
+    pub policy: &'static str,
+    pub threshold: f32,
 }
 
 /// Writes a `vdn-q` checkpoint (`model.safetensors` + `card.json`); with a support
@@ -269,33 +265,93 @@ pub fn save_checkpoint(
     net: &Mlp,
     cfg: &Config,
     summary: &TrainSummary,
-    lineage: &Lineage,
+    parents: Vec<Parent>,
     reference_dir: &Path,
-) -> Result<(), nn::NnError> {
-    let support = (cfg.support_threshold > 0.0)
-        .then(|| serde_json::json!({ "policy": SUPPORT_DIR, "threshold": cfg.support_threshold }));
-    let card = vdn::q_card(
-        kind,
-        net,
-        "mpeds vdn finetune (offline VDN, double-Q, standardised learned reward + β·(log π_ref + log|A|))",
-        serde_json::json!({ "config": cfg, "metrics": summary, "lineage": lineage, "support": support }),
-    );
+) -> Result<(), NnError> {
+    let support = (cfg.support_threshold > 0.0).then_some(SupportCard {
+        policy: SUPPORT_DIR,
+        threshold: cfg.support_threshold,
+    });
     if support.is_some() {
         let to = dir.join(SUPPORT_DIR);
-        std::fs::create_dir_all(&to).map_err(|e| nn::NnError::Io {
+        std::fs::create_dir_all(&to).map_err(|e| NnError::Io {
             path: to.clone(),
             source: e,
         })?;
         for file in [nn::WEIGHTS_FILE, nn::CARD_FILE] {
-            std::fs::copy(reference_dir.join(file), to.join(file)).map_err(|e| {
-                nn::NnError::Io {
-                    path: reference_dir.join(file),
-                    source: e,
-                }
+            std::fs::copy(reference_dir.join(file), to.join(file)).map_err(|e| NnError::Io {
+                path: reference_dir.join(file),
+                source: e,
             })?;
         }
     }
-    nn::save(dir, net, &card)
+    let card = Card {
+        header: q_header(
+            kind,
+            net,
+            "mpeds vdn finetune (offline VDN, double-Q, standardised learned reward + β·(log π_ref + log|A|))",
+        ),
+        config: cfg,
+        metrics: summary,
+        sections: CardSections { parents, support },
+    };
+    card.save(dir, net)
+}
+
+/// `vdn finetune`: scores the dataset at `dataset` with the reward model, takes the
+/// reference's log-probabilities and support of the dataset's actions, builds the team
+/// rewards, fine-tunes, and writes the checkpoint to `out/` (through a temporary
+/// directory renamed into place at the end). `report(updates, loss)` sees the run.
+pub fn finetune_dir(
+    dataset: &Path,
+    reward_model: &Path,
+    reference: &Path,
+    cfg: &Config,
+    out: &Path,
+    force: bool,
+    report: &mut dyn FnMut(u64, f32),
+) -> Result<TrainSummary> {
+    cfg.validate().map_err(TrainError::Config)?;
+    let ds = Dataset::open(dataset)?;
+    let kind = ds.env();
+    let model = RewardModel::load(reward_model)?;
+    model.check_fits(&ds)?;
+    let policy = BcPolicy::load(reference, kind, false).map_err(TrainError::Config)?;
+    let data = load_steps(&ds, false)?;
+    if data.episodes == 0 {
+        return Err(DataError::new(dataset, "the dataset has no episodes").into());
+    }
+    let start = std::time::Instant::now();
+    let (pred, _) = model.score(&data);
+    let (log_probs, masks) =
+        policy.log_probs_and_support(&data.obs, &data.actions, cfg.support_threshold);
+    let num_actions = kind.scenario().spec().num_actions;
+    let (rewards, stats) = team_rewards(cfg, &pred, &log_probs, data.agents, num_actions);
+    let support = (cfg.support_threshold > 0.0).then_some(masks);
+    let weights = |dir: &Path, name: &str| -> Result<Parent> {
+        Ok(Parent {
+            name: Some(name.into()),
+            path: dir.display().to_string(),
+            sha256: sha256_file(&dir.join(nn::WEIGHTS_FILE))?,
+        })
+    };
+    let parents = vec![
+        dataset_parent(Some("dataset"), dataset)?,
+        model.parent("reward_model")?,
+        weights(reference, "reference")?,
+    ];
+    let dir = OutputDir::create(out, force)?;
+    let (net, updates, loss) = train(&data, &rewards, support, num_actions, cfg, report)?;
+    let summary = TrainSummary {
+        episodes: data.episodes,
+        updates,
+        final_loss: loss,
+        reward: stats,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    save_checkpoint(&dir.tmp, kind, &net, cfg, &summary, parents, reference)?;
+    dir.commit()?;
+    Ok(summary)
 }
 
 #[cfg(test)]

@@ -1,19 +1,11 @@
-//! Reward model from preferences: a per-step reward r̂(o, a) fitted to a labelled
-//! dataset's pairs with the paper's loss (§4.4, eq. 1–2)
+//! The reward-model trainer: a per-step reward r̂(o, a) fitted to a labelled dataset's
+//! preference pairs with the paper's loss (§4.4, eq. 1–2; the objective and one update
+//! are [`super::reward_objective`], the network and its input [`crate::reward_model`]).
 //!
-//! ```text
-//! L(φ) = −E_pairs log σ(y·(R̂_a − R̂_b)) + α / Var(r̂) · E_episodes Σ_t ‖r̂_{t+1} − r̂_t‖²
-//! ```
-//!
-//! with R̂ = Σ_t r̂ the predicted return and y = ±1 from the 0/1 label. `var_scale =
-//! false` drops the 1/Var(r̂) (the reference code's plain α). Var(r̂) is the variance of
-//! the minibatch's rewards, and the gradient goes through it.
-//!
-//! Sections, top to bottom: the [`Config`]; the network ([`RewardNet`], input
-//! [`Layout`]); one update ([`Learner`], the code path the perf-anchor bench times);
-//! the training loop ([`Trainer`]: split, epochs, evaluation, early stopping); the
-//! report (the only place ground truth is read, after the weights are final); the
-//! model directory and the `score` inference helper.
+//! Sections, top to bottom: the [`Config`]; the split of episodes and pairs; the
+//! training loop ([`Trainer`]: epochs, evaluation, early stopping); the report (the
+//! only place ground truth is read, after the weights are final); the card and
+//! [`train_dataset`], what `mpeds reward train` runs.
 //!
 //! # Why an epoch costs O(unique steps)
 //! Pairs are drawn uniformly over the whole dataset, so almost no pair has both
@@ -27,29 +19,33 @@
 //! objective (with partner values up to an epoch stale) for the cost of one
 //! forward/backward per step row.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
-use ndarray::{ArrayView2, ArrayView3};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::data::manifest::{dataset_parent, sha256_file, LineageStep, Parent};
+use super::reward_linear;
+use super::scaffold::{
+    non_negative, positive, require, shuffle, Card, EarlyStopping, EpisodeSplit, Result, TrainError,
+    Verdict,
+};
+use crate::data::manifest::{dataset_parent, LineageStep, Parent};
 use crate::data::pairs::{load_pairs, Pairs};
-use crate::data::score::{write_scores, ScoreSummary};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset, OutputDir, PAIRS_FILE};
 use crate::env::{EnvKind, EPISODE_LEN};
-use crate::nn::{
-    bradley_terry, shard_ranges, step_smoothness, variance, Adam, GruNet, GruNetTape, LrSchedule,
-    Mlp, MlpTape, MlpWorkspace, NnError, Params, Shards, Tensor, TensorMut, CARD_FILE,
-    WEIGHTS_FILE,
-};
+use crate::nn::{bradley_terry, step_smoothness, variance};
+use crate::reward_model::{episode_returns, predict, CardHeader, CARD_FORMAT};
 use crate::rng::Rng;
+use crate::stats::{pearson, spearman};
+
+pub use super::reward_objective::{BatchPairs, Learner, Objective, StepLoss, UpdateConfig};
+pub use crate::reward_model::{InputKind, Layout, ModelKind, RewardNet};
 
 // ================================================================================
 // Config
 // ================================================================================
+
 
 /// Every hyper-parameter of a reward-model run; saved into the model card. Defaults
 /// ([`Config::for_env`]) are the reference code's (`train/reward_model.py`,
@@ -58,10 +54,9 @@ use crate::rng::Rng;
 pub struct Config {
     /// `mlp` (paper and reference code for spread and reference) or `gru` (tag).
     pub model: ModelKind,
-    /// `joint`: one r̂ of all agents' observations and actions (the default: on a
-    /// 4,800-episode spread mix it ranked held-out episodes better, Spearman 0.85–0.87
-    /// against 0.83–0.85, at a third of the compute); `per-agent`: r̂(o_i, a_i) for each
-    /// agent, summed over agents (the reference code's choice).
+    /// `joint`: one r̂ of all agents' observations and actions (the default: it ranks
+    /// held-out episodes a little better, at a third of the compute); `per-agent`:
+    /// r̂(o_i, a_i) for each agent, summed over agents (the reference code's choice).
     pub input: InputKind,
     /// Hidden width: 128 for spread, 64 for reference and tag (`ff_layer_dim`).
     pub hidden: usize,
@@ -69,9 +64,7 @@ pub struct Config {
     pub alpha: f32,
     /// Divide α by Var(r̂) as the paper's eq. 1 does (spread's default); false is the
     /// reference code's plain α, the default for reference and tag, where α/Var(r̂) with
-    /// α = 1 over-smooths: on 9,600-episode Diversified mixes it left held-out pair
-    /// accuracy at chance (reference: Spearman 0.01 against 0.88 with plain α; tag:
-    /// accuracy against noiseless labels 0.50 against 0.72).
+    /// α = 1 over-smooths until held-out pairs are at chance.
     pub var_scale: bool,
     /// Peak AdamW learning rate (1e-3).
     pub lr: f32,
@@ -85,8 +78,8 @@ pub struct Config {
     pub max_grad_norm: f32,
     /// Episodes per minibatch (256), each with every training pair that touches it.
     pub batch_episodes: usize,
-    /// Passes over the training episodes. The reference runs 100; 60 (joint input) fit
-    /// the 5-minute budget on the full spread mix (38,400 episodes, 2 shared cores).
+    /// Passes over the training episodes (at most; see `patience`). The reference runs
+    /// 100; 60 keeps a paper-scale mix within minutes on two cores.
     pub epochs: usize,
     /// Stop after this many epochs without a lower held-out loss (0: never stop early).
     pub patience: usize,
@@ -98,6 +91,7 @@ pub struct Config {
     /// count.
     pub shards: usize,
 }
+
 
 impl Config {
     /// The paper's and reference code's settings for `env`.
@@ -129,634 +123,43 @@ impl Config {
 
     /// The first invalid setting, as the flag a user would fix.
     pub fn validate(&self) -> Result<(), String> {
-        let bad = |msg: &str| Err(msg.to_string());
-        if self.hidden == 0 {
-            return bad("--hidden must be at least 1");
-        }
-        if !(self.alpha.is_finite() && self.alpha >= 0.0) {
-            return bad("--alpha must be a finite number ≥ 0");
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return bad("--lr must be a positive number");
-        }
-        if self.batch_episodes == 0 {
-            return bad("--batch-episodes must be at least 1");
-        }
-        if self.epochs == 0 {
-            return bad("--epochs must be at least 1");
-        }
-        if !(0.0..1.0).contains(&self.val_fraction) {
-            return bad("--val-fraction must be in [0, 1)");
-        }
-        if self.shards == 0 || self.lr_period == 0 {
-            return bad("shards and lr_period must be at least 1");
-        }
-        Ok(())
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ModelKind {
-    /// Linear → ReLU → Linear → ReLU → Linear(1) per step.
-    Mlp,
-    /// Linear → ReLU → GRU → Linear → ReLU → Linear(1) over the episode.
-    Gru,
-    /// One Linear(1) per step, fitted as a Bradley–Terry logistic regression with
-    /// linfa ([`super::reward_linear`]): the classical baseline.
-    Linear,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum InputKind {
-    PerAgent,
-    Joint,
-}
-
-impl std::str::FromStr for ModelKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "mlp" => Ok(ModelKind::Mlp),
-            "gru" => Ok(ModelKind::Gru),
-            "linear" => Ok(ModelKind::Linear),
-            _ => Err(format!("unknown model '{s}': expected mlp, gru or linear")),
-        }
-    }
-}
-
-impl std::fmt::Display for ModelKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            ModelKind::Mlp => "mlp",
-            ModelKind::Gru => "gru",
-            ModelKind::Linear => "linear",
-        })
-    }
-}
-
-impl std::str::FromStr for InputKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "per-agent" => Ok(InputKind::PerAgent),
-            "joint" => Ok(InputKind::Joint),
-            _ => Err(format!("unknown input '{s}': expected per-agent or joint")),
-        }
-    }
-}
-
-impl std::fmt::Display for InputKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            InputKind::PerAgent => "per-agent",
-            InputKind::Joint => "joint",
-        })
-    }
-}
-
-/// What can go wrong in training or scoring; each message names its file.
-#[derive(Debug, thiserror::Error)]
-pub enum RewardError {
-    #[error(transparent)]
-    Data(#[from] DataError),
-    #[error(transparent)]
-    Nn(#[from] NnError),
-    #[error("{0}")]
-    Config(String),
-}
-
-pub type Result<T, E = RewardError> = std::result::Result<T, E>;
-
-// ================================================================================
-// The network and its input
-// ================================================================================
-
-/// How a step becomes network input: per agent `[o_i, one-hot a_i]`, or all agents'
-/// blocks concatenated (joint).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Layout {
-    pub agents: usize,
-    pub obs_dim: usize,
-    pub num_actions: usize,
-    pub input: InputKind,
-}
-
-impl Layout {
-    pub fn new(data: &StepTensors, num_actions: usize, input: InputKind) -> Layout {
-        Layout {
-            agents: data.agents,
-            obs_dim: data.obs_dim,
-            num_actions,
-            input,
-        }
+        require(self.hidden > 0, "--hidden must be at least 1")?;
+        require(non_negative(self.alpha), "--alpha must be a finite number ≥ 0")?;
+        require(positive(self.lr), "--lr must be a positive number")?;
+        require(self.batch_episodes > 0, "--batch-episodes must be at least 1")?;
+        require(self.epochs > 0, "--epochs must be at least 1")?;
+        require(
+            (0.0..1.0).contains(&self.val_fraction),
+            "--val-fraction must be in [0, 1)",
+        )?;
+        require(
+            self.shards > 0 && self.lr_period > 0,
+            "shards and lr_period must be at least 1",
+        )?;
+        require(
+            positive(self.adam_eps) && non_negative(self.weight_decay),
+            "adam_eps must be positive and weight_decay ≥ 0",
+        )?;
+        require(positive(self.max_grad_norm), "max_grad_norm must be positive")
     }
 
-    /// Rewards the network predicts per step: one per agent, or one (joint).
-    pub fn outputs_per_step(&self) -> usize {
-        match self.input {
-            InputKind::PerAgent => self.agents,
-            InputKind::Joint => 1,
-        }
-    }
-
-    /// Width of one network input row.
-    pub fn input_width(&self) -> usize {
-        (self.obs_dim + self.num_actions) * self.agents / self.outputs_per_step()
-    }
-
-    /// Rewards per episode, `T · outputs_per_step`.
-    fn per_episode(&self) -> usize {
-        EPISODE_LEN * self.outputs_per_step()
-    }
-
-    /// One agent's block: its observation, then its action one-hot.
-    fn write_agent(&self, data: &StepTensors, e: usize, t: usize, dst: &mut [f32]) {
-        let (n, d, f) = (self.agents, self.obs_dim, self.obs_dim + self.num_actions);
-        let step = e * EPISODE_LEN + t;
-        let obs = &data.obs[step * n * d..(step + 1) * n * d];
-        let actions = &data.actions[step * n..(step + 1) * n];
-        for (i, block) in dst.chunks_exact_mut(f).enumerate() {
-            block[..d].copy_from_slice(&obs[i * d..(i + 1) * d]);
-            block[d..].fill(0.0);
-            block[d + actions[i] as usize] = 1.0;
-        }
-    }
-
-    /// `[e, t, agent, features]` for the given episodes: rows in reward order.
-    fn encode_batch_major(&self, data: &StepTensors, episodes: &[u32], out: &mut Vec<f32>) {
-        let per_step = self.agents * (self.obs_dim + self.num_actions);
-        out.resize(episodes.len() * EPISODE_LEN * per_step, 0.0);
-        for (k, &e) in episodes.iter().enumerate() {
-            for t in 0..EPISODE_LEN {
-                let at = (k * EPISODE_LEN + t) * per_step;
-                self.write_agent(data, e as usize, t, &mut out[at..at + per_step]);
-            }
-        }
-    }
-
-    /// `[t, e, agent, features]`: the GRU's time-major layout.
-    fn encode_time_major(&self, data: &StepTensors, episodes: &[u32], out: &mut Vec<f32>) {
-        let per_step = self.agents * (self.obs_dim + self.num_actions);
-        let batch = episodes.len();
-        out.resize(batch * EPISODE_LEN * per_step, 0.0);
-        for t in 0..EPISODE_LEN {
-            for (k, &e) in episodes.iter().enumerate() {
-                let at = (t * batch + k) * per_step;
-                self.write_agent(data, e as usize, t, &mut out[at..at + per_step]);
-            }
-        }
-    }
-}
-
-/// The reward network. Tensor names are the layers' own (`0.weight` … for the MLP,
-/// `encoder.…`, `gru.…`, `head.…` for the GRU), as in PyTorch.
-#[derive(Clone, Debug, PartialEq)]
-pub enum RewardNet {
-    Mlp(Mlp),
-    Gru(GruNet),
-}
-
-impl RewardNet {
-    /// `in-hidden-hidden-1` MLP, or Linear(hidden)+ReLU → GRU(hidden) → Linear(hidden)+ReLU
-    /// → Linear(1) (the reference tag RNN's shape), initialised from `rng`.
-    pub fn new(model: ModelKind, layout: &Layout, hidden: usize, rng: &mut Rng) -> RewardNet {
-        let inputs = layout.input_width();
-        match model {
-            ModelKind::Mlp => RewardNet::Mlp(Mlp::new(&[inputs, hidden, hidden, 1], rng)),
-            ModelKind::Gru => {
-                RewardNet::Gru(GruNet::new(inputs, hidden, hidden, &[hidden, 1], rng))
-            }
-            ModelKind::Linear => RewardNet::Mlp(Mlp::new(&[inputs, 1], rng)),
-        }
-    }
-}
-
-impl Params for RewardNet {
-    fn params(&self) -> Vec<Tensor<'_>> {
-        match self {
-            RewardNet::Mlp(m) => m.params(),
-            RewardNet::Gru(g) => g.params(),
-        }
-    }
-    fn params_mut(&mut self) -> Vec<TensorMut<'_>> {
-        match self {
-            RewardNet::Mlp(m) => m.params_mut(),
-            RewardNet::Gru(g) => g.params_mut(),
-        }
-    }
-}
-
-/// Σ_t (Σ_k r) per episode of rewards laid out `[episode, t, k]`: the one summation
-/// order used for training, evaluation and `score`, so they agree to the bit.
-pub fn episode_returns(rewards: &[f32], outputs_per_step: usize, out: &mut Vec<f32>) {
-    out.clear();
-    out.extend(
-        rewards
-            .chunks_exact(EPISODE_LEN * outputs_per_step)
-            .map(|episode| {
-                episode
-                    .chunks_exact(outputs_per_step)
-                    .map(|step| step.iter().sum::<f32>())
-                    .sum::<f32>()
-            }),
-    );
-}
-
-/// Per-shard buffers, reused across updates.
-struct Shard {
-    input: Vec<f32>,
-    mlp: MlpTape,
-    gru: GruNetTape,
-    /// `[e, t, k]` rewards of this shard's episodes.
-    rewards: Vec<f32>,
-    /// ∂L/∂output in the network's row order.
-    d_out: Vec<f32>,
-    grads: RewardNet,
-}
-
-/// Training forward of `episodes`; leaves their rewards in `shard.rewards`.
-fn forward_train(
-    net: &RewardNet,
-    layout: &Layout,
-    data: &StepTensors,
-    episodes: &[u32],
-    shard: &mut Shard,
-) {
-    let (k, width) = (layout.outputs_per_step(), layout.input_width());
-    let rows = episodes.len() * layout.per_episode();
-    shard.rewards.resize(rows, 0.0);
-    match net {
-        RewardNet::Mlp(mlp) => {
-            layout.encode_batch_major(data, episodes, &mut shard.input);
-            let x = ArrayView2::from_shape((rows, width), &shard.input).expect("input shape");
-            mlp.forward_train(x, &mut shard.mlp);
-            shard
-                .rewards
-                .copy_from_slice(shard.mlp.output().as_slice().expect("contiguous output"));
-        }
-        RewardNet::Gru(gru) => {
-            layout.encode_time_major(data, episodes, &mut shard.input);
-            let batch = episodes.len() * k;
-            let x = ArrayView3::from_shape((EPISODE_LEN, batch, width), &shard.input)
-                .expect("input shape");
-            gru.forward_train(x, &mut shard.gru);
-            let out = shard.gru.output_rows();
-            let out = out.as_slice().expect("contiguous output");
-            time_major_to_episode_major(out, episodes.len(), k, &mut shard.rewards);
-        }
-    }
-}
-
-/// Rows `t·(E·k) + e·k + i` → `(e·T + t)·k + i`.
-fn time_major_to_episode_major(src: &[f32], episodes: usize, k: usize, dst: &mut [f32]) {
-    for t in 0..EPISODE_LEN {
-        for e in 0..episodes {
-            let from = (t * episodes + e) * k;
-            let to = (e * EPISODE_LEN + t) * k;
-            dst[to..to + k].copy_from_slice(&src[from..from + k]);
-        }
-    }
-}
-
-fn episode_major_to_time_major(src: &[f32], episodes: usize, k: usize, dst: &mut [f32]) {
-    for e in 0..episodes {
-        for t in 0..EPISODE_LEN {
-            let from = (e * EPISODE_LEN + t) * k;
-            let to = (t * episodes + e) * k;
-            dst[to..to + k].copy_from_slice(&src[from..from + k]);
-        }
-    }
-}
-
-/// Backward of the last [`forward_train`] from ∂L/∂rewards (`[e, t, k]`).
-fn backward(net: &RewardNet, layout: &Layout, d_rewards: &[f32], shard: &mut Shard) {
-    let k = layout.outputs_per_step();
-    let rows = d_rewards.len();
-    shard.grads.set_zero();
-    shard.d_out.resize(rows, 0.0);
-    match (net, &mut shard.grads) {
-        (RewardNet::Mlp(mlp), RewardNet::Mlp(grads)) => {
-            shard.d_out.copy_from_slice(d_rewards);
-            let d = ArrayView2::from_shape((rows, 1), &shard.d_out).expect("d_out shape");
-            mlp.backward(&mut shard.mlp, d, grads);
-        }
-        (RewardNet::Gru(gru), RewardNet::Gru(grads)) => {
-            let episodes = rows / layout.per_episode();
-            episode_major_to_time_major(d_rewards, episodes, k, &mut shard.d_out);
-            let d = ArrayView2::from_shape((rows, 1), &shard.d_out).expect("d_out shape");
-            gru.backward_rows(&mut shard.gru, d, grads);
-        }
-        _ => unreachable!("gradient holder built from the same network"),
-    }
-}
-
-/// Episodes per inference chunk: fixed, so predictions never depend on the thread count.
-const INFER_CHUNK: usize = 256;
-
-/// No-grad rewards `[episode, t, k]` of `episodes`, in chunks on the rayon pool.
-pub fn predict(net: &RewardNet, layout: &Layout, data: &StepTensors, episodes: &[u32]) -> Vec<f32> {
-    let per_episode = layout.per_episode();
-    let mut out = vec![0.0f32; episodes.len() * per_episode];
-    out.par_chunks_mut(INFER_CHUNK * per_episode)
-        .zip(episodes.par_chunks(INFER_CHUNK))
-        .for_each_init(
-            || (Vec::new(), MlpWorkspace::default()),
-            |(input, ws), (out, chunk)| infer_chunk(net, layout, data, chunk, input, ws, out),
-        );
-    out
-}
-
-fn infer_chunk(
-    net: &RewardNet,
-    layout: &Layout,
-    data: &StepTensors,
-    episodes: &[u32],
-    input: &mut Vec<f32>,
-    ws: &mut MlpWorkspace,
-    out: &mut [f32],
-) {
-    let (k, width) = (layout.outputs_per_step(), layout.input_width());
-    let rows = out.len();
-    match net {
-        RewardNet::Mlp(mlp) => {
-            layout.encode_batch_major(data, episodes, input);
-            let x = ArrayView2::from_shape((rows, width), &input[..]).expect("input shape");
-            let y = mlp.infer(x, ws);
-            out.copy_from_slice(y.as_slice().expect("contiguous output"));
-        }
-        RewardNet::Gru(gru) => {
-            layout.encode_time_major(data, episodes, input);
-            let batch = episodes.len() * k;
-            let mut state = gru.state(batch);
-            let mut time_major = vec![0.0f32; rows];
-            for t in 0..EPISODE_LEN {
-                let x = ArrayView2::from_shape(
-                    (batch, width),
-                    &input[t * batch * width..(t + 1) * batch * width],
-                )
-                .expect("input shape");
-                let y = gru.step(x, &mut state);
-                time_major[t * batch..(t + 1) * batch]
-                    .copy_from_slice(y.as_slice().expect("contiguous output"));
-            }
-            time_major_to_episode_major(&time_major, episodes.len(), k, out);
+    /// The settings one update uses.
+    pub fn update(&self) -> UpdateConfig {
+        UpdateConfig {
+            lr: self.lr,
+            lr_period: self.lr_period,
+            weight_decay: self.weight_decay,
+            adam_eps: self.adam_eps,
+            max_grad_norm: self.max_grad_norm,
+            alpha: self.alpha,
+            var_scale: self.var_scale,
+            shards: self.shards,
         }
     }
 }
 
 // ================================================================================
-// One update: the loss on returns, and the step the perf-anchor bench times
-// ================================================================================
-
-/// The pair terms of one minibatch. Index `i < batch` is the minibatch's episode i
-/// (gradient flows to it); `i ≥ batch` is the constant `constants[i − batch]` (a
-/// partner's cached return).
-#[derive(Clone, Debug, Default)]
-pub struct BatchPairs {
-    pub pairs: Vec<(usize, usize)>,
-    /// 1 when the first index is preferred.
-    pub labels: Vec<f32>,
-    pub constants: Vec<f32>,
-    /// The number of pairs the terms stand for: the preference loss is Σ terms / weight.
-    pub weight: f64,
-}
-
-impl BatchPairs {
-    /// Pairs whose episodes are all in the minibatch (the perf-anchor workload).
-    pub fn within(pairs: Vec<(usize, usize)>, labels: Vec<f32>) -> BatchPairs {
-        let weight = pairs.len() as f64;
-        BatchPairs {
-            pairs,
-            labels,
-            constants: Vec::new(),
-            weight,
-        }
-    }
-
-    fn clear(&mut self) {
-        self.pairs.clear();
-        self.labels.clear();
-        self.constants.clear();
-        self.weight = 0.0;
-    }
-}
-
-/// The parts of one minibatch's loss.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct StepLoss {
-    pub total: f32,
-    /// Mean Bradley–Terry term.
-    pub preference: f32,
-    /// Mean over episodes of Σ_t Σ_k (r̂_{t+1} − r̂_t)².
-    pub smoothness: f32,
-    /// α/Var(r̂) (or α): the smoothness weight at this minibatch.
-    pub smooth_scale: f32,
-}
-
-/// The objective on a minibatch's rewards, with ∂L/∂rewards in [`Objective::d_rewards`].
-#[derive(Clone, Debug, Default)]
-pub struct Objective {
-    returns: Vec<f32>,
-    extended: Vec<f32>,
-    d_extended: Vec<f32>,
-    d_smooth: Vec<f32>,
-    /// ∂L/∂rewards, `[episode, t, k]`, after [`Objective::evaluate`].
-    pub d_rewards: Vec<f32>,
-}
-
-impl Objective {
-    /// L on rewards `[episode, t, k]` (k = `outputs_per_step`): the preference loss of
-    /// `pairs` on the returns plus the smoothness term, and its gradient.
-    pub fn evaluate(
-        &mut self,
-        rewards: &[f32],
-        outputs_per_step: usize,
-        pairs: &BatchPairs,
-        alpha: f32,
-        var_scale: bool,
-    ) -> StepLoss {
-        let per_episode = EPISODE_LEN * outputs_per_step;
-        let episodes = rewards.len() / per_episode;
-        episode_returns(rewards, outputs_per_step, &mut self.returns);
-        self.extended.clear();
-        self.extended.extend_from_slice(&self.returns);
-        self.extended.extend_from_slice(&pairs.constants);
-        self.d_extended.resize(self.extended.len(), 0.0);
-        let preference = if pairs.pairs.is_empty() {
-            self.d_extended.fill(0.0);
-            0.0
-        } else {
-            let mean = bradley_terry(
-                &self.extended,
-                &pairs.pairs,
-                &pairs.labels,
-                &mut self.d_extended,
-            );
-            // bradley_terry averages over its terms; rescale to Σ terms / weight.
-            let rescale = (pairs.pairs.len() as f64 / pairs.weight) as f32;
-            self.d_extended.iter_mut().for_each(|d| *d *= rescale);
-            mean * rescale
-        };
-        self.d_smooth.resize(rewards.len(), 0.0);
-        let smoothness =
-            step_smoothness(rewards, EPISODE_LEN, outputs_per_step, &mut self.d_smooth);
-        // α·S/Var(r̂) is differentiated through Var too: the term is then invariant to the
-        // rewards' scale, and shrinking the rewards does not make it stronger (with Var
-        // held constant that feedback collapses the rewards to a constant).
-        let (smooth_scale, mean, d_var) = if var_scale {
-            let n = rewards.len() as f64;
-            let mean = rewards.iter().map(|&r| r as f64).sum::<f64>() / n;
-            let var = variance(rewards) as f64 + 1e-8;
-            let scale = alpha as f64 / var;
-            // ∂(α·S/V)/∂r_i ∋ −α·S/V² · 2(r_i − μ)/n
-            let d_var = -(alpha as f64) * smoothness as f64 / (var * var) * 2.0 / n;
-            (scale as f32, mean as f32, d_var as f32)
-        } else {
-            (alpha, 0.0, 0.0)
-        };
-        self.d_rewards.resize(rewards.len(), 0.0);
-        for (e, ((d, s), r)) in self
-            .d_rewards
-            .chunks_exact_mut(per_episode)
-            .zip(self.d_smooth.chunks_exact(per_episode))
-            .zip(rewards.chunks_exact(per_episode))
-            .enumerate()
-            .take(episodes)
-        {
-            let d_return = self.d_extended[e];
-            for ((d, &s), &r) in d.iter_mut().zip(s).zip(r) {
-                *d = d_return + smooth_scale * s + d_var * (r - mean);
-            }
-        }
-        StepLoss {
-            total: preference + smooth_scale * smoothness,
-            preference,
-            smoothness,
-            smooth_scale,
-        }
-    }
-
-    /// The minibatch's returns from the last [`Objective::evaluate`].
-    pub fn returns(&self) -> &[f32] {
-        &self.returns
-    }
-}
-
-/// The network, its optimiser and the per-shard buffers: one clipped AdamW update per
-/// [`Learner::step`]. The trainer and `benches/reward.rs` both run this.
-pub struct Learner {
-    pub net: RewardNet,
-    /// The summed (clipped, after `step`) gradient of the last update.
-    pub grads: RewardNet,
-    pub layout: Layout,
-    adam: Adam,
-    schedule: LrSchedule,
-    alpha: f32,
-    var_scale: bool,
-    max_grad_norm: f32,
-    shards: Shards<Shard>,
-    objective: Objective,
-    rewards: Vec<f32>,
-}
-
-impl Learner {
-    pub fn new(cfg: &Config, layout: Layout, net: RewardNet) -> Learner {
-        let grads = net.zeros_like();
-        let shards = Shards::new(cfg.shards, |_| Shard {
-            input: Vec::new(),
-            mlp: MlpTape::default(),
-            gru: GruNetTape::default(),
-            rewards: Vec::new(),
-            d_out: Vec::new(),
-            grads: net.zeros_like(),
-        });
-        Learner {
-            net,
-            grads,
-            layout,
-            adam: Adam::adamw(cfg.adam_eps, cfg.weight_decay),
-            schedule: LrSchedule::CosineRestarts {
-                peak: cfg.lr,
-                end: 0.0,
-                period: cfg.lr_period,
-            },
-            alpha: cfg.alpha,
-            var_scale: cfg.var_scale,
-            max_grad_norm: cfg.max_grad_norm,
-            shards,
-            objective: Objective::default(),
-            rewards: Vec::new(),
-        }
-    }
-
-    /// Forward, loss and backward on the minibatch `batch` (episode indices into
-    /// `data`); leaves the summed, unclipped gradient in `self.grads`.
-    pub fn compute_grads(
-        &mut self,
-        data: &StepTensors,
-        batch: &[u32],
-        pairs: &BatchPairs,
-    ) -> StepLoss {
-        let ranges = shard_ranges(batch.len(), self.shards.len());
-        let per_episode = self.layout.per_episode();
-        let (net, layout) = (&self.net, &self.layout);
-        // A minibatch smaller than the shard count leaves some shards empty: they hold
-        // no rewards and contribute a zero gradient.
-        self.shards.run(|i, shard| {
-            if ranges[i].is_empty() {
-                shard.rewards.clear();
-            } else {
-                forward_train(net, layout, data, &batch[ranges[i].clone()], shard);
-            }
-        });
-        self.rewards.clear();
-        for shard in self.shards.states() {
-            self.rewards.extend_from_slice(&shard.rewards);
-        }
-        let loss = self.objective.evaluate(
-            &self.rewards,
-            self.layout.outputs_per_step(),
-            pairs,
-            self.alpha,
-            self.var_scale,
-        );
-        let d_rewards = &self.objective.d_rewards;
-        self.shards.run(|i, shard| {
-            let rows = ranges[i].start * per_episode..ranges[i].end * per_episode;
-            if rows.is_empty() {
-                shard.grads.set_zero();
-            } else {
-                backward(net, layout, &d_rewards[rows], shard);
-            }
-        });
-        self.shards.sum_into(&mut self.grads, |shard| &shard.grads);
-        loss
-    }
-
-    /// One update: gradients, clip, AdamW at the scheduled rate. Returns the loss
-    /// before it.
-    pub fn step(&mut self, data: &StepTensors, batch: &[u32], pairs: &BatchPairs) -> StepLoss {
-        let loss = self.compute_grads(data, batch, pairs);
-        self.grads.clip_global_norm(self.max_grad_norm);
-        let lr = self.schedule.at(self.adam.updates());
-        self.adam.step(&mut self.net, &self.grads, lr);
-        loss
-    }
-
-    /// The minibatch's predicted returns from the last forward (before the update).
-    pub fn returns(&self) -> &[f32] {
-        self.objective.returns()
-    }
-
-    pub fn updates(&self) -> u64 {
-        self.adam.updates()
-    }
-}
-
-// ================================================================================
-// Training loop
+// The split: episodes, and the pairs that touch them
 // ================================================================================
 
 /// Episodes and pairs, train and held out. Pairs touching a held-out episode are held out.
@@ -770,38 +173,23 @@ pub struct Split {
 
 impl Split {
     pub fn new(episodes: usize, pairs: &Pairs, val_fraction: f64, seed: u64) -> Split {
-        let mut order: Vec<u32> = (0..episodes as u32).collect();
-        shuffle(&mut order, &mut Rng::stream(seed, 1));
-        let n_val = if val_fraction > 0.0 {
-            ((val_fraction * episodes as f64).round() as usize).clamp(1, episodes.saturating_sub(1))
-        } else {
-            0
-        };
-        let mut is_val = vec![false; episodes];
-        for &e in &order[..n_val] {
-            is_val[e as usize] = true;
-        }
-        let (val, train): (Vec<u32>, Vec<u32>) =
-            (0..episodes as u32).partition(|&e| is_val[e as usize]);
+        let split = EpisodeSplit::new(episodes, val_fraction, &mut Rng::stream(seed, 1));
         let (val_pairs, train_pairs): (Vec<u32>, Vec<u32>) =
             (0..pairs.len() as u32).partition(|&p| {
-                is_val[pairs.a[p as usize] as usize] || is_val[pairs.b[p as usize] as usize]
+                split.is_held_out(pairs.a[p as usize]) || split.is_held_out(pairs.b[p as usize])
             });
         Split {
-            train,
-            val,
+            train: split.train,
+            val: split.val,
             train_pairs,
             val_pairs,
         }
     }
 }
 
-fn shuffle(items: &mut [u32], rng: &mut Rng) {
-    for i in (1..items.len()).rev() {
-        let j = rng.below(i as u32 + 1) as usize;
-        items.swap(i, j);
-    }
-}
+// ================================================================================
+// Training loop
+// ================================================================================
 
 /// Each episode's training pairs as (partner, 1 if this episode is preferred), CSR.
 struct Adjacency {
@@ -945,7 +333,7 @@ impl<'d> Trainer<'d> {
             cfg.hidden,
             &mut Rng::stream(cfg.seed, 0),
         );
-        let learner = Learner::new(&cfg, layout, net);
+        let learner = Learner::new(&cfg.update(), layout, net);
         Ok(Trainer {
             adjacency: Adjacency::new(data.episodes, pairs, &split.train_pairs),
             cache: vec![0.0; data.episodes],
@@ -1110,12 +498,8 @@ impl<'d> Trainer<'d> {
             eval: self.evaluate(),
         }];
         let has_val = !self.split.val_pairs.is_empty();
-        let mut best = (
-            history[0].eval.val_preference,
-            self.learner.net.clone(),
-            0usize,
-        );
-        let mut since_best = 0usize;
+        let mut stopping = EarlyStopping::new(self.cfg.patience, history[0].eval.val_preference);
+        let mut best_net = self.learner.net.clone();
         let mut epochs_run = 0;
         let epochs = self.cfg.epochs;
         for epoch in 1..=epochs {
@@ -1150,20 +534,16 @@ impl<'d> Trainer<'d> {
                 loss: last,
                 epoch_done: history.last(),
             });
-            if !has_val || eval.val_preference < best.0 {
-                best = (eval.val_preference, self.learner.net.clone(), epoch);
-                since_best = 0;
-            } else {
-                since_best += 1;
-                if self.cfg.patience > 0 && since_best >= self.cfg.patience {
-                    break;
-                }
+            match stopping.observe(epoch, eval.val_preference, has_val) {
+                Verdict::Improved => best_net = self.learner.net.clone(),
+                Verdict::Worse => {}
+                Verdict::Stop => break,
             }
         }
         Fitted {
-            net: best.1,
+            net: best_net,
             layout: self.learner.layout,
-            best_epoch: best.2,
+            best_epoch: stopping.best_epoch(),
             epochs_run,
             updates: self.learner.updates(),
             history,
@@ -1256,80 +636,17 @@ pub fn report(
     }
 }
 
-/// Pearson correlation (NaN when either side is constant or empty).
-pub fn pearson(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len() as f64;
-    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in x.iter().zip(y) {
-        sxy += (a - mx) * (b - my);
-        sxx += (a - mx) * (a - mx);
-        syy += (b - my) * (b - my);
-    }
-    sxy / (sxx * syy).sqrt()
-}
-
-/// Spearman's rank correlation: Pearson on ranks, ties sharing their mean rank (NaN
-/// when a value is not finite, which has no rank).
-pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
-    if x.iter().chain(y).any(|v| !v.is_finite()) {
-        return f64::NAN;
-    }
-    pearson(&ranks(x), &ranks(y))
-}
-
-fn ranks(x: &[f64]) -> Vec<f64> {
-    let mut order: Vec<usize> = (0..x.len()).collect();
-    order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-    let mut r = vec![0.0; x.len()];
-    let mut i = 0;
-    while i < order.len() {
-        let mut j = i;
-        while j + 1 < order.len() && x[order[j + 1]] == x[order[i]] {
-            j += 1;
-        }
-        let mean = (i + j) as f64 / 2.0 + 1.0;
-        for &k in &order[i..=j] {
-            r[k] = mean;
-        }
-        i = j + 1;
-    }
-    r
-}
-
 // ================================================================================
-// The model directory: card, training from a dataset, scoring
+// The model directory: card and training from a dataset
 // ================================================================================
 
-/// What `card.json` says about a reward model (written by `reward train`).
+/// The sections of a reward model's card beyond header, config and metrics.
 #[derive(Clone, Debug, Serialize)]
-pub struct Card {
-    /// Always [`CARD_FORMAT`].
-    pub format: String,
-    pub env: String,
-    pub layout: Layout,
-    pub model: ModelKind,
-    pub hidden: usize,
-    pub config: Config,
+pub struct CardSections {
     pub data: TrainingData,
     pub training: TrainingRun,
-    pub metrics: Metrics,
 }
 
-pub const CARD_FORMAT: &str = "mpeds-reward-model";
-
-/// The part of a [`Card`] that `score` needs to rebuild the network; the rest (metrics,
-/// history) is for people and is not parsed back.
-#[derive(Clone, Debug, Deserialize)]
-pub struct CardHeader {
-    pub format: String,
-    pub env: String,
-    pub layout: Layout,
-    pub model: ModelKind,
-    pub hidden: usize,
-}
-
-/// The dataset a model was trained on: where, which version, how it was split.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TrainingData {
     /// Path and sha256 of the dataset's manifest (which hashes every table).
@@ -1379,7 +696,7 @@ pub fn train_dataset(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<TrainSummary> {
     let start = Instant::now();
-    cfg.validate().map_err(RewardError::Config)?;
+    cfg.validate().map_err(TrainError::Config)?;
     if out.exists() && !force {
         return Err(
             DataError::new(out, "output already exists (use --force to replace it)").into(),
@@ -1402,14 +719,15 @@ pub fn train_dataset(
         .map_err(|e| DataError::new(&ds.dir, e))?;
     let split = trainer.split.clone();
     let fitted = if cfg.model == ModelKind::Linear {
-        let net = super::reward_linear::fit(
-            &super::reward_linear::Config::default(),
+        let net = reward_linear::fit(
+            &reward_linear::Config::default(),
             &trainer.learner.layout,
             &data,
             &pairs,
-            &split,
+            &split.train,
+            &split.train_pairs,
         )
-        .map_err(RewardError::Config)?;
+        .map_err(TrainError::Config)?;
         trainer.adopt(net)
     } else {
         trainer.fit(progress)
@@ -1426,40 +744,40 @@ pub fn train_dataset(
     let metrics = report(&fitted, &data, &pairs, &split, &truth);
 
     let card = Card {
-        format: CARD_FORMAT.into(),
-        env: ds.manifest.env.name.clone(),
-        layout: fitted.layout,
-        model: cfg.model,
-        hidden: cfg.hidden,
-        config: cfg.clone(),
-        data: TrainingData {
-            dataset: dataset_parent(None, &ds.dir)?,
-            lineage: ds.manifest.lineage.clone(),
-            episodes: data.episodes,
-            pairs: pairs.len(),
-            train_episodes: split.train.len(),
-            val_episodes: split.val.len(),
-            train_pairs: split.train_pairs.len(),
-            val_pairs: split.val_pairs.len(),
+        header: CardHeader {
+            format: CARD_FORMAT.into(),
+            env: ds.manifest.env.name.clone(),
+            layout: fitted.layout,
+            model: cfg.model,
+            hidden: cfg.hidden,
         },
-        training: TrainingRun {
-            best_epoch: fitted.best_epoch,
-            epochs_run: fitted.epochs_run,
-            updates: fitted.updates,
-            history: fitted.history.clone(),
+        config: &cfg,
+        metrics: &metrics,
+        sections: CardSections {
+            data: TrainingData {
+                dataset: dataset_parent(None, &ds.dir)?,
+                lineage: ds.manifest.lineage.clone(),
+                episodes: data.episodes,
+                pairs: pairs.len(),
+                train_episodes: split.train.len(),
+                val_episodes: split.val.len(),
+                train_pairs: split.train_pairs.len(),
+                val_pairs: split.val_pairs.len(),
+            },
+            training: TrainingRun {
+                best_epoch: fitted.best_epoch,
+                epochs_run: fitted.epochs_run,
+                updates: fitted.updates,
+                history: fitted.history.clone(),
+            },
         },
-        metrics: metrics.clone(),
     };
-    // Through text, so f32 settings keep their short form (1e-5, not 9.99999974e-6).
-    let card_json: serde_json::Value =
-        serde_json::from_str(&serde_json::to_string(&card).expect("card serialises"))
-            .expect("card text is JSON");
     let dir = OutputDir::create(out, force)?;
-    crate::nn::save(&dir.tmp, &fitted.net, &card_json)?;
+    card.save(&dir.tmp, &fitted.net)?;
     let path = dir.commit()?;
     Ok(TrainSummary {
         path: path.display().to_string(),
-        env: card.env,
+        env: card.header.env,
         model: cfg.model,
         input: cfg.input,
         train_episodes: split.train.len(),
@@ -1473,178 +791,62 @@ pub fn train_dataset(
     })
 }
 
-/// A reward model read back from its directory.
-pub struct LoadedModel {
-    pub dir: PathBuf,
-    pub card: CardHeader,
-    pub net: RewardNet,
-}
-
-/// Reads `dir/card.json` and `dir/model.safetensors`.
-pub fn load_model(dir: &Path) -> Result<LoadedModel> {
-    let card_path = dir.join(CARD_FILE);
-    if !dir.is_dir() {
-        return Err(DataError::new(dir, "no model directory here").into());
-    }
-    let text = std::fs::read(&card_path).map_err(|e| {
-        DataError::new(
-            &card_path,
-            if e.kind() == std::io::ErrorKind::NotFound {
-                "missing model card (is this a model directory from `mpeds reward train`?)".into()
-            } else {
-                e.to_string()
-            },
-        )
-    })?;
-    let value: serde_json::Value = serde_json::from_slice(&text)
-        .map_err(|e| DataError::new(&card_path, format!("not valid JSON: {e}")))?;
-    if value.get("format").and_then(|f| f.as_str()) != Some(CARD_FORMAT) {
-        return Err(DataError::new(
-            &card_path,
-            format!("not a reward-model card (format should be \"{CARD_FORMAT}\")"),
-        )
-        .into());
-    }
-    let card: CardHeader = serde_json::from_value(value)
-        .map_err(|e| DataError::new(&card_path, format!("malformed reward-model card: {e}")))?;
-    let mut net = RewardNet::new(card.model, &card.layout, card.hidden, &mut Rng::new(0));
-    crate::nn::load_weights(&dir.join(WEIGHTS_FILE), &mut net)?;
-    Ok(LoadedModel {
-        dir: dir.to_path_buf(),
-        card,
-        net,
-    })
-}
-
-/// Per-step predicted rewards `[episode, t]` (summed over agents for a per-agent model)
-/// and per-episode predicted returns, in the dataset's episode order.
-pub fn score(model: &LoadedModel, data: &StepTensors) -> (Vec<f32>, Vec<f32>) {
-    let layout = &model.card.layout;
-    let all: Vec<u32> = (0..data.episodes as u32).collect();
-    let rewards = predict(&model.net, layout, data, &all);
-    let per_step: Vec<f32> = rewards
-        .chunks_exact(layout.outputs_per_step())
-        .map(|step| step.iter().sum())
-        .collect();
-    let mut returns = Vec::new();
-    episode_returns(&rewards, layout.outputs_per_step(), &mut returns);
-    (per_step, returns)
-}
-
-/// Checks that `model` was trained for `ds`'s env and shapes.
-pub fn check_model_fits(model: &LoadedModel, ds: &Dataset) -> Result<()> {
-    let card_path = model.dir.join(CARD_FILE);
-    let env = &ds.manifest.env;
-    if model.card.env != env.name {
-        return Err(DataError::new(
-            &card_path,
-            format!(
-                "model was trained for env '{}', but {} is '{}'",
-                model.card.env,
-                ds.dir.display(),
-                env.name
-            ),
-        )
-        .into());
-    }
-    let layout = &model.card.layout;
-    if layout.agents != env.agents.len()
-        || layout.obs_dim != env.obs_dim
-        || layout.num_actions != env.num_actions
-    {
-        return Err(DataError::new(
-            &card_path,
-            format!(
-                "model expects {} agents, obs_dim {}, {} actions; {} has {}, {}, {}",
-                layout.agents,
-                layout.obs_dim,
-                layout.num_actions,
-                ds.dir.display(),
-                env.agents.len(),
-                env.obs_dim,
-                env.num_actions
-            ),
-        )
-        .into());
-    }
-    Ok(())
-}
-
-/// `score`: fills `pred_reward` and `pred_return` of `ds` from `model` and records a
-/// `score` step whose parent is the model's weights.
-pub fn score_dataset(model: &LoadedModel, ds: &Dataset, args: &[String]) -> Result<ScoreSummary> {
-    check_model_fits(model, ds)?;
-    let data = load_steps(ds, false)?;
-    let (per_step, returns) = score(model, &data);
-    let weights = model.dir.join(WEIGHTS_FILE);
-    let parent = Parent {
-        name: Some("model".into()),
-        path: model.dir.display().to_string(),
-        sha256: sha256_file(&weights)?,
-    };
-    let step = LineageStep::new("score", args, None, vec![parent]);
-    Ok(write_scores(ds, &data.ids, &per_step, &returns, step)?)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn spearman_handles_ties_and_monotone_maps() {
-        let x = [1.0, 2.0, 2.0, 5.0];
-        assert_eq!(ranks(&x), vec![1.0, 2.5, 2.5, 4.0]);
-        let y: Vec<f64> = x.iter().map(|v: &f64| v.powi(3)).collect();
-        assert!((spearman(&x, &y) - 1.0).abs() < 1e-12);
-        let rev: Vec<f64> = x.iter().map(|v| -v).collect();
-        assert!((spearman(&x, &rev) + 1.0).abs() < 1e-12);
-        assert!(pearson(&[1.0, 1.0], &[0.0, 1.0]).is_nan());
-        assert!(spearman(&[1.0, f64::NAN], &[0.0, 1.0]).is_nan());
-    }
-
-    #[test]
-    fn a_minibatch_smaller_than_the_shard_count_still_steps() {
+    fn tiny(episodes: usize) -> (StepTensors, Pairs) {
         let data = StepTensors {
-            episodes: 2,
+            episodes,
             agents: 2,
             obs_dim: 3,
-            ids: vec![0, 1],
-            obs: (0..2 * EPISODE_LEN * 2 * 3)
-                .map(|i| (i % 7) as f32 * 0.1)
-                .collect(),
-            actions: (0..2 * EPISODE_LEN * 2).map(|i| (i % 4) as u8).collect(),
+            ids: (0..episodes as u32).collect(),
+            obs: vec![0.5; episodes * EPISODE_LEN * 2 * 3],
+            actions: vec![1; episodes * EPISODE_LEN * 2],
             pred_reward: None,
         };
-        for model in [ModelKind::Mlp, ModelKind::Gru] {
-            let mut cfg = Config::for_env(EnvKind::Spread);
-            cfg.model = model;
-            cfg.hidden = 4;
-            cfg.shards = 3;
-            let layout = Layout::new(&data, 4, InputKind::PerAgent);
-            let net = RewardNet::new(model, &layout, 4, &mut Rng::new(1));
-            let mut learner = Learner::new(&cfg, layout, net);
-            let pairs = BatchPairs {
-                pairs: vec![(0, 1)],
-                labels: vec![1.0],
-                constants: vec![0.5],
-                weight: 1.0,
-            };
-            let loss = learner.step(&data, &[1], &pairs);
-            assert!(loss.total.is_finite() && learner.returns().len() == 1);
-            assert!(learner.grads.global_norm() > 0.0);
-        }
+        let pairs = Pairs {
+            a: vec![0; episodes.saturating_sub(1)],
+            b: (1..episodes as u32).collect(),
+            y: vec![1; episodes.saturating_sub(1)],
+        };
+        (data, pairs)
     }
 
     #[test]
-    fn layouts_round_trip() {
-        let (e, k) = (3, 2);
-        let src: Vec<f32> = (0..e * EPISODE_LEN * k).map(|i| i as f32).collect();
-        let mut tm = vec![0.0; src.len()];
-        let mut back = vec![0.0; src.len()];
-        episode_major_to_time_major(&src, e, k, &mut tm);
-        time_major_to_episode_major(&tm, e, k, &mut back);
-        assert_eq!(src, back);
-        // episode 1, t 2, output 1 sits at row t·(E·k) + e·k + i of the time-major copy
-        assert_eq!(tm[2 * e * k + k + 1], src[(EPISODE_LEN + 2) * k + 1]);
+    fn a_dataset_too_small_to_split_is_an_error_not_a_panic() {
+        for episodes in [0, 1, 2] {
+            let (data, pairs) = tiny(episodes);
+            let cfg = Config::for_env(EnvKind::Spread);
+            let err = Trainer::new(cfg, &data, &pairs, 5).err();
+            assert!(err.is_some(), "{episodes} episodes");
+        }
+        // Nothing held out: two episodes and one pair train.
+        let (data, pairs) = tiny(2);
+        let cfg = Config {
+            val_fraction: 0.0,
+            epochs: 1,
+            hidden: 4,
+            ..Config::for_env(EnvKind::Spread)
+        };
+        let fitted = Trainer::new(cfg, &data, &pairs, 5).unwrap().fit(&mut |_| {});
+        assert_eq!(fitted.best_epoch, 1);
+    }
+
+    #[test]
+    fn every_invalid_setting_is_refused_by_name() {
+        let ok = Config::for_env(EnvKind::Tag);
+        assert_eq!(ok.validate(), Ok(()));
+        for (bad, flag) in [
+            (Config { hidden: 0, ..ok.clone() }, "--hidden"),
+            (Config { lr: f32::NAN, ..ok.clone() }, "--lr"),
+            (Config { alpha: -1.0, ..ok.clone() }, "--alpha"),
+            (Config { epochs: 0, ..ok.clone() }, "--epochs"),
+            (Config { batch_episodes: 0, ..ok.clone() }, "--batch-episodes"),
+            (Config { val_fraction: 1.0, ..ok.clone() }, "--val-fraction"),
+            (Config { shards: 0, ..ok.clone() }, "shards"),
+        ] {
+            assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
+        }
     }
 }

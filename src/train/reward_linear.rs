@@ -16,11 +16,11 @@ use linfa_logistic::LogisticRegression;
 use ndarray::{Array1, Array2};
 use serde::{Deserialize, Serialize};
 
-use super::reward::{Layout, RewardNet, Split};
 use crate::data::pairs::Pairs;
 use crate::data::tensor::StepTensors;
 use crate::env::EPISODE_LEN;
 use crate::nn::Mlp;
+use crate::reward_model::{Layout, RewardNet};
 use crate::rng::Rng;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -69,30 +69,32 @@ pub fn episode_features(layout: &Layout, data: &StepTensors) -> Array2<f64> {
     phi
 }
 
-/// Fits w on the split's training pairs; returns the linear network.
+/// Fits w on the `train_pairs` (indices into `pairs`), standardising the features over
+/// the `train_episodes`; returns the linear network.
 pub fn fit(
     cfg: &Config,
     layout: &Layout,
     data: &StepTensors,
     pairs: &Pairs,
-    split: &Split,
+    train_episodes: &[u32],
+    train_pairs: &[u32],
 ) -> Result<RewardNet, String> {
     let phi = episode_features(layout, data);
     let width = phi.ncols();
     // Scale of each feature over the training episodes (constant features get 1).
     let mut scale = vec![1.0f64; width];
     for (j, s) in scale.iter_mut().enumerate() {
-        let col: Vec<f64> = split.train.iter().map(|&e| phi[[e as usize, j]]).collect();
+        let col: Vec<f64> = train_episodes.iter().map(|&e| phi[[e as usize, j]]).collect();
         let mean = col.iter().sum::<f64>() / col.len().max(1) as f64;
         let var = col.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / col.len().max(1) as f64;
         if var > 1e-12 {
             *s = var.sqrt();
         }
     }
-    let rows = 2 * split.train_pairs.len();
+    let rows = 2 * train_pairs.len();
     let mut x = Array2::<f64>::zeros((rows, width));
     let mut y = Array1::<bool>::from_elem(rows, false);
-    for (k, &p) in split.train_pairs.iter().enumerate() {
+    for (k, &p) in train_pairs.iter().enumerate() {
         let (a, b) = (pairs.a[p as usize] as usize, pairs.b[p as usize] as usize);
         let a_wins = pairs.y[p as usize] >= 1;
         for j in 0..width {

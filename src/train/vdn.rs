@@ -10,12 +10,15 @@
 
 use std::path::{Path, PathBuf};
 
-use ndarray::{s, Array2, Array3};
 use serde::{Deserialize, Serialize};
 
+use super::scaffold::{positive, require, Card, CurveCsv, Fixed, Result, TrainError};
+pub use super::vdn_update::{q_header, Learner, Replay, UpdateConfig};
+use crate::data::manifest::{sha256_file, Parent};
+use crate::data::{atomic_write, OutputDir};
 use crate::env::{EnvKind, EPISODE_LEN};
-use crate::nn::{self, argmax_rows, Adam, Mlp, MlpTape, MlpWorkspace, Params};
-use crate::policy::q::{masked_argmax, QPolicy, CARD_KIND};
+use crate::nn::{Mlp, NnError, Params, WEIGHTS_FILE};
+use crate::policy::q::QPolicy;
 use crate::policy::rollout::{evaluate, rollout};
 use crate::policy::EpsilonNoise;
 use crate::rng::Rng;
@@ -30,18 +33,14 @@ pub struct Config {
     pub updates_per_iteration: usize,
     /// Replay capacity, in episodes.
     pub buffer_episodes: usize,
-    /// Episodes per update.
-    pub batch_episodes: usize,
     /// Episodes in the buffer before updates start.
     pub learning_starts: usize,
-    /// Hidden widths of the agent network.
-    pub hidden: Vec<usize>,
+    /// The update: network widths, batch, Adam's ε, γ, clip, CQL weight (0 online).
+    #[serde(flatten)]
+    pub learner: UpdateConfig,
     /// Learning rate, decayed linearly to `lr_end` over the run.
     pub lr: f32,
     pub lr_end: f32,
-    pub adam_eps: f32,
-    pub gamma: f32,
-    pub max_grad_norm: f32,
     /// Updates between hard target-network copies.
     pub target_update_interval: u64,
     pub epsilon_start: f64,
@@ -52,18 +51,12 @@ pub struct Config {
     pub test_interval: u64,
     pub test_episodes: usize,
     pub seed: u64,
-    /// Weight of the conservative (CQL) penalty Σ_i [logsumexp_a Q_i(o_i, ·) − Q_i(o_i, a_i)]
-    /// on the replayed actions: 0 online; offline it keeps Q low on actions the data
-    /// never took.
-    #[serde(default)]
-    pub cql_alpha: f32,
     /// A policy (`heuristic`, or a checkpoint) that collects `guide_fraction` of the
     /// episodes during the first `guide_steps` env steps, with the same ε noise;
     /// Q-learning is off-policy, so its episodes teach values like any other. It seeds
     /// the replay with a working speaker/listener protocol on reference, which ε-greedy
-    /// exploration over 50 actions does not find (VDN plateaus near −18 there, also
-    /// with a factored Q_move + Q_word head and 40 M steps). None: every episode is
-    /// the learner's own.
+    /// exploration over 50 actions does not find. None: every episode is the learner's
+    /// own.
     #[serde(default)]
     pub guide: Option<String>,
     #[serde(default)]
@@ -71,29 +64,32 @@ pub struct Config {
     #[serde(default)]
     pub guide_fraction: f64,
     /// A checkpoint whose weights start both networks (training continued at a lower
-    /// learning rate, say; the CLI then starts ε at `epsilon_end`). None: a fresh
-    /// network.
+    /// learning rate, say; [`train_dir`] then takes its widths and starts ε at
+    /// `epsilon_end`). None: a fresh network.
     #[serde(default)]
     pub init: Option<String>,
 }
 
 impl Default for Config {
-    /// JaxMARL's VDN for MPE (reference-code.md §8): lr 0.005, Adam eps 1e-3, γ 0.9,
-    /// clip 25, target every 200 updates, buffer 5000 / batch 32 episodes, hidden 64.
+    /// JaxMARL's VDN for MPE: lr 0.005, Adam eps 1e-3, γ 0.9, clip 25, target every
+    /// 200 updates, buffer 5000 / batch 32 episodes, hidden 64.
     fn default() -> Self {
         Config {
             timesteps: 2_000_000,
             num_envs: 32,
             updates_per_iteration: 4,
             buffer_episodes: 5000,
-            batch_episodes: 32,
             learning_starts: 256,
-            hidden: vec![64, 64],
+            learner: UpdateConfig {
+                batch_episodes: 32,
+                hidden: vec![64, 64],
+                adam_eps: 1e-3,
+                gamma: 0.9,
+                max_grad_norm: 25.0,
+                cql_alpha: 0.0,
+            },
             lr: 0.005,
             lr_end: 0.0005,
-            adam_eps: 1e-3,
-            gamma: 0.9,
-            max_grad_norm: 25.0,
             target_update_interval: 200,
             epsilon_start: 1.0,
             epsilon_end: 0.05,
@@ -101,12 +97,49 @@ impl Default for Config {
             test_interval: 250,
             test_episodes: 128,
             seed: 0,
-            cql_alpha: 0.0,
             guide: None,
             guide_steps: 0,
             guide_fraction: 0.5,
             init: None,
         }
+    }
+}
+
+impl Config {
+    /// The first invalid setting, as the flag a user would fix.
+    pub fn validate(&self) -> Result<(), String> {
+        self.learner.validate()?;
+        require(
+            self.num_envs > 0
+                && self.updates_per_iteration > 0
+                && self.test_interval > 0
+                && self.test_episodes > 0,
+            "--num-envs, --updates-per-iteration, --test-interval and --test-episodes must be at least 1",
+        )?;
+        require(
+            positive(self.lr) && positive(self.lr_end),
+            "--lr and --lr-end must be positive numbers",
+        )?;
+        require(
+            (0.0..=1.0).contains(&self.epsilon_start) && (0.0..=1.0).contains(&self.epsilon_end),
+            "--epsilon-end (and epsilon_start) must be in [0, 1]",
+        )?;
+        require(
+            (0.0..=1.0).contains(&self.guide_fraction),
+            "--guide-fraction must be in [0, 1]",
+        )?;
+        require(
+            self.guide.is_some() || self.guide_steps == 0,
+            "--guide-steps needs --guide POLICY (e.g. --guide heuristic)",
+        )?;
+        require(
+            self.target_update_interval > 0,
+            "the target update interval must be at least 1",
+        )?;
+        require(
+            self.buffer_episodes >= self.learner.batch_episodes,
+            "the replay buffer must hold at least one batch of episodes",
+        )
     }
 }
 
@@ -120,221 +153,6 @@ pub struct CurvePoint {
     pub test_return: f32,
     pub seconds: f64,
 }
-
-/// Whole episodes, `[capacity, 26, agents, obs_dim]` observations, `[capacity, 26,
-/// agents]` actions, `[capacity, 26]` team rewards. The final observation is not kept:
-/// it follows the terminal transition, which never bootstraps.
-pub struct Replay {
-    obs: Vec<f32>,
-    actions: Vec<u8>,
-    rewards: Vec<f32>,
-    /// Offline only: `[capacity, 26, agents]` bit masks of the actions a target may
-    /// bootstrap from (discrete BCQ's support; see [`Replay::set_support`]). Empty: all.
-    support: Vec<u64>,
-    capacity: usize,
-    len: usize,
-    next: usize,
-    ep_obs: usize,
-    ep_act: usize,
-}
-
-impl Replay {
-    pub fn new(capacity: usize, agents: usize, obs_dim: usize) -> Self {
-        let ep_obs = EPISODE_LEN * agents * obs_dim;
-        let ep_act = EPISODE_LEN * agents;
-        Replay {
-            obs: vec![0.0; capacity * ep_obs],
-            actions: vec![0; capacity * ep_act],
-            rewards: vec![0.0; capacity * EPISODE_LEN],
-            support: Vec::new(),
-            capacity,
-            len: 0,
-            next: 0,
-            ep_obs,
-            ep_act,
-        }
-    }
-
-    /// Store one episode: `[26, agents, obs_dim]` obs, actions, team rewards.
-    pub fn push(&mut self, obs: &[f32], actions: &[u8], rewards: &[f32]) {
-        let k = self.next;
-        self.obs[k * self.ep_obs..(k + 1) * self.ep_obs].copy_from_slice(obs);
-        self.actions[k * self.ep_act..(k + 1) * self.ep_act].copy_from_slice(actions);
-        self.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN].copy_from_slice(rewards);
-        self.next = (self.next + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
-    }
-
-    /// Restrict the double-Q argmax at every stored step to the set bits of its mask
-    /// (`[capacity, 26, agents]`, as the episodes were pushed): the target then values
-    /// only actions the behaviour data supports.
-    pub fn set_support(&mut self, masks: Vec<u64>) {
-        assert_eq!(
-            masks.len(),
-            self.capacity * self.ep_act,
-            "one mask per stored step and agent"
-        );
-        self.support = masks;
-    }
-}
-
-/// The learner: online and target networks, optimiser and reusable buffers.
-pub struct Learner {
-    pub online: Mlp,
-    pub target: Mlp,
-    grads: Mlp,
-    adam: Adam,
-    cfg: Config,
-    agents: usize,
-    obs_dim: usize,
-    input: Array2<f32>,
-    tape: MlpTape,
-    target_ws: MlpWorkspace,
-    d_q: Array2<f32>,
-    greedy: Vec<usize>,
-    batch_actions: Array3<u8>,
-    batch_rewards: Array2<f32>,
-}
-
-impl Learner {
-    pub fn new(
-        cfg: &Config,
-        agents: usize,
-        obs_dim: usize,
-        num_actions: usize,
-        rng: &mut Rng,
-    ) -> Self {
-        let mut sizes = vec![obs_dim + agents];
-        sizes.extend(&cfg.hidden);
-        sizes.push(num_actions);
-        let online = Mlp::new(&sizes, rng);
-        let target = online.clone();
-        // Rows t = 0..25 only: the final observation follows the terminal transition,
-        // which never bootstraps, so no network ever needs to see it.
-        let rows = cfg.batch_episodes * EPISODE_LEN * agents;
-        Learner {
-            grads: online.zeros_like(),
-            online,
-            target,
-            adam: Adam::new(cfg.adam_eps),
-            cfg: cfg.clone(),
-            agents,
-            obs_dim,
-            input: Array2::zeros((rows, obs_dim + agents)),
-            tape: MlpTape::default(),
-            target_ws: MlpWorkspace::default(),
-            d_q: Array2::zeros((rows, num_actions)),
-            greedy: vec![0; rows],
-            batch_actions: Array3::zeros((cfg.batch_episodes, EPISODE_LEN, agents)),
-            batch_rewards: Array2::zeros((cfg.batch_episodes, EPISODE_LEN)),
-        }
-    }
-
-    /// One double-Q TD update on the replay episodes `picks`; returns the loss.
-    pub fn update(&mut self, replay: &Replay, picks: &[usize], lr: f32) -> f32 {
-        let (n, d) = (self.agents, self.obs_dim);
-        let steps = EPISODE_LEN;
-        // input rows (episode, t, agent): observation then one-hot agent id
-        {
-            let input = self.input.as_slice_mut().expect("contiguous");
-            for (b, &k) in picks.iter().enumerate() {
-                let src = &replay.obs[k * replay.ep_obs..(k + 1) * replay.ep_obs];
-                let rows = b * steps * n * (d + n)..(b + 1) * steps * n * (d + n);
-                crate::policy::with_agent_ids(src, d, n, &mut input[rows]);
-                self.batch_actions
-                    .slice_mut(s![b, .., ..])
-                    .as_slice_mut()
-                    .expect("contiguous")
-                    .copy_from_slice(&replay.actions[k * replay.ep_act..(k + 1) * replay.ep_act]);
-                self.batch_rewards
-                    .slice_mut(s![b, ..])
-                    .as_slice_mut()
-                    .expect("contiguous")
-                    .copy_from_slice(&replay.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN]);
-            }
-        }
-        // One online forward covers Q(o_t) and, for double Q, argmax Q(o_{t+1}).
-        self.online.forward_train(self.input.view(), &mut self.tape);
-        let q = self.tape.output();
-        if replay.support.is_empty() {
-            argmax_rows(q, &mut self.greedy);
-        } else {
-            for (b, &k) in picks.iter().enumerate() {
-                let masks = &replay.support[k * replay.ep_act..(k + 1) * replay.ep_act];
-                for (j, &mask) in masks.iter().enumerate() {
-                    let r = b * steps * n + j;
-                    self.greedy[r] = masked_argmax(q.row(r), mask);
-                }
-            }
-        }
-        let q_target = self.target.infer(self.input.view(), &mut self.target_ws);
-        self.d_q.fill(0.0);
-        let batch = picks.len();
-        let inv = 1.0 / (batch * EPISODE_LEN) as f32;
-        let mut loss = 0.0f64;
-        for b in 0..batch {
-            for t in 0..EPISODE_LEN {
-                let row = |t: usize, i: usize| (b * steps + t) * n + i;
-                let (mut q_taken, mut q_next) = (0.0f32, 0.0f32);
-                for i in 0..n {
-                    q_taken += q[[row(t, i), self.batch_actions[[b, t, i]] as usize]];
-                }
-                // The 26th transition ends the episode: no bootstrap (JaxMARL's done).
-                if t + 1 < EPISODE_LEN {
-                    for i in 0..n {
-                        q_next += q_target[[row(t + 1, i), self.greedy[row(t + 1, i)]]];
-                    }
-                }
-                let td_target = self.batch_rewards[[b, t]] + self.cfg.gamma * q_next;
-                let err = q_taken - td_target;
-                loss += (err * err) as f64;
-                for i in 0..n {
-                    self.d_q[[row(t, i), self.batch_actions[[b, t, i]] as usize]] = 2.0 * err * inv;
-                }
-            }
-        }
-        if self.cfg.cql_alpha > 0.0 {
-            loss += self.conservative_penalty(batch) as f64;
-        }
-        self.grads.set_zero();
-        self.online
-            .backward(&mut self.tape, self.d_q.view(), &mut self.grads);
-        self.grads.clip_global_norm(self.cfg.max_grad_norm);
-        self.adam.step(&mut self.online, &self.grads, lr);
-        (loss * inv as f64) as f32
-    }
-}
-
-impl Learner {
-    /// Adds α·(logsumexp Q − Q(a_data)) per agent row, averaged like the TD error, to
-    /// `d_q`; returns its value scaled as the TD loss is (sum, then × batch·26 later).
-    fn conservative_penalty(&mut self, batch: usize) -> f32 {
-        let alpha = self.cfg.cql_alpha;
-        let n = self.agents;
-        let q = self.tape.output();
-        let inv = 1.0 / (batch * EPISODE_LEN) as f32;
-        let mut total = 0.0f32;
-        for b in 0..batch {
-            for t in 0..EPISODE_LEN {
-                for i in 0..n {
-                    let r = (b * EPISODE_LEN + t) * n + i;
-                    let a = self.batch_actions[[b, t, i]] as usize;
-                    let row = q.row(r);
-                    let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-                    let z: f32 = row.iter().map(|&v| (v - max).exp()).sum();
-                    total += alpha * (max + z.ln() - row[a]);
-                    for (j, &v) in row.iter().enumerate() {
-                        let p = (v - max).exp() / z;
-                        let g = p - if j == a { 1.0 } else { 0.0 };
-                        self.d_q[[r, j]] += alpha * g * inv;
-                    }
-                }
-            }
-        }
-        total
-    }
-}
-
 /// A checkpoint written: where, and the test return that triggered it.
 #[derive(Clone, Debug, Serialize)]
 pub struct Checkpoint {
@@ -351,6 +169,9 @@ pub struct TrainSummary {
     pub final_test_return: f32,
     pub updates: u64,
     pub env_steps: u64,
+    /// Episodes collected, and how many of them the guide collected.
+    pub episodes: u64,
+    pub guided_episodes: u64,
     pub seconds: f64,
 }
 
@@ -359,8 +180,34 @@ fn epsilon(cfg: &Config, env_steps: u64) -> f64 {
     cfg.epsilon_start + frac * (cfg.epsilon_end - cfg.epsilon_start)
 }
 
+/// Whether collection iteration `k` goes to the guide: guided iterations are spread
+/// evenly, iteration k being guided when ⌊(k+1)·f⌋ > ⌊k·f⌋, so that after K iterations
+/// ⌊K·f⌋ of them were.
+pub fn guided_iteration(k: u64, fraction: f64) -> bool {
+    let k = k as f64;
+    ((k + 1.0) * fraction).floor() > (k * fraction).floor()
+}
+
 /// Salt of the test episodes' stream: tests never replay training episodes.
 const TEST_STREAM: u64 = 0x7E57_0000_0000_0000;
+/// What an online checkpoint's card says about the run at the moment it was saved.
+#[derive(Clone, Debug, Serialize)]
+pub struct CheckpointMetrics {
+    pub test_return: f32,
+    /// The `--save-at` threshold that triggered it, if one did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<f32>,
+    pub updates: u64,
+    pub env_steps: u64,
+}
+
+/// The sections of an online checkpoint's card beyond header, config and metrics.
+#[derive(Clone, Debug, Serialize)]
+pub struct CardSections {
+    /// The `--init` checkpoint (its weights' hash), when training continued from one.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub parents: Vec<Parent>,
+}
 
 /// Write a checkpoint directory: weights + card.
 pub fn save_checkpoint(
@@ -368,79 +215,94 @@ pub fn save_checkpoint(
     kind: EnvKind,
     net: &Mlp,
     cfg: &Config,
-    metrics: serde_json::Value,
-) -> Result<(), nn::NnError> {
-    let card = q_card(
-        kind,
-        net,
-        "mpeds vdn train (online VDN, double-Q, ground-truth reward)",
-        serde_json::json!({ "config": cfg, "metrics": metrics }),
-    );
-    std::fs::create_dir_all(dir).map_err(|e| nn::NnError::Io {
-        path: dir.to_path_buf(),
-        source: e,
-    })?;
-    nn::save(dir, net, &card)
+    metrics: &CheckpointMetrics,
+    parents: &[Parent],
+) -> Result<(), NnError> {
+    let card = Card {
+        header: q_header(
+            kind,
+            net,
+            "mpeds vdn train (online VDN, double-Q, ground-truth reward)",
+        ),
+        config: cfg,
+        metrics,
+        sections: CardSections {
+            parents: parents.to_vec(),
+        },
+    };
+    card.save(dir, net)
 }
 
-/// The card of a `vdn-q` checkpoint (what [`QPolicy::load`] checks), with the
-/// trainer's own fields (config, metrics, lineage) merged in.
-pub fn q_card(
-    kind: EnvKind,
-    net: &Mlp,
-    trainer: &str,
-    fields: serde_json::Value,
-) -> serde_json::Value {
-    let spec = kind.scenario().spec().clone();
-    let sizes = net.sizes();
-    let mut card = serde_json::json!({
-        "kind": CARD_KIND,
-        "architecture": "parameter-shared MLP, input = observation + one-hot agent id, ReLU, output = Q per action",
-        "sizes": sizes,
-        "env": spec.name,
-        "agents": spec.agents,
-        "obs_dim": spec.max_obs_dim(),
-        "trainer": trainer,
-        "mpeds_version": env!("CARGO_PKG_VERSION"),
-    });
-    if let (Some(card), serde_json::Value::Object(fields)) = (card.as_object_mut(), fields) {
-        card.extend(fields);
+/// A network to continue training from, and the checkpoint it came from.
+pub struct InitialNetwork {
+    pub net: Mlp,
+    pub source: Parent,
+}
+
+impl InitialNetwork {
+    /// Reads a `vdn train` checkpoint for `kind`; a fine-tuned one (whose greedy action
+    /// is tied to a BC support) is refused.
+    pub fn load(dir: &Path, kind: EnvKind) -> Result<InitialNetwork> {
+        let policy = QPolicy::load(dir, kind).map_err(TrainError::Config)?;
+        if policy.support.is_some() {
+            return Err(TrainError::Config(format!(
+                "--init {}: a fine-tuned checkpoint (its greedy action is tied to a BC support); continue from a `vdn train` checkpoint",
+                dir.display()
+            )));
+        }
+        Ok(InitialNetwork {
+            net: policy.net,
+            source: Parent {
+                name: Some("init".into()),
+                path: dir.display().to_string(),
+                sha256: sha256_file(&dir.join(WEIGHTS_FILE))?,
+            },
+        })
     }
-    card
 }
 
 /// Train; `guide` is the policy `cfg.guide` names and `init` the network `cfg.init`
-/// names, both resolved by the caller. `save_at` are ascending test-return
-/// thresholds: the first time the greedy test return reaches one, the network is
-/// saved as `out/ret<threshold>`; the best-testing network as `out/best`, the last
-/// as `out/last`. `report` sees every curve point.
+/// names, both resolved by the caller ([`train_dir`] does that). `save_at` are
+/// test-return thresholds: the first time the greedy test return reaches one, the
+/// network is saved as `out/ret<threshold>`; the best-testing network as `out/best`,
+/// the last as `out/last`. `report` sees every curve point.
 pub fn train(
     kind: EnvKind,
     cfg: &Config,
     mut guide: Option<Box<dyn crate::policy::Policy>>,
-    init: Option<Mlp>,
+    init: Option<InitialNetwork>,
     save_at: &[f32],
     out: &Path,
     report: &mut dyn FnMut(&CurvePoint),
-) -> Result<(TrainSummary, Vec<CurvePoint>), nn::NnError> {
+) -> Result<(TrainSummary, Vec<CurvePoint>)> {
+    cfg.validate().map_err(TrainError::Config)?;
+    if cfg.guide.is_some() != guide.is_some() {
+        return Err(TrainError::Config(
+            "pass the guide policy exactly when the config names one".into(),
+        ));
+    }
     let start = std::time::Instant::now();
     let spec = kind.scenario().spec().clone();
     let (n, d, na) = (spec.num_agents(), spec.max_obs_dim(), spec.num_actions);
     let mut rng = Rng::stream(cfg.seed, 0);
-    let mut learner = Learner::new(cfg, n, d, na, &mut rng);
-    if let Some(net) = init {
-        // The caller takes `cfg.hidden` from the checkpoint, so the shapes agree.
-        assert_eq!(
-            net.sizes(),
-            learner.online.sizes(),
-            "initial network = cfg's architecture"
-        );
-        learner.online.copy_from(&net);
-        learner.target.copy_from(&net);
+    let mut learner = Learner::new(&cfg.learner, n, d, na, &mut rng);
+    let mut parents = Vec::new();
+    if let Some(init) = init {
+        if init.net.sizes() != learner.online.sizes() {
+            return Err(TrainError::Config(format!(
+                "--init {}: network sizes {:?}, but the config's are {:?}",
+                init.source.path,
+                init.net.sizes(),
+                learner.online.sizes()
+            )));
+        }
+        learner.online.copy_from(&init.net);
+        learner.target.copy_from(&init.net);
+        parents.push(init.source);
     }
     let mut replay = Replay::new(cfg.buffer_episodes, n, d);
     let mut sample_rng = Rng::stream(cfg.seed, 1);
-    let (mut env_steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
+    let (mut env_steps, mut updates, mut episodes, mut guided_episodes) = (0u64, 0u64, 0u64, 0u64);
     let mut thresholds: Vec<f32> = save_at.to_vec();
     thresholds.sort_by(f32::total_cmp);
     let mut curve = Vec::new();
@@ -448,7 +310,7 @@ pub fn train(
     let mut last_loss = f32::NAN;
     let mut next_test = cfg.test_interval;
     let mut best = f32::NEG_INFINITY;
-    let mut picks = vec![0usize; cfg.batch_episodes];
+    let mut picks = vec![0usize; cfg.learner.batch_episodes];
     let test = |net: &Mlp| -> f32 {
         let mut p = QPolicy::new(net.clone(), n, d, "test");
         let r = evaluate(kind, &mut p, cfg.test_episodes, cfg.seed ^ TEST_STREAM);
@@ -460,12 +322,11 @@ pub fn train(
     while env_steps < cfg.timesteps {
         // act: ε-greedy rollouts of whole episodes with the current network
         let eps = epsilon(cfg, env_steps);
-        // Guided iterations are spread evenly: iteration k is guided when ⌊(k+1)·f⌋ > ⌊k·f⌋.
-        let k = (episodes / cfg.num_envs as u64) as f64;
         let guided = env_steps < cfg.guide_steps
-            && ((k + 1.0) * cfg.guide_fraction).floor() > (k * cfg.guide_fraction).floor();
+            && guided_iteration(episodes / cfg.num_envs as u64, cfg.guide_fraction);
         let block = match guide.as_mut() {
             Some(g) if guided => {
+                guided_episodes += cfg.num_envs as u64;
                 let mut policy = EpsilonNoise::new(g, &spec, eps, None);
                 rollout(kind, &mut policy, cfg.seed, episodes, cfg.num_envs)
             }
@@ -494,7 +355,7 @@ pub fn train(
                 &team,
             );
         }
-        if replay.len < cfg.learning_starts.max(cfg.batch_episodes) {
+        if replay.len() < cfg.learning_starts.max(cfg.learner.batch_episodes) {
             continue;
         }
         // learn, update target
@@ -502,7 +363,7 @@ pub fn train(
         let lr = cfg.lr + progress * (cfg.lr_end - cfg.lr);
         for _ in 0..cfg.updates_per_iteration {
             for p in picks.iter_mut() {
-                *p = sample_rng.below(replay.len as u32) as usize;
+                *p = sample_rng.below(replay.len() as u32) as usize;
             }
             last_loss = learner.update(&replay, &picks, lr);
             updates += 1;
@@ -516,8 +377,13 @@ pub fn train(
             let ret = test(&learner.online);
             if ret > best {
                 best = ret;
-                let metrics = serde_json::json!({"test_return": ret, "updates": updates, "env_steps": env_steps});
-                save_checkpoint(&out.join("best"), kind, &learner.online, cfg, metrics)?;
+                let metrics = CheckpointMetrics {
+                    test_return: ret,
+                    threshold: None,
+                    updates,
+                    env_steps,
+                };
+                save_checkpoint(&out.join("best"), kind, &learner.online, cfg, &metrics, &parents)?;
             }
             let point = CurvePoint {
                 updates,
@@ -535,13 +401,13 @@ pub fn train(
                 }
                 thresholds.remove(0);
                 let path = out.join(format!("ret{th}"));
-                save_checkpoint(
-                    &path,
-                    kind,
-                    &learner.online,
-                    cfg,
-                    serde_json::json!({"test_return": ret, "threshold": th, "updates": updates, "env_steps": env_steps}),
-                )?;
+                let metrics = CheckpointMetrics {
+                    test_return: ret,
+                    threshold: Some(th),
+                    updates,
+                    env_steps,
+                };
+                save_checkpoint(&path, kind, &learner.online, cfg, &metrics, &parents)?;
                 checkpoints.push(Checkpoint {
                     path,
                     test_return: ret,
@@ -553,13 +419,13 @@ pub fn train(
     }
     let final_ret = test(&learner.online);
     let path = out.join("last");
-    save_checkpoint(
-        &path,
-        kind,
-        &learner.online,
-        cfg,
-        serde_json::json!({"test_return": final_ret, "updates": updates, "env_steps": env_steps}),
-    )?;
+    let metrics = CheckpointMetrics {
+        test_return: final_ret,
+        threshold: None,
+        updates,
+        env_steps,
+    };
+    save_checkpoint(&path, kind, &learner.online, cfg, &metrics, &parents)?;
     checkpoints.push(Checkpoint {
         path,
         test_return: final_ret,
@@ -573,8 +439,123 @@ pub fn train(
             final_test_return: final_ret,
             updates,
             env_steps,
+            episodes,
+            guided_episodes,
             seconds: start.elapsed().as_secs_f64(),
         },
         curve,
     ))
+}
+
+/// `vdn train`: resolves `cfg.guide` (a policy) and `cfg.init` (a checkpoint, whose
+/// widths then replace `cfg.learner.hidden` and whose run continues at ε = `epsilon_end`),
+/// trains, and writes `out/` — the checkpoints, `curve.csv`, its plot `curve.svg` and
+/// `summary.json` — through a temporary directory renamed into place at the end.
+pub fn train_dir(
+    kind: EnvKind,
+    mut cfg: Config,
+    save_at: &[f32],
+    out: &Path,
+    force: bool,
+    report: &mut dyn FnMut(&CurvePoint),
+) -> Result<TrainSummary> {
+    let guide = match &cfg.guide {
+        Some(spec) => Some(crate::policy::load(spec, kind).map_err(TrainError::Config)?),
+        None => None,
+    };
+    let init = match &cfg.init {
+        Some(dir) => {
+            let init = InitialNetwork::load(Path::new(dir), kind)?;
+            let sizes = init.net.sizes();
+            cfg.learner.hidden = sizes[1..sizes.len() - 1].to_vec();
+            cfg.epsilon_start = cfg.epsilon_end;
+            Some(init)
+        }
+        None => None,
+    };
+    cfg.validate().map_err(TrainError::Config)?;
+    let dir = OutputDir::create(out, force)?;
+    let (mut summary, curve) = train(kind, &cfg, guide, init, save_at, &dir.tmp, report)?;
+    let mut csv = CurveCsv::new(&["updates", "env_steps", "epsilon", "loss", "test_return", "seconds"]);
+    for p in &curve {
+        csv.row(&[
+            &p.updates,
+            &p.env_steps,
+            &Fixed(p.epsilon, 4),
+            &p.loss,
+            &p.test_return,
+            &Fixed(p.seconds, 2),
+        ]);
+    }
+    csv.write(&dir.file("curve.csv"))?;
+    let line = crate::plot::Series {
+        name: "greedy test return".into(),
+        points: curve
+            .iter()
+            .map(|p| (p.env_steps as f64, p.test_return as f64))
+            .collect(),
+        dashed: false,
+    };
+    crate::plot::line_chart(
+        &dir.file("curve.svg"),
+        &format!("VDN on {kind}"),
+        "env steps",
+        "test return per agent",
+        &[line],
+    )
+    .map_err(TrainError::Output)?;
+    // Checkpoint paths point into the final directory, not the temporary one.
+    for c in &mut summary.checkpoints {
+        c.path = out.join(c.path.file_name().unwrap_or_default());
+    }
+    let text = serde_json::to_string_pretty(&summary).expect("a summary serialises");
+    atomic_write(&dir.file("summary.json"), text.as_bytes())?;
+    dir.commit()?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn guided_iterations_are_the_fraction_spread_evenly() {
+        for fraction in [0.0, 0.1, 0.25, 0.5, 0.9, 1.0] {
+            let mut guided = 0;
+            for k in 0..200u64 {
+                guided += u64::from(guided_iteration(k, fraction));
+                assert_eq!(guided, ((k + 1) as f64 * fraction).floor() as u64, "f {fraction}, K {}", k + 1);
+            }
+        }
+        // f = ½: every other iteration, starting with the second.
+        let half: Vec<bool> = (0..4).map(|k| guided_iteration(k, 0.5)).collect();
+        assert_eq!(half, [false, true, false, true]);
+    }
+
+    #[test]
+    fn every_invalid_setting_is_refused_by_name() {
+        let ok = Config::default();
+        assert_eq!(ok.validate(), Ok(()));
+        let learner = |f: fn(&mut UpdateConfig)| {
+            let mut cfg = ok.clone();
+            f(&mut cfg.learner);
+            cfg
+        };
+        for (bad, flag) in [
+            (learner(|l| l.batch_episodes = 0), "--batch-episodes"),
+            (learner(|l| l.hidden = vec![64, 0]), "--hidden"),
+            (learner(|l| l.gamma = 1.5), "gamma"),
+            (learner(|l| l.cql_alpha = f32::NAN), "--cql"),
+            (Config { num_envs: 0, ..ok.clone() }, "--num-envs"),
+            (Config { test_episodes: 0, ..ok.clone() }, "--test-episodes"),
+            (Config { target_update_interval: 0, ..ok.clone() }, "target update interval"),
+            (Config { buffer_episodes: 8, ..ok.clone() }, "replay buffer"),
+            (Config { lr_end: 0.0, ..ok.clone() }, "--lr-end"),
+            (Config { epsilon_end: 1.5, ..ok.clone() }, "--epsilon-end"),
+            (Config { guide_fraction: -0.5, ..ok.clone() }, "--guide-fraction"),
+            (Config { guide_steps: 10, ..ok.clone() }, "--guide-steps needs --guide"),
+        ] {
+            assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
+        }
+    }
 }

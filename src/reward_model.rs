@@ -1,0 +1,464 @@
+//! A trained reward model at inference: the network r̂(o, a), how a step becomes its
+//! input, the model directory (`card.json` + `model.safetensors`) and scoring a dataset
+//! with it. `mpeds score` and `vdn finetune` use this module alone; the trainer
+//! ([`crate::train::reward`]) builds on it.
+//!
+//! Rewards are laid out `[episode, t, k]`, k the outputs per step (one per agent for a
+//! per-agent model, one for a joint model); [`episode_returns`] is the one summation
+//! order, so training, evaluation and `score` agree to the bit.
+
+use std::path::{Path, PathBuf};
+
+use ndarray::ArrayView2;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::data::manifest::{sha256_file, LineageStep, Parent};
+use crate::data::score::{write_scores, ScoreSummary};
+use crate::data::tensor::{load_steps, StepTensors};
+use crate::data::{DataError, Dataset};
+use crate::env::EPISODE_LEN;
+use crate::nn::{
+    GruNet, Mlp, MlpWorkspace, NnError, Params, Tensor, TensorMut, CARD_FILE, WEIGHTS_FILE,
+};
+use crate::rng::Rng;
+
+/// What can go wrong loading or running a model; each message names its file.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Nn(#[from] NnError),
+}
+
+pub type Result<T, E = ModelError> = std::result::Result<T, E>;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// Linear → ReLU → Linear → ReLU → Linear(1) per step.
+    Mlp,
+    /// Linear → ReLU → GRU → Linear → ReLU → Linear(1) over the episode.
+    Gru,
+    /// One Linear(1) per step, fitted as a Bradley–Terry logistic regression with
+    /// linfa (`mpeds reward train --model linear`): the classical baseline.
+    Linear,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InputKind {
+    PerAgent,
+    Joint,
+}
+
+impl std::str::FromStr for ModelKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mlp" => Ok(ModelKind::Mlp),
+            "gru" => Ok(ModelKind::Gru),
+            "linear" => Ok(ModelKind::Linear),
+            _ => Err(format!("unknown model '{s}': expected mlp, gru or linear")),
+        }
+    }
+}
+
+impl std::fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ModelKind::Mlp => "mlp",
+            ModelKind::Gru => "gru",
+            ModelKind::Linear => "linear",
+        })
+    }
+}
+
+impl std::str::FromStr for InputKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "per-agent" => Ok(InputKind::PerAgent),
+            "joint" => Ok(InputKind::Joint),
+            _ => Err(format!("unknown input '{s}': expected per-agent or joint")),
+        }
+    }
+}
+
+impl std::fmt::Display for InputKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            InputKind::PerAgent => "per-agent",
+            InputKind::Joint => "joint",
+        })
+    }
+}
+
+
+
+/// How a step becomes network input: per agent `[o_i, one-hot a_i]`, or all agents'
+/// blocks concatenated (joint).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Layout {
+    pub agents: usize,
+    pub obs_dim: usize,
+    pub num_actions: usize,
+    pub input: InputKind,
+}
+
+impl Layout {
+    pub fn new(data: &StepTensors, num_actions: usize, input: InputKind) -> Layout {
+        Layout {
+            agents: data.agents,
+            obs_dim: data.obs_dim,
+            num_actions,
+            input,
+        }
+    }
+
+    /// Rewards the network predicts per step: one per agent, or one (joint).
+    pub fn outputs_per_step(&self) -> usize {
+        match self.input {
+            InputKind::PerAgent => self.agents,
+            InputKind::Joint => 1,
+        }
+    }
+
+    /// Width of one network input row.
+    pub fn input_width(&self) -> usize {
+        (self.obs_dim + self.num_actions) * self.agents / self.outputs_per_step()
+    }
+
+    /// Rewards per episode, `T · outputs_per_step`.
+    pub fn per_episode(&self) -> usize {
+        EPISODE_LEN * self.outputs_per_step()
+    }
+
+    /// One agent's block: its observation, then its action one-hot.
+    fn write_agent(&self, data: &StepTensors, e: usize, t: usize, dst: &mut [f32]) {
+        let (n, d, f) = (self.agents, self.obs_dim, self.obs_dim + self.num_actions);
+        let step = e * EPISODE_LEN + t;
+        let obs = &data.obs[step * n * d..(step + 1) * n * d];
+        let actions = &data.actions[step * n..(step + 1) * n];
+        for (i, block) in dst.chunks_exact_mut(f).enumerate() {
+            block[..d].copy_from_slice(&obs[i * d..(i + 1) * d]);
+            block[d..].fill(0.0);
+            block[d + actions[i] as usize] = 1.0;
+        }
+    }
+
+    /// `[e, t, agent, features]` for the given episodes: rows in reward order.
+    pub(crate) fn encode_batch_major(&self, data: &StepTensors, episodes: &[u32], out: &mut Vec<f32>) {
+        let per_step = self.agents * (self.obs_dim + self.num_actions);
+        out.resize(episodes.len() * EPISODE_LEN * per_step, 0.0);
+        for (k, &e) in episodes.iter().enumerate() {
+            for t in 0..EPISODE_LEN {
+                let at = (k * EPISODE_LEN + t) * per_step;
+                self.write_agent(data, e as usize, t, &mut out[at..at + per_step]);
+            }
+        }
+    }
+
+    /// `[t, e, agent, features]`: the GRU's time-major layout.
+    pub(crate) fn encode_time_major(&self, data: &StepTensors, episodes: &[u32], out: &mut Vec<f32>) {
+        let per_step = self.agents * (self.obs_dim + self.num_actions);
+        let batch = episodes.len();
+        out.resize(batch * EPISODE_LEN * per_step, 0.0);
+        for t in 0..EPISODE_LEN {
+            for (k, &e) in episodes.iter().enumerate() {
+                let at = (t * batch + k) * per_step;
+                self.write_agent(data, e as usize, t, &mut out[at..at + per_step]);
+            }
+        }
+    }
+}
+
+/// The reward network. Tensor names are the layers' own (`0.weight` … for the MLP,
+/// `encoder.…`, `gru.…`, `head.…` for the GRU), as in PyTorch.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RewardNet {
+    Mlp(Mlp),
+    Gru(GruNet),
+}
+
+impl RewardNet {
+    /// `in-hidden-hidden-1` MLP, or Linear(hidden)+ReLU → GRU(hidden) → Linear(hidden)+ReLU
+    /// → Linear(1) (the reference tag RNN's shape), initialised from `rng`.
+    pub fn new(model: ModelKind, layout: &Layout, hidden: usize, rng: &mut Rng) -> RewardNet {
+        let inputs = layout.input_width();
+        match model {
+            ModelKind::Mlp => RewardNet::Mlp(Mlp::new(&[inputs, hidden, hidden, 1], rng)),
+            ModelKind::Gru => {
+                RewardNet::Gru(GruNet::new(inputs, hidden, hidden, &[hidden, 1], rng))
+            }
+            ModelKind::Linear => RewardNet::Mlp(Mlp::new(&[inputs, 1], rng)),
+        }
+    }
+}
+
+impl Params for RewardNet {
+    fn params(&self) -> Vec<Tensor<'_>> {
+        match self {
+            RewardNet::Mlp(m) => m.params(),
+            RewardNet::Gru(g) => g.params(),
+        }
+    }
+    fn params_mut(&mut self) -> Vec<TensorMut<'_>> {
+        match self {
+            RewardNet::Mlp(m) => m.params_mut(),
+            RewardNet::Gru(g) => g.params_mut(),
+        }
+    }
+}
+
+/// Σ_t (Σ_k r) per episode of rewards laid out `[episode, t, k]`: the one summation
+/// order used for training, evaluation and `score`, so they agree to the bit.
+pub fn episode_returns(rewards: &[f32], outputs_per_step: usize, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend(
+        rewards
+            .chunks_exact(EPISODE_LEN * outputs_per_step)
+            .map(|episode| {
+                episode
+                    .chunks_exact(outputs_per_step)
+                    .map(|step| step.iter().sum::<f32>())
+                    .sum::<f32>()
+            }),
+    );
+}
+
+
+
+/// Rows `t·(E·k) + e·k + i` → `(e·T + t)·k + i`.
+pub(crate) fn time_major_to_episode_major(src: &[f32], episodes: usize, k: usize, dst: &mut [f32]) {
+    for t in 0..EPISODE_LEN {
+        for e in 0..episodes {
+            let from = (t * episodes + e) * k;
+            let to = (e * EPISODE_LEN + t) * k;
+            dst[to..to + k].copy_from_slice(&src[from..from + k]);
+        }
+    }
+}
+
+pub(crate) fn episode_major_to_time_major(src: &[f32], episodes: usize, k: usize, dst: &mut [f32]) {
+    for e in 0..episodes {
+        for t in 0..EPISODE_LEN {
+            let from = (e * EPISODE_LEN + t) * k;
+            let to = (t * episodes + e) * k;
+            dst[to..to + k].copy_from_slice(&src[from..from + k]);
+        }
+    }
+}
+
+
+/// Episodes per inference chunk: fixed, so predictions never depend on the thread count.
+const INFER_CHUNK: usize = 256;
+
+/// No-grad rewards `[episode, t, k]` of `episodes`, in chunks on the rayon pool.
+pub fn predict(net: &RewardNet, layout: &Layout, data: &StepTensors, episodes: &[u32]) -> Vec<f32> {
+    let per_episode = layout.per_episode();
+    let mut out = vec![0.0f32; episodes.len() * per_episode];
+    out.par_chunks_mut(INFER_CHUNK * per_episode)
+        .zip(episodes.par_chunks(INFER_CHUNK))
+        .for_each_init(
+            || (Vec::new(), MlpWorkspace::default()),
+            |(input, ws), (out, chunk)| infer_chunk(net, layout, data, chunk, input, ws, out),
+        );
+    out
+}
+
+fn infer_chunk(
+    net: &RewardNet,
+    layout: &Layout,
+    data: &StepTensors,
+    episodes: &[u32],
+    input: &mut Vec<f32>,
+    ws: &mut MlpWorkspace,
+    out: &mut [f32],
+) {
+    let (k, width) = (layout.outputs_per_step(), layout.input_width());
+    let rows = out.len();
+    match net {
+        RewardNet::Mlp(mlp) => {
+            layout.encode_batch_major(data, episodes, input);
+            let x = ArrayView2::from_shape((rows, width), &input[..]).expect("input shape");
+            let y = mlp.infer(x, ws);
+            out.copy_from_slice(y.as_slice().expect("contiguous output"));
+        }
+        RewardNet::Gru(gru) => {
+            layout.encode_time_major(data, episodes, input);
+            let batch = episodes.len() * k;
+            let mut state = gru.state(batch);
+            let mut time_major = vec![0.0f32; rows];
+            for t in 0..EPISODE_LEN {
+                let x = ArrayView2::from_shape(
+                    (batch, width),
+                    &input[t * batch * width..(t + 1) * batch * width],
+                )
+                .expect("input shape");
+                let y = gru.step(x, &mut state);
+                time_major[t * batch..(t + 1) * batch]
+                    .copy_from_slice(y.as_slice().expect("contiguous output"));
+            }
+            time_major_to_episode_major(&time_major, episodes.len(), k, out);
+        }
+    }
+}
+
+// ================================================================================
+// The model directory: card header, load, score
+// ================================================================================
+
+pub const CARD_FORMAT: &str = "mpeds-reward-model";
+
+/// The part of a reward model's `card.json` that rebuilds the network. The trainer
+/// writes it with its config, data and metrics beside it (people read those; loading
+/// does not parse them).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CardHeader {
+    /// Always [`CARD_FORMAT`].
+    pub format: String,
+    pub env: String,
+    pub layout: Layout,
+    pub model: ModelKind,
+    pub hidden: usize,
+}
+
+/// A reward model read back from its directory.
+pub struct RewardModel {
+    pub dir: PathBuf,
+    pub card: CardHeader,
+    pub net: RewardNet,
+}
+
+impl RewardModel {
+    /// Reads `dir/card.json` and `dir/model.safetensors`.
+    pub fn load(dir: &Path) -> Result<RewardModel> {
+        let card_path = dir.join(CARD_FILE);
+        if !dir.is_dir() {
+            return Err(DataError::new(dir, "no model directory here").into());
+        }
+        let text = std::fs::read(&card_path).map_err(|e| {
+            DataError::new(
+                &card_path,
+                if e.kind() == std::io::ErrorKind::NotFound {
+                    "missing model card (is this a model directory from `mpeds reward train`?)"
+                        .into()
+                } else {
+                    e.to_string()
+                },
+            )
+        })?;
+        let value: serde_json::Value = serde_json::from_slice(&text)
+            .map_err(|e| DataError::new(&card_path, format!("not valid JSON: {e}")))?;
+        if value.get("format").and_then(|f| f.as_str()) != Some(CARD_FORMAT) {
+            return Err(DataError::new(
+                &card_path,
+                format!("not a reward-model card (format should be \"{CARD_FORMAT}\")"),
+            )
+            .into());
+        }
+        let card: CardHeader = serde_json::from_value(value).map_err(|e| {
+            DataError::new(&card_path, format!("malformed reward-model card: {e}"))
+        })?;
+        let mut net = RewardNet::new(card.model, &card.layout, card.hidden, &mut Rng::new(0));
+        crate::nn::load_weights(&dir.join(WEIGHTS_FILE), &mut net)?;
+        Ok(RewardModel {
+            dir: dir.to_path_buf(),
+            card,
+            net,
+        })
+    }
+
+    /// Per-step predicted rewards `[episode, t]` (summed over agents for a per-agent
+    /// model) and per-episode predicted returns, in the dataset's episode order.
+    pub fn score(&self, data: &StepTensors) -> (Vec<f32>, Vec<f32>) {
+        let layout = &self.card.layout;
+        let all: Vec<u32> = (0..data.episodes as u32).collect();
+        let rewards = predict(&self.net, layout, data, &all);
+        let per_step: Vec<f32> = rewards
+            .chunks_exact(layout.outputs_per_step())
+            .map(|step| step.iter().sum())
+            .collect();
+        let mut returns = Vec::new();
+        episode_returns(&rewards, layout.outputs_per_step(), &mut returns);
+        (per_step, returns)
+    }
+
+    /// Checks that the model was trained for `ds`'s env and shapes.
+    pub fn check_fits(&self, ds: &Dataset) -> Result<()> {
+        let card_path = self.dir.join(CARD_FILE);
+        let env = &ds.manifest.env;
+        if self.card.env != env.name {
+            return Err(DataError::new(
+                &card_path,
+                format!(
+                    "model was trained for env '{}', but {} is '{}'",
+                    self.card.env,
+                    ds.dir.display(),
+                    env.name
+                ),
+            )
+            .into());
+        }
+        let layout = &self.card.layout;
+        if layout.agents != env.agents.len()
+            || layout.obs_dim != env.obs_dim
+            || layout.num_actions != env.num_actions
+        {
+            return Err(DataError::new(
+                &card_path,
+                format!(
+                    "model expects {} agents, obs_dim {}, {} actions; {} has {}, {}, {}",
+                    layout.agents,
+                    layout.obs_dim,
+                    layout.num_actions,
+                    ds.dir.display(),
+                    env.agents.len(),
+                    env.obs_dim,
+                    env.num_actions
+                ),
+            )
+            .into());
+        }
+        Ok(())
+    }
+
+    /// The model as a lineage parent: its path and the hash of its weights.
+    pub fn parent(&self, name: &str) -> Result<Parent> {
+        Ok(Parent {
+            name: Some(name.into()),
+            path: self.dir.display().to_string(),
+            sha256: sha256_file(&self.dir.join(WEIGHTS_FILE))?,
+        })
+    }
+
+    /// `score`: fills `pred_reward` and `pred_return` of `ds` and records a `score` step
+    /// whose parent is the model's weights.
+    pub fn score_dataset(&self, ds: &Dataset, args: &[String]) -> Result<ScoreSummary> {
+        self.check_fits(ds)?;
+        let data = load_steps(ds, false)?;
+        let (per_step, returns) = self.score(&data);
+        let step = LineageStep::new("score", args, None, vec![self.parent("model")?]);
+        Ok(write_scores(ds, &data.ids, &per_step, &returns, step)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layouts_round_trip() {
+        let (e, k) = (3, 2);
+        let src: Vec<f32> = (0..e * EPISODE_LEN * k).map(|i| i as f32).collect();
+        let mut tm = vec![0.0; src.len()];
+        let mut back = vec![0.0; src.len()];
+        episode_major_to_time_major(&src, e, k, &mut tm);
+        time_major_to_episode_major(&tm, e, k, &mut back);
+        assert_eq!(src, back);
+        // episode 1, t 2, output 1 sits at row t·(E·k) + e·k + i of the time-major copy
+        assert_eq!(tm[2 * e * k + k + 1], src[(EPISODE_LEN + 2) * k + 1]);
+    }
+}

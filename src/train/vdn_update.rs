@@ -1,0 +1,292 @@
+//! The VDN update both VDN trainers run (online on the environment's reward,
+//! [`super::vdn`]; offline on a learned one, [`super::offline_vdn`]): a replay of whole
+//! episodes and the learner, a parameter-shared MLP agent network (observation +
+//! one-hot agent id → Q per action) with Q_tot = Σ_i Q_i, a target network and
+//! one-step double-Q targets (JaxMARL's `vdn_ff`). Also the `vdn-q` checkpoint header
+//! both write.
+
+use ndarray::{s, Array2, Array3};
+use serde::{Deserialize, Serialize};
+
+use super::scaffold::{non_negative, positive, require, PolicyHeader};
+use crate::env::{EnvKind, EPISODE_LEN};
+use crate::nn::{argmax_rows, Adam, Mlp, MlpTape, MlpWorkspace, Params};
+use crate::policy::q::{masked_argmax, CARD_KIND};
+use crate::rng::Rng;
+
+/// What one [`Learner::update`] uses: the network's widths, the batch, the optimiser and
+/// the TD target's settings. Both VDN trainers' configs hold one (`learner`; flattened
+/// in their cards).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UpdateConfig {
+    /// Episodes per update.
+    pub batch_episodes: usize,
+    /// Hidden widths of the agent network.
+    pub hidden: Vec<usize>,
+    /// Adam's ε.
+    pub adam_eps: f32,
+    /// Discount of the TD target.
+    pub gamma: f32,
+    /// Global gradient-norm clip.
+    pub max_grad_norm: f32,
+    /// Weight of the conservative (CQL) penalty Σ_i [logsumexp_a Q_i(o_i, ·) − Q_i(o_i, a_i)]
+    /// on the replayed actions: 0 online; offline it keeps Q low on actions the data
+    /// never took.
+    #[serde(default)]
+    pub cql_alpha: f32,
+}
+
+impl UpdateConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        require(self.batch_episodes > 0, "--batch-episodes must be at least 1")?;
+        require(
+            !self.hidden.is_empty() && !self.hidden.contains(&0),
+            "--hidden needs one or more positive widths, e.g. 64,64",
+        )?;
+        require(
+            positive(self.adam_eps) && positive(self.max_grad_norm),
+            "adam_eps and max_grad_norm must be positive",
+        )?;
+        require(
+            self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma),
+            "gamma must be in [0, 1]",
+        )?;
+        require(non_negative(self.cql_alpha), "--cql must be a non-negative number")
+    }
+}
+
+/// Whole episodes, `[capacity, 26, agents, obs_dim]` observations, `[capacity, 26,
+/// agents]` actions, `[capacity, 26]` team rewards. The final observation is not kept:
+/// it follows the terminal transition, which never bootstraps.
+pub struct Replay {
+    obs: Vec<f32>,
+    actions: Vec<u8>,
+    rewards: Vec<f32>,
+    /// Offline only: `[capacity, 26, agents]` bit masks of the actions a target may
+    /// bootstrap from (discrete BCQ's support; see [`Replay::set_support`]). Empty: all.
+    support: Vec<u64>,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    ep_obs: usize,
+    ep_act: usize,
+}
+
+impl Replay {
+    pub fn new(capacity: usize, agents: usize, obs_dim: usize) -> Self {
+        let ep_obs = EPISODE_LEN * agents * obs_dim;
+        let ep_act = EPISODE_LEN * agents;
+        Replay {
+            obs: vec![0.0; capacity * ep_obs],
+            actions: vec![0; capacity * ep_act],
+            rewards: vec![0.0; capacity * EPISODE_LEN],
+            support: Vec::new(),
+            capacity,
+            len: 0,
+            next: 0,
+            ep_obs,
+            ep_act,
+        }
+    }
+
+    /// Episodes stored (at most the capacity).
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Store one episode: `[26, agents, obs_dim]` obs, actions, team rewards.
+    pub fn push(&mut self, obs: &[f32], actions: &[u8], rewards: &[f32]) {
+        let k = self.next;
+        self.obs[k * self.ep_obs..(k + 1) * self.ep_obs].copy_from_slice(obs);
+        self.actions[k * self.ep_act..(k + 1) * self.ep_act].copy_from_slice(actions);
+        self.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN].copy_from_slice(rewards);
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Restrict the double-Q argmax at every stored step to the set bits of its mask
+    /// (`[capacity, 26, agents]`, as the episodes were pushed): the target then values
+    /// only actions the behaviour data supports.
+    pub fn set_support(&mut self, masks: Vec<u64>) -> Result<(), String> {
+        if masks.len() != self.capacity * self.ep_act {
+            return Err(format!(
+                "{} support masks for {} stored steps and agents",
+                masks.len(),
+                self.capacity * self.ep_act
+            ));
+        }
+        self.support = masks;
+        Ok(())
+    }
+}
+
+/// The learner: online and target networks, optimiser and reusable buffers.
+pub struct Learner {
+    pub online: Mlp,
+    pub target: Mlp,
+    grads: Mlp,
+    adam: Adam,
+    cfg: UpdateConfig,
+    agents: usize,
+    obs_dim: usize,
+    input: Array2<f32>,
+    tape: MlpTape,
+    target_ws: MlpWorkspace,
+    d_q: Array2<f32>,
+    greedy: Vec<usize>,
+    batch_actions: Array3<u8>,
+    batch_rewards: Array2<f32>,
+}
+
+impl Learner {
+    pub fn new(
+        cfg: &UpdateConfig,
+        agents: usize,
+        obs_dim: usize,
+        num_actions: usize,
+        rng: &mut Rng,
+    ) -> Self {
+        let mut sizes = vec![obs_dim + agents];
+        sizes.extend(&cfg.hidden);
+        sizes.push(num_actions);
+        let online = Mlp::new(&sizes, rng);
+        let target = online.clone();
+        // Rows t = 0..25 only: the final observation follows the terminal transition,
+        // which never bootstraps, so no network ever needs to see it.
+        let rows = cfg.batch_episodes * EPISODE_LEN * agents;
+        Learner {
+            grads: online.zeros_like(),
+            online,
+            target,
+            adam: Adam::new(cfg.adam_eps),
+            cfg: cfg.clone(),
+            agents,
+            obs_dim,
+            input: Array2::zeros((rows, obs_dim + agents)),
+            tape: MlpTape::default(),
+            target_ws: MlpWorkspace::default(),
+            d_q: Array2::zeros((rows, num_actions)),
+            greedy: vec![0; rows],
+            batch_actions: Array3::zeros((cfg.batch_episodes, EPISODE_LEN, agents)),
+            batch_rewards: Array2::zeros((cfg.batch_episodes, EPISODE_LEN)),
+        }
+    }
+
+    /// One double-Q TD update on the replay episodes `picks`; returns the loss.
+    pub fn update(&mut self, replay: &Replay, picks: &[usize], lr: f32) -> f32 {
+        let (n, d) = (self.agents, self.obs_dim);
+        let steps = EPISODE_LEN;
+        // input rows (episode, t, agent): observation then one-hot agent id
+        {
+            let input = self.input.as_slice_mut().expect("contiguous");
+            for (b, &k) in picks.iter().enumerate() {
+                let src = &replay.obs[k * replay.ep_obs..(k + 1) * replay.ep_obs];
+                let rows = b * steps * n * (d + n)..(b + 1) * steps * n * (d + n);
+                crate::policy::with_agent_ids(src, d, n, &mut input[rows]);
+                self.batch_actions
+                    .slice_mut(s![b, .., ..])
+                    .as_slice_mut()
+                    .expect("contiguous")
+                    .copy_from_slice(&replay.actions[k * replay.ep_act..(k + 1) * replay.ep_act]);
+                self.batch_rewards
+                    .slice_mut(s![b, ..])
+                    .as_slice_mut()
+                    .expect("contiguous")
+                    .copy_from_slice(&replay.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN]);
+            }
+        }
+        // One online forward covers Q(o_t) and, for double Q, argmax Q(o_{t+1}).
+        self.online.forward_train(self.input.view(), &mut self.tape);
+        let q = self.tape.output();
+        if replay.support.is_empty() {
+            argmax_rows(q, &mut self.greedy);
+        } else {
+            for (b, &k) in picks.iter().enumerate() {
+                let masks = &replay.support[k * replay.ep_act..(k + 1) * replay.ep_act];
+                for (j, &mask) in masks.iter().enumerate() {
+                    let r = b * steps * n + j;
+                    self.greedy[r] = masked_argmax(q.row(r), mask);
+                }
+            }
+        }
+        let q_target = self.target.infer(self.input.view(), &mut self.target_ws);
+        self.d_q.fill(0.0);
+        let batch = picks.len();
+        let inv = 1.0 / (batch * EPISODE_LEN) as f32;
+        let mut loss = 0.0f64;
+        for b in 0..batch {
+            for t in 0..EPISODE_LEN {
+                let row = |t: usize, i: usize| (b * steps + t) * n + i;
+                let (mut q_taken, mut q_next) = (0.0f32, 0.0f32);
+                for i in 0..n {
+                    q_taken += q[[row(t, i), self.batch_actions[[b, t, i]] as usize]];
+                }
+                // The 26th transition ends the episode: no bootstrap (JaxMARL's done).
+                if t + 1 < EPISODE_LEN {
+                    for i in 0..n {
+                        q_next += q_target[[row(t + 1, i), self.greedy[row(t + 1, i)]]];
+                    }
+                }
+                let td_target = self.batch_rewards[[b, t]] + self.cfg.gamma * q_next;
+                let err = q_taken - td_target;
+                loss += (err * err) as f64;
+                for i in 0..n {
+                    self.d_q[[row(t, i), self.batch_actions[[b, t, i]] as usize]] = 2.0 * err * inv;
+                }
+            }
+        }
+        if self.cfg.cql_alpha > 0.0 {
+            loss += self.conservative_penalty(batch) as f64;
+        }
+        self.grads.set_zero();
+        self.online
+            .backward(&mut self.tape, self.d_q.view(), &mut self.grads);
+        self.grads.clip_global_norm(self.cfg.max_grad_norm);
+        self.adam.step(&mut self.online, &self.grads, lr);
+        (loss * inv as f64) as f32
+    }
+}
+
+impl Learner {
+    /// Adds α·(logsumexp Q − Q(a_data)) per agent row, averaged like the TD error, to
+    /// `d_q`; returns its value scaled as the TD loss is (sum, then × batch·26 later).
+    fn conservative_penalty(&mut self, batch: usize) -> f32 {
+        let alpha = self.cfg.cql_alpha;
+        let n = self.agents;
+        let q = self.tape.output();
+        let inv = 1.0 / (batch * EPISODE_LEN) as f32;
+        let mut total = 0.0f32;
+        for b in 0..batch {
+            for t in 0..EPISODE_LEN {
+                for i in 0..n {
+                    let r = (b * EPISODE_LEN + t) * n + i;
+                    let a = self.batch_actions[[b, t, i]] as usize;
+                    let row = q.row(r);
+                    let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+                    let z: f32 = row.iter().map(|&v| (v - max).exp()).sum();
+                    total += alpha * (max + z.ln() - row[a]);
+                    for (j, &v) in row.iter().enumerate() {
+                        let p = (v - max).exp() / z;
+                        let g = p - if j == a { 1.0 } else { 0.0 };
+                        self.d_q[[r, j]] += alpha * g * inv;
+                    }
+                }
+            }
+        }
+        total
+    }
+}
+
+const ARCHITECTURE: &str =
+    "parameter-shared MLP, input = observation + one-hot agent id, ReLU, output = Q per action";
+
+/// The header of a `vdn-q` checkpoint (what [`crate::policy::q::QPolicy::load`] checks), for the online
+/// and the offline trainer.
+pub fn q_header(kind: EnvKind, net: &Mlp, trainer: &'static str) -> PolicyHeader {
+    PolicyHeader::new(CARD_KIND, ARCHITECTURE, net.sizes(), kind, trainer)
+}
+
