@@ -114,9 +114,10 @@ fn mean_std(xs: impl Iterator<Item = f32>) -> (f64, f64) {
     )
 }
 
-/// JaxMARL 0.2.0, 4096 random episodes (mpe-spec.md §5): the first agent's return.
+/// JaxMARL 0.2.0, 4096 random episodes (docs/mpe.md §7.2): the first agent's return.
 /// Our resets draw the same distributions with our own RNG, so the statistics, not
-/// the episodes, must agree: the mean within ±1 (the bar), the std within 0.6.
+/// the episodes, must agree: the mean within ±1 of JaxMARL's, the std within ±0.6,
+/// and tag-raw's prey mean within ±1.5.
 #[test]
 fn random_policy_returns_match_jaxmarl() {
     for (kind, mean, std) in [

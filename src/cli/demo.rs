@@ -1,7 +1,7 @@
 //! `mpeds demo`: every env under random actions, returns beside JaxMARL's, and speed.
 //!
 //! The first thing a new user runs: it shows the port behaves like JaxMARL (the
-//! random-policy returns of mpe-spec.md §5) and how fast it steps.
+//! random-policy returns of docs/mpe.md §7.2) and how fast it steps.
 
 use std::time::Instant;
 
@@ -24,7 +24,7 @@ pub struct Args {
 }
 
 /// JaxMARL 0.2.0's random-policy return of the first agent (agent_0 or adversary_0),
-/// mean and std over 4096 episodes (mpe-spec.md §5).
+/// mean and std over 4096 episodes (docs/mpe.md §7.2).
 fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
     match kind {
         EnvKind::Spread => Some((-27.6, 8.3)),

@@ -1,4 +1,4 @@
-//! Datasets: a directory of Parquet tables plus a manifest (design.md, schemas/).
+//! Datasets: a directory of Parquet tables plus a manifest (columns: schemas/).
 //!
 //! `episodes.parquet` (one row per episode), `steps.parquet` (one row per episode
 //! and t, sorted by both), `pairs.parquet` (after `label`) and `manifest.json`.

@@ -44,7 +44,7 @@ impl EnvSpec {
     pub fn max_obs_dim(&self) -> usize {
         self.obs_dims.iter().copied().max().unwrap_or(0)
     }
-    /// The episode return (mpe-spec.md §5): per-agent returns → one number.
+    /// The episode return (docs/mpe.md §7.1): per-agent returns → one number.
     pub fn team_return(&self, per_agent: &[f32]) -> f32 {
         let n = match self.team {
             TeamReturn::MeanOverAgents => per_agent.len(),

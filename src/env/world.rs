@@ -1,7 +1,7 @@
 //! The physics every MPE scenario shares: entities, contact forces, integration, comm.
 //!
 //! Follows JaxMARL 0.2.0's `SimpleMPE.step_env` operation by operation in f32
-//! (docs: mpe-spec.md §1.5), because the conformance tests compare against its
+//! (docs/mpe.md §2.4), because the conformance tests compare against its
 //! recordings to 1e-5.
 
 /// Entities in the largest scenario (spread and tag: 6).
@@ -64,7 +64,7 @@ struct ContactPair {
 }
 
 impl World {
-    /// A world with JaxMARL's defaults (mpe-spec.md §1.2); scenarios override fields.
+    /// A world with JaxMARL's defaults (docs/mpe.md §2.2); scenarios override fields.
     pub fn new(num_agents: usize, num_landmarks: usize) -> World {
         let num_entities = num_agents + num_landmarks;
         assert!(num_agents <= MAX_AGENTS && num_entities <= MAX_ENTITIES);
@@ -126,7 +126,7 @@ impl World {
             && dist(s.pos[a], s.pos[b]) < self.radius[a] + self.radius[b]
     }
 
-    /// One transition (mpe-spec.md §1.5 steps 1–7) for all agents. `moves[i]` ∈ 0..5 is
+    /// One transition (docs/mpe.md §2.4, steps 1–5) for all agents. `moves[i]` ∈ 0..5 is
     /// agent i's movement index; `words[i]` its utterance (ignored for silent agents).
     #[inline]
     pub fn step(&self, s: &mut State, moves: &[u8], words: &[Option<u8>]) {
@@ -270,7 +270,7 @@ impl World {
     }
 }
 
-/// Movement index → unit direction (mpe-spec.md §1.4; JaxMARL's README order is wrong).
+/// Movement index → unit direction (docs/mpe.md §2.3; JaxMARL's README order is wrong).
 #[inline]
 pub fn move_direction(m: u8) -> [f32; 2] {
     match m {
