@@ -1,4 +1,6 @@
-//! Built-in policies and their composition.
+//! The built-in policies (`random`, `heuristic`) and their composition (ε-noise,
+//! unilateral, rollouts). The checkpoints shipped in datasets/policies/ are tested in
+//! tests/shipped_policies.rs.
 
 use mpeds::env::EnvKind;
 use mpeds::policy::rollout::rollout;

@@ -1,7 +1,11 @@
-//! The trained policies shipped in datasets/policies/ load and perform as their
-//! cards say: the expert reaches the issue's bar, the rookies sit between random
-//! and expert, in order, and the trivial checkpoint is where the reference code's is
-//! (below random on spread and reference, between random and the rookies on tag).
+//! Tests of the shipped artifacts: the checkpoints committed in datasets/policies/
+//! (ENV/expert, rookie1..3, trivial), not of the trainer that made them. Each
+//! checkpoint must load, and over 1,000 eval episodes (seed 77) its mean team return
+//! must sit where datasets/policies/README.md says:
+//! - the expert reaches at least spread −11.0, reference −11.5, tag +30.0;
+//! - expert > rookie1 > rookie2 > rookie3 > uniform random, strictly;
+//! - trivial is where the reference code's weak checkpoint is: below uniform random
+//!   on spread and reference, between random and rookie3 on tag.
 
 use std::path::Path;
 
@@ -18,6 +22,8 @@ fn team_return(kind: EnvKind, policy: &str) -> f32 {
         / 1000.0
 }
 
+/// The criteria of the module doc for the checkpoints committed under
+/// datasets/policies/ENV/.
 fn check(kind: EnvKind, expert_at_least: f32, rookie_names: &[&str], trivial_below_random: bool) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("datasets/policies")
@@ -56,21 +62,25 @@ fn check(kind: EnvKind, expert_at_least: f32, rookie_names: &[&str], trivial_bel
 
 const ROOKIES: [&str; 3] = ["rookie1", "rookie2", "rookie3"];
 
+/// The committed spread checkpoints: expert ≥ −11.0, the ladder, trivial below random.
 #[test]
-fn spread_policies() {
+fn shipped_spread_checkpoints() {
     check(EnvKind::Spread, -11.0, &ROOKIES, true);
 }
 
+/// The committed tag checkpoints, against the scripted evader: expert ≥ +30.0, the
+/// ladder, trivial between random and rookie3. (The released experts reach +42.9
+/// against their learned prey, which was never released.)
 #[test]
-fn tag_policies() {
-    // against the scripted evader; the released experts reach +42.9 against their learned prey
+fn shipped_tag_checkpoints() {
     check(EnvKind::Tag, 30.0, &ROOKIES, false);
 }
 
-/// The reference expert: `vdn train --guide heuristic` (half of the episodes from the
-/// scripted heuristic), then continued with `--init` at a tenth of the learning rate;
-/// −10.7, the issue asks for −11.5.
+/// The committed reference checkpoints: expert ≥ −11.5, the ladder, trivial below
+/// random. The expert was made by `vdn train --guide heuristic` (half of the episodes
+/// from the scripted heuristic), then continued with `--init` at a tenth of the
+/// learning rate (datasets/policies/README.md).
 #[test]
-fn reference_policies() {
+fn shipped_reference_checkpoints() {
     check(EnvKind::Reference, -11.5, &ROOKIES, true);
 }

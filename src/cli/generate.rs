@@ -15,11 +15,15 @@ use mpeds::policy::{self, EpsilonNoise, Policy, Unilateral};
 /// initial state and the policy's sampling depend only on (--seed, e), so the same
 /// command gives byte-identical files on any machine and thread count.
 ///
-/// Policies: `random` (uniform; the paper's "trivial"), `heuristic` (a scripted
-/// baseline per env), or a trained checkpoint directory.
+/// Policies: `random` (uniform random actions), `heuristic` (a scripted baseline
+/// per env), or a checkpoint directory (`vdn train`, `vdn finetune`, `bc train`),
+/// such as the shipped datasets/policies/ENV/{expert,rookie1,rookie2,rookie3,trivial}.
+/// The experiment's trivial source is the shipped `trivial` checkpoint (a weak
+/// policy, as in the reference code), not `random`.
 ///
 /// Examples:
-///   mpeds generate --env spread --policy random --episodes 38400 --seed 1 -o ds/spread/trivial
+///   mpeds generate --env spread --policy datasets/policies/spread/trivial --epsilon 0.05 \
+///       --source trivial --episodes 960 --seed 4 -o ds/spread/trivial
 ///   mpeds generate --env spread --policy heuristic --epsilon 0.05 --deviate 0=random \
 ///       --source unilateral --episodes 9600 --seed 2 -o ds/spread/unilateral
 #[derive(ClapArgs, Debug)]

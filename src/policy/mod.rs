@@ -23,8 +23,9 @@ pub trait Policy: Send {
     fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]);
 }
 
-/// Uniform over the env's actions: the paper's "trivial" policy (the reference code's
-/// trivial is a weak checkpoint instead: `datasets/policies/ENV/trivial`).
+/// Uniform over the env's actions (`random`). The paper's text describes its trivial
+/// policy so; the experiment's trivial source is the weak checkpoint
+/// `datasets/policies/ENV/trivial` instead, as in the reference code's data.
 pub struct RandomPolicy {
     agents: usize,
     num_actions: u32,
