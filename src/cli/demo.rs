@@ -10,10 +10,16 @@ use clap::Args as ClapArgs;
 use mpeds::env::vec::{random_policy_returns, run_random};
 use mpeds::env::EnvKind;
 
-/// Run each environment with uniform random actions and compare with JaxMARL 0.2.0.
+/// Run every env with random actions: returns beside JaxMARL's, and env-steps/s.
+///
+/// Each environment runs --episodes episodes of uniform random actions from the
+/// port's own resets. The table gives the team return, the first agent's return and
+/// JaxMARL 0.2.0's random-policy return of that agent (docs/mpe.md §7.2; tag has
+/// none, its prey is scripted), then the env-steps/s of a batch of 1024 envs.
 ///
 /// Example: mpeds demo --episodes 4096
 #[derive(ClapArgs, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct Args {
     /// Episodes per environment.
     #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]

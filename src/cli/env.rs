@@ -16,12 +16,14 @@ pub enum EnvCommand {
     /// Replay JaxMARL recordings through the port and report the worst deviation per field.
     ///
     /// Each FILE is a recording in the mpeds-jaxmarl-fixture/v1 format (see
-    /// tests/fixtures/jaxmarl/README.md; record new ones with JaxMARL itself). Every
-    /// step is replayed teacher-forced from the recorded state (tolerance 1e-5) and
-    /// freely from the initial state (1e-4, or 5e-4 for "chase" recordings); done,
-    /// step and goal must match exactly. Exits 0 only if every file passes.
+    /// tests/fixtures/jaxmarl/README.md; record new ones with tools/jaxmarl_fixtures.py).
+    /// Every step is replayed teacher-forced from the recorded state (tolerance 1e-5)
+    /// and freely from the initial state (1e-4, or 5e-4 for "chase" recordings); done,
+    /// step, goal and the constants must match exactly (docs/mpe.md §8). Exits 0 only
+    /// if every file passes.
     ///
     /// Example: mpeds env check tests/fixtures/jaxmarl/*.json tests/fixtures/jaxmarl/chase/*.json
+    #[command(verbatim_doc_comment)]
     Check(CheckArgs),
     /// Measure env-steps/s with random actions and auto-reset; the last line is the rate.
     ///

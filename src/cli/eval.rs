@@ -5,12 +5,15 @@ use clap::Args as ClapArgs;
 use mpeds::env::EnvKind;
 use mpeds::policy::{self, rollout::evaluate};
 
-/// Evaluate a policy on fresh episodes: the team return (sum over agents and the 26
-/// steps, divided by the number of agents; tag: the adversaries') as mean ± std,
-/// and each agent's own return.
+/// A policy's ground-truth test return (mean ± std over fresh episodes).
+///
+/// The team return is the sum over agents and the 26 steps divided by the number
+/// of agents (tag, tag-raw: the adversaries' return); each agent's own mean return
+/// is printed beside it.
 ///
 /// Example: mpeds eval --env spread heuristic --episodes 1000
 #[derive(ClapArgs, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct Args {
     /// Environment: spread, reference, tag, tag-raw.
     #[arg(long)]
@@ -29,6 +32,7 @@ pub struct Args {
     /// Sample actions from a BC policy's softmax, with each episode's own stream.
     #[arg(long)]
     sample: bool,
+    /// Print the result as JSON.
     #[arg(long)]
     json: bool,
 }

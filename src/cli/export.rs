@@ -7,14 +7,16 @@ use clap::Args as ClapArgs;
 use mpeds::data::export::{export, Format};
 use mpeds::data::Dataset;
 
-/// Export every table of a dataset into the directory OUT, one file per table.
+/// Export a dataset's tables as CSV, JSON Lines or Arrow IPC.
 ///
-/// csv flattens list columns into one column per element (obs_AGENT_K, action_AGENT);
-/// jsonl keeps them as arrays; arrow writes Arrow IPC files (pyarrow.ipc.open_file,
+/// Every table goes into the directory OUT, one file per table. csv flattens list
+/// columns into one column per element (obs_AGENT_K, action_AGENT); jsonl keeps
+/// them as arrays; arrow writes Arrow IPC files (pyarrow.ipc.open_file,
 /// polars.read_ipc).
 ///
 /// Example: mpeds export --format csv ds/spread/trivial -o out/spread-trivial-csv
 #[derive(ClapArgs, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct Args {
     /// csv, jsonl or arrow.
     #[arg(long)]
@@ -24,6 +26,7 @@ pub struct Args {
     /// Output directory.
     #[arg(short, long)]
     output: PathBuf,
+    /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
 }

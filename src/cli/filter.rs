@@ -11,11 +11,13 @@ use mpeds::data::query::top_episodes;
 use mpeds::data::subset::write_subset;
 use mpeds::data::{schema, Dataset};
 
-/// Keep the round(R * N) episodes with the highest predicted return (ties: lower id).
+/// Keep the episodes with the highest predicted return.
 ///
-/// Steps follow their episodes; pairs are kept where both episodes survive; ids
-/// are unchanged. The dataset must be scored first (mpeds score). --by filters on
-/// another numeric episode column instead.
+/// Keeps the round(R * N) episodes of the N with the highest pred_return (ties: the
+/// lower id) and writes them as a new dataset. Steps follow their episodes; pairs
+/// are kept where both episodes survive; ids are unchanged. The dataset must be
+/// scored first (mpeds score). --by ranks by another numeric episode column
+/// instead, e.g. --by true_return for the oracle filter.
 ///
 /// Example: mpeds filter --ratio 0.6 ds/spread/diversified -o ds/spread/diversified-0.6
 #[derive(ClapArgs, Debug)]
@@ -32,8 +34,10 @@ pub struct Args {
     /// The episode column to rank by.
     #[arg(long, default_value = schema::PRED_RETURN)]
     by: String,
+    /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
+    /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
 }

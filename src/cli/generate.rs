@@ -9,11 +9,12 @@ use mpeds::data::generate::{generate, GenerateConfig};
 use mpeds::env::EnvKind;
 use mpeds::policy::{self, EpsilonNoise, Policy, Unilateral};
 
-/// Roll a policy out for N episodes and write them as a new dataset directory.
+/// Roll a policy out for N episodes into a new dataset.
 ///
-/// The dataset holds episodes.parquet, steps.parquet and manifest.json. Episode e's
-/// initial state and the policy's sampling depend only on (--seed, e), so the same
-/// command gives byte-identical files on any machine and thread count.
+/// The new dataset directory holds episodes.parquet, steps.parquet and
+/// manifest.json. Episode e's initial state and the policy's sampling depend only on
+/// (--seed, e), so the same command gives byte-identical files on any machine and
+/// thread count.
 ///
 /// Policies: `random` (uniform random actions), `heuristic` (a scripted baseline
 /// per env), or a checkpoint directory (`vdn train`, `vdn finetune`, `bc train`),

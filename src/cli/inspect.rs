@@ -8,12 +8,15 @@ use clap::Args as ClapArgs;
 use mpeds::data::query::{episode_column, return_stats};
 use mpeds::data::{schema, Dataset};
 
-/// Summarise a dataset: per source, episodes, steps and return statistics
-/// (mean, std, min, quartiles, max; predicted return once scored), file sizes, and
-/// a histogram of returns when printing to a terminal.
+/// Summarise a dataset per source: returns, steps, sizes.
+///
+/// Per source: episodes, steps and return statistics (mean, std, min, quartiles,
+/// max; the mean predicted return once scored); each table's size, rows and hash;
+/// and a histogram of true returns when printing to a terminal.
 ///
 /// Example: mpeds inspect ds/spread/diversified
 #[derive(ClapArgs, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct Args {
     /// The dataset directory.
     dir: PathBuf,

@@ -8,10 +8,11 @@ use mpeds::data::label::{label, LabelConfig};
 use mpeds::data::Dataset;
 use mpeds::prefs::Normalize;
 
-/// Draw preference pairs over a dataset's episodes and label them (simulated human feedback).
+/// Simulate preference labels over pairs of episodes (reads true returns).
 ///
-/// This is the only verb that reads ground truth: it plays the human, using the
-/// episodes' true returns. Pairs (a, b) of distinct episodes are drawn uniformly,
+/// The simulated human feedback, and the only verb that reads ground truth: it
+/// plays the human, using the episodes' true returns. Pairs (a, b) of distinct
+/// episodes are drawn uniformly,
 /// P(a preferred) = sigmoid(steepness * (z(R_a) - z(R_b))) with z the chosen
 /// normalisation of the true returns over the dataset (zscore = the paper's
 /// "standardised"; range = the reference code's R / (max - min)), and the label
@@ -34,6 +35,7 @@ pub struct Args {
     /// zscore or range.
     #[arg(long, default_value = "zscore")]
     normalize: Normalize,
+    /// Seed of the pair draws and the labels.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// One label per agent from each agent's own return.
@@ -42,6 +44,7 @@ pub struct Args {
     /// Replace existing pairs.
     #[arg(long)]
     force: bool,
+    /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
 }

@@ -7,14 +7,14 @@ use clap::Args as ClapArgs;
 
 use mpeds::data::mix::{mix, MixConfig, Recipe};
 
-/// Mix source datasets into a new one, with exact per-source episode counts.
+/// Mix source datasets in given proportions (the paper's Table 1 recipes).
 ///
 /// Sources are NAME=DIR. The proportions come from a recipe (the paper's Table 1,
 /// kept in datasets/recipes/: diversified = expert:unilateral:rookie:trivial 1:1:1:1,
 /// mix-expert = expert:trivial 3:1, pure-expert = expert only, mix-unilateral =
-/// expert:unilateral:trivial 2:1:1) or from --ratios. Counts are exact
-/// (largest-remainder rounding), episodes are drawn without replacement, and the
-/// new dataset numbers them 0..N-1, keeping each one's source and original id.
+/// expert:unilateral:trivial 2:1:1) or from --ratios. Per-source episode counts are
+/// exact (largest-remainder rounding), episodes are drawn without replacement, and
+/// the new dataset numbers them 0..N-1, keeping each one's source and original id.
 ///
 /// Example:
 ///   mpeds mix --recipe diversified --total 38400 --seed 0 -o ds/spread/diversified \
@@ -41,6 +41,7 @@ pub struct Args {
     /// Output dataset directory.
     #[arg(short, long)]
     output: PathBuf,
+    /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
     /// Print the summary as JSON.

@@ -30,27 +30,29 @@ pub struct Cli {
     pub command: Command,
 }
 
+// A verb with an Args struct: its summary here (`about`), its long help from that
+// struct's doc comment. (A doc comment here would replace both and hide the long help.)
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Run every env with random actions: returns beside JaxMARL's, and env-steps/s.
+    #[command(about = "Run every env with random actions: returns beside JaxMARL's, and env-steps/s")]
     Demo(demo::Args),
     /// The MPE environments: list them, check them against JaxMARL, benchmark them.
     #[command(subcommand)]
     Env(env::EnvCommand),
-    /// Roll a policy out for N episodes into a new dataset.
+    #[command(about = "Roll a policy out for N episodes into a new dataset")]
     Generate(generate::Args),
-    /// Mix source datasets in given proportions (the paper's Table 1 recipes).
+    #[command(about = "Mix source datasets in given proportions (the paper's Table 1 recipes)")]
     Mix(mix::Args),
-    /// Summarise a dataset per source: returns, steps, sizes.
+    #[command(about = "Summarise a dataset per source: returns, steps, sizes")]
     Inspect(inspect::Args),
-    /// Simulate preference labels over pairs of episodes (reads true returns).
+    #[command(about = "Simulate preference labels over pairs of episodes (reads true returns)")]
     Label(label::Args),
     /// Reward models from preferences: `reward train`.
     #[command(subcommand)]
     Reward(reward::RewardCommand),
-    /// Fill predicted rewards and returns from a reward model.
+    #[command(about = "Fill predicted rewards and returns from a reward model")]
     Score(score::Args),
-    /// Keep the episodes with the highest predicted return.
+    #[command(about = "Keep the episodes with the highest predicted return")]
     Filter(filter::Args),
     /// VDN: train the behaviour policies online (`vdn train`), fine-tune offline on a learned reward (`vdn finetune`).
     #[command(subcommand)]
@@ -58,13 +60,13 @@ pub enum Command {
     /// Behaviour cloning: fit a recurrent policy to a dataset's actions.
     #[command(subcommand)]
     Bc(bc::BcCommand),
-    /// A policy's ground-truth test return (mean ± std over fresh episodes).
+    #[command(about = "A policy's ground-truth test return (mean ± std over fresh episodes)")]
     Eval(eval::Args),
-    /// Check a dataset's hashes and invariants.
+    #[command(about = "Check a dataset's hashes and invariants")]
     Verify(verify::Args),
-    /// Export a dataset's tables as CSV, JSON Lines or Arrow IPC.
+    #[command(about = "Export a dataset's tables as CSV, JSON Lines or Arrow IPC")]
     Export(export::Args),
-    /// Collect an experiment's eval results into the paper's Tables 2–7 and plots.
+    #[command(about = "Collect an experiment's eval results into the paper's Tables 2–7 and plots")]
     Report(report::Args),
 }
 

@@ -6,12 +6,15 @@ use clap::Args as ClapArgs;
 
 use mpeds::data::{verify::verify, Dataset};
 
-/// Check a dataset: table hashes against the manifest, schemas, episode ids unique,
-/// t = 0..25 in order without gaps, 26 steps per episode, every step row in an
-/// episode, actions in range, and sum of true_reward = true_return per episode.
+/// Check a dataset's hashes and invariants.
+///
+/// Table hashes against the manifest, schemas, episode ids unique, t = 0..25 in
+/// order without gaps, 26 steps per episode, every step row in an episode, actions
+/// in range, and sum of true_reward = true_return per episode.
 ///
 /// Example: mpeds verify ds/spread/diversified
 #[derive(ClapArgs, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct Args {
     /// Dataset directories.
     #[arg(required = true)]
