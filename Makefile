@@ -1,9 +1,12 @@
 # The paper's experiment (MARLHF, Tables 2–7) as a dependency graph of mpeds verbs.
 #
-#   make quick      reduced profile: 3,840 episodes per dataset, short training (≈15 min here)
-#   make paper      the full protocol: 38,400 episodes per dataset, 10× pairs (hours)
+#   make quick      reduced profile: 3,840 episodes per dataset, short training (about
+#                   9 minutes on 2 cores once mpeds is built)
+#   make paper      the full protocol: 38,400 episodes per dataset, so with the same 10
+#                   pairs per episode 10× the pairs (about 80 minutes on 2 cores)
 #   make quick ENVS=spread          one env only
 #   make clean-quick / clean-paper  remove a profile's runs and results
+#   make install [PREFIX=$HOME/.local]  copy the mpeds built here to PREFIX/bin
 #
 # For each env: the shipped VDN policies (datasets/policies/) → generate the four
 # sources → mix Diversified, Mix-Expert, Pure-Expert → label (simulated human, the only
@@ -42,7 +45,7 @@ RES := results/$(PROFILE)
 POL := datasets/policies
 
 .DELETE_ON_ERROR:
-.PHONY: quick paper all report bin clean-quick clean-paper
+.PHONY: quick paper all report bin install clean-quick clean-paper
 
 # Build first (a no-op when up to date), so the runs never use a stale binary. The
 # build is the test command's (`cargo test --release` builds the same binary): a plain
@@ -61,12 +64,22 @@ bin:
 $(MPEDS):
 	$(BUILD)
 
+# `mpeds` on the PATH without a second build: the binary `bin` makes, copied to
+# $(PREFIX)/bin (`cargo install --path .` would build again, polars included, in its own
+# target directory and with other features).
+PREFIX ?= $(HOME)/.local
+install: bin
+	install -d $(PREFIX)/bin
+	install -m 755 $(MPEDS) $(PREFIX)/bin/mpeds
+	@echo "installed $(PREFIX)/bin/mpeds; add $(PREFIX)/bin to PATH if it is not there"
+
 # ---- per env: sources, mixes, labels, reward models --------------------------------
 
 # unilateral = the expert with agent 0 replaced by rookie1 (reference code: 149|198);
 # rookie = rookie2; trivial = the shipped weak checkpoint (the reference code's
 # "trivial" is its worst saved checkpoint, worse than random on spread and reference;
-# the paper's tables come from that data — `--policy random` is the paper's wording).
+# the paper's tables come from that data, while the paper's text describes trivial as
+# uniform random actions, which is `--policy random`).
 define ENV_RULES
 $(RUNS)/$(1)/src/expert/manifest.json: $(POL)/$(1)/expert/card.json | $(MPEDS)
 	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --source expert \
