@@ -1,7 +1,7 @@
 //! `mpeds demo`: every env under random actions, returns beside JaxMARL's, and speed.
 //!
 //! The first thing a new user runs: it shows the port behaves like JaxMARL (the
-//! random-policy returns of mpe-spec.md §5) and how fast it steps.
+//! random-policy returns of docs/mpe.md §7.2) and how fast it steps.
 
 use std::time::Instant;
 
@@ -10,10 +10,16 @@ use clap::Args as ClapArgs;
 use mpeds::env::vec::{random_policy_returns, run_random};
 use mpeds::env::EnvKind;
 
-/// Run each environment with uniform random actions and compare with JaxMARL 0.2.0.
+/// Run every env with random actions: returns beside JaxMARL's, and env-steps/s.
+///
+/// Each environment runs --episodes episodes of uniform random actions from the
+/// port's own resets. The table gives the team return, the first agent's return and
+/// JaxMARL 0.2.0's random-policy return of that agent (docs/mpe.md §7.2; tag has
+/// none, its prey is scripted), then the env-steps/s of a batch of 1024 envs.
 ///
 /// Example: mpeds demo --episodes 4096
 #[derive(ClapArgs, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct Args {
     /// Episodes per environment.
     #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
@@ -24,7 +30,7 @@ pub struct Args {
 }
 
 /// JaxMARL 0.2.0's random-policy return of the first agent (agent_0 or adversary_0),
-/// mean and std over 4096 episodes (mpe-spec.md §5).
+/// mean and std over 4096 episodes (docs/mpe.md §7.2).
 fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
     match kind {
         EnvKind::Spread => Some((-27.6, 8.3)),
