@@ -18,6 +18,44 @@
 //! trained reward model at inference (what `score` and `vdn finetune` run); `train`
 //! the trainers; `report` the paper's tables from eval results.
 
+/// `FromStr` and `Display` for a fieldless enum by the names users type on the command
+/// line: `named_enum!(ModelKind, "model": Mlp = "mlp", Gru = "gru")`. An unknown name is
+/// an error that lists the known ones.
+macro_rules! named_enum {
+    ($ty:ident, $what:literal: $($variant:ident = $name:literal),+ $(,)?) => {
+        impl std::str::FromStr for $ty {
+            type Err = String;
+            fn from_str(s: &str) -> std::result::Result<Self, String> {
+                match s {
+                    $($name => Ok($ty::$variant),)+
+                    _ => Err(format!(
+                        "unknown {} '{s}': expected {}",
+                        $what,
+                        $crate::one_of(&[$($name),+])
+                    )),
+                }
+            }
+        }
+
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(match self {
+                    $($ty::$variant => $name,)+
+                })
+            }
+        }
+    };
+}
+
+/// `a`, `a or b`, `a, b or c`: a list of choices for an error message.
+fn one_of(names: &[&str]) -> String {
+    match names.split_last() {
+        Some((last, [])) => last.to_string(),
+        Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
+        None => String::new(),
+    }
+}
+
 pub mod data;
 pub mod env;
 pub mod nn;
@@ -29,3 +67,13 @@ pub mod reward_model;
 pub mod rng;
 pub mod stats;
 pub mod train;
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn choices_read_as_a_sentence() {
+        assert_eq!(super::one_of(&["csv"]), "csv");
+        assert_eq!(super::one_of(&["zscore", "range"]), "zscore or range");
+        assert_eq!(super::one_of(&["mlp", "gru", "linear"]), "mlp, gru or linear");
+    }
+}

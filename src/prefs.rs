@@ -14,18 +14,7 @@ pub enum Normalize {
     Range,
 }
 
-impl std::str::FromStr for Normalize {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "zscore" => Ok(Normalize::Zscore),
-            "range" => Ok(Normalize::Range),
-            _ => Err(format!(
-                "unknown normalisation '{s}': expected zscore or range"
-            )),
-        }
-    }
-}
+named_enum!(Normalize, "normalisation": Zscore = "zscore", Range = "range");
 
 /// The normalised returns; a constant set of returns maps to all zeros (no preference).
 pub fn normalize(returns: &[f32], how: Normalize) -> Vec<f64> {

@@ -53,49 +53,8 @@ pub enum InputKind {
     Joint,
 }
 
-impl std::str::FromStr for ModelKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "mlp" => Ok(ModelKind::Mlp),
-            "gru" => Ok(ModelKind::Gru),
-            "linear" => Ok(ModelKind::Linear),
-            _ => Err(format!("unknown model '{s}': expected mlp, gru or linear")),
-        }
-    }
-}
-
-impl std::fmt::Display for ModelKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            ModelKind::Mlp => "mlp",
-            ModelKind::Gru => "gru",
-            ModelKind::Linear => "linear",
-        })
-    }
-}
-
-impl std::str::FromStr for InputKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "per-agent" => Ok(InputKind::PerAgent),
-            "joint" => Ok(InputKind::Joint),
-            _ => Err(format!("unknown input '{s}': expected per-agent or joint")),
-        }
-    }
-}
-
-impl std::fmt::Display for InputKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            InputKind::PerAgent => "per-agent",
-            InputKind::Joint => "joint",
-        })
-    }
-}
-
-
+named_enum!(ModelKind, "model": Mlp = "mlp", Gru = "gru", Linear = "linear");
+named_enum!(InputKind, "input": PerAgent = "per-agent", Joint = "joint");
 
 /// How a step becomes network input: per agent `[o_i, one-hot a_i]`, or all agents'
 /// blocks concatenated (joint).

@@ -11,15 +11,17 @@ pub enum BcCommand {
     /// Fit a parameter-shared GRU actor to a dataset's actions (cross-entropy), keeping the best-validating network.
     ///
     /// Each agent's 26-step episode is one sequence (observation + one-hot agent id,
-    /// hidden state zero at t = 0). A share of the episodes (--val-fraction) is held out;
-    /// training stops after --patience epochs without a better validation loss. Reads
-    /// only observations and actions. Writes MODEL/model.safetensors, MODEL/card.json
-    /// (kind bc-gru, config, metrics, the dataset's path and manifest hash) and
-    /// MODEL/curve.csv. The model works as `--policy MODEL` in generate and eval
-    /// (greedy; `mpeds eval --sample` samples from its softmax). Same seed, same
-    /// weights, whatever the thread count.
+    /// hidden state zero at t = 0). A share of the episodes (--val-fraction) is held
+    /// out; training stops after --patience epochs without a better validation loss
+    /// (0: never early). Reads only observations and actions. Writes
+    /// MODEL/model.safetensors, MODEL/card.json (kind bc-gru, config, metrics, the
+    /// dataset's path and manifest hash as its parent) and MODEL/curve.csv. The model
+    /// works as `--policy MODEL` in generate and eval (greedy; `mpeds eval --sample`
+    /// samples from its softmax). Same seed, same weights, whatever the thread count.
     ///
-    /// Example: mpeds bc train ds/spread/expert -o models/spread-bc --epochs 100
+    /// Example:
+    ///   mpeds bc train ds/spread/expert -o models/spread-bc --epochs 100
+    #[command(verbatim_doc_comment)]
     Train(TrainArgs),
 }
 

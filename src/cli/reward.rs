@@ -26,7 +26,7 @@ pub enum RewardCommand {
 /// held-out episodes, the config and the dataset's lineage.
 ///
 /// Defaults (paper / reference code): MLP 128 for spread, MLP 64 for reference,
-/// GRU 64 for tag; joint input (measured better than per-agent); alpha = 1, divided by
+/// GRU 64 for tag; joint input (see results/README.md); alpha = 1, divided by
 /// Var(r) for spread only (on reference and tag that over-smooths); AdamW lr 1e-3
 /// (cosine, restarted every 200 updates), weight decay 1e-4, eps 1e-5, clip 0.5; 256
 /// episodes per minibatch; 60 epochs, patience 5.

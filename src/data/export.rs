@@ -22,19 +22,7 @@ pub enum Format {
     Arrow,
 }
 
-impl std::str::FromStr for Format {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Format, String> {
-        match s {
-            "csv" => Ok(Format::Csv),
-            "jsonl" => Ok(Format::Jsonl),
-            "arrow" => Ok(Format::Arrow),
-            _ => Err(format!(
-                "unknown format '{s}': expected csv, jsonl or arrow"
-            )),
-        }
-    }
-}
+named_enum!(Format, "format": Csv = "csv", Jsonl = "jsonl", Arrow = "arrow");
 
 impl Format {
     pub fn extension(self) -> &'static str {

@@ -72,12 +72,8 @@ impl Config {
         Config {
             updates: 10_000,
             learner: UpdateConfig {
-                batch_episodes: 32,
-                hidden: vec![64, 64],
-                adam_eps: 1e-3,
-                gamma: 0.9,
-                max_grad_norm: 25.0,
                 cql_alpha: 3.0,
+                ..UpdateConfig::default()
             },
             lr: 1e-3,
             target_update_interval: 200,

@@ -71,8 +71,8 @@ pub struct Config {
 }
 
 impl Default for Config {
-    /// JaxMARL's VDN for MPE: lr 0.005, Adam eps 1e-3, γ 0.9, clip 25, target every
-    /// 200 updates, buffer 5000 / batch 32 episodes, hidden 64.
+    /// JaxMARL's VDN for MPE: lr 0.005, target every 200 updates, buffer 5000 episodes,
+    /// and [`UpdateConfig::default`].
     fn default() -> Self {
         Config {
             timesteps: 2_000_000,
@@ -80,14 +80,7 @@ impl Default for Config {
             updates_per_iteration: 4,
             buffer_episodes: 5000,
             learning_starts: 256,
-            learner: UpdateConfig {
-                batch_episodes: 32,
-                hidden: vec![64, 64],
-                adam_eps: 1e-3,
-                gamma: 0.9,
-                max_grad_norm: 25.0,
-                cql_alpha: 0.0,
-            },
+            learner: UpdateConfig::default(),
             lr: 0.005,
             lr_end: 0.0005,
             target_update_interval: 200,

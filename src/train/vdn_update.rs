@@ -36,6 +36,21 @@ pub struct UpdateConfig {
     pub cql_alpha: f32,
 }
 
+impl Default for UpdateConfig {
+    /// JaxMARL's VDN for MPE: 32 episodes per update, widths 64, 64, Adam ε 1e-3, γ 0.9,
+    /// clip 25; no conservative penalty.
+    fn default() -> Self {
+        UpdateConfig {
+            batch_episodes: 32,
+            hidden: vec![64, 64],
+            adam_eps: 1e-3,
+            gamma: 0.9,
+            max_grad_norm: 25.0,
+            cql_alpha: 0.0,
+        }
+    }
+}
+
 impl UpdateConfig {
     pub fn validate(&self) -> Result<(), String> {
         require(self.batch_episodes > 0, "--batch-episodes must be at least 1")?;
