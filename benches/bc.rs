@@ -1,7 +1,7 @@
-//! The BC trainer's real training step (`mpeds::train::bc::Learner::step`) on the
-//! perf-anchor shape: 256 episodes × 3 agents = 768 sequences of 26 steps, Linear 21→64
-//! ReLU → GRU 64 → Linear 5, cross-entropy, clip, Adam; 2 fixed shards on the global
-//! rayon pool. Medians are what to quote (target ≤ 35 ms; PyTorch 2 threads: 66–82 ms).
+//! The BC trainer's real training step (`mpeds::train::bc::Learner::step`): 256 episodes
+//! × 3 agents = 768 sequences of 26 steps, Linear 21→64 ReLU → GRU 64 → Linear 5,
+//! cross-entropy, clip, Adam; 2 fixed shards on the global rayon pool. This is the shape
+//! the JAX and PyTorch comparison scripts used. Medians are what to quote.
 //!
 //!     cargo bench --bench bc
 
@@ -19,7 +19,7 @@ const OBS: usize = 18;
 const ACTIONS: usize = 5;
 
 fn bc_train_step(c: &mut Criterion) {
-    // The perf-anchor shape: 256 episodes × 3 agents = 768 sequences, Linear 21→64,
+    // The comparison shape: 256 episodes × 3 agents = 768 sequences, Linear 21→64,
     // GRU 64, Linear 5 (no head layer), whatever the trainer's defaults are.
     let cfg = Config {
         batch_episodes: EPISODES,

@@ -2,12 +2,13 @@
 //!
 //!     cargo bench --bench reward
 //!
-//! `rm_step_256x26x3_2560_pairs` is the perf-anchor workload of shared/docs/perf-anchors.md
-//! run through the trainer's own update ([`Learner::step`]): 256 episodes × 26 steps × 3
+//! `rm_step_256x26x3_2560_pairs` is one update of the trainer ([`Learner::step`]) at the
+//! shape the JAX and PyTorch comparison scripts used: 256 episodes × 26 steps × 3
 //! agents, 2,560 pairs among them, per-agent MLP 23-128-128-1, Bradley–Terry +
-//! α/Var(r̂) smoothness, AdamW, clip 0.5, 2 fixed batch shards on the global rayon pool
-//! (target ≤ 15 ms median). `rm_epoch_*` is one whole training epoch (pair terms,
-//! minibatches, cache updates) on a small generated and labelled spread dataset.
+//! α/Var(r̂) smoothness, AdamW, clip 0.5, 2 fixed batch shards on the global rayon pool.
+//! `rm_step_…_joint` is the same update with the trainer's default joint input.
+//! `rm_epoch_*` is one whole training epoch (pair terms, minibatches, cache updates) on a
+//! small generated and labelled spread dataset. Medians are what to quote.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -67,8 +68,8 @@ fn rm_step(c: &mut Criterion) {
     group
         .sample_size(30)
         .measurement_time(Duration::from_secs(5));
-    // The anchor is the per-agent MLP 23-128-128-1; the trainer's default input is joint
-    // (69-128-128-1 on a third of the rows).
+    // The comparison shape is the per-agent MLP 23-128-128-1; the trainer's default input
+    // is joint (69-128-128-1 on a third of the rows).
     for (input, width, name) in [
         (InputKind::PerAgent, 23, "rm_step_256x26x3_2560_pairs"),
         (InputKind::Joint, 69, "rm_step_256x26x3_2560_pairs_joint"),

@@ -1,6 +1,10 @@
-//! The VDN trainer's real hot paths at the perf-anchor shapes (perf-anchors.md):
-//! one update on 32 episodes × 26 steps × 3 agents (Q MLP 21-64-64-5, double-Q,
-//! γ 0.9, Adam, clip 25), and greedy Q inference for 64 envs × 3 agents.
+//! The VDN trainer's real hot paths: one update ([`Learner::update`]) on 32 episodes ×
+//! 26 steps × 3 agents of spread (Q MLP 21-64-64-5, double-Q, γ 0.9, Adam, clip 25), and
+//! the rollout's greedy Q inference ([`QPolicy::act`]) for 64 envs × 3 agents. These are
+//! the shapes the JAX and PyTorch comparison scripts used, so the medians compare
+//! directly. The update and the inference are single-threaded.
+//!
+//!     cargo bench --bench vdn
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpeds::env::{EnvKind, EPISODE_LEN};
