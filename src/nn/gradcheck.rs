@@ -8,7 +8,7 @@
 //! Rule per scalar: where |analytic| or |numeric| > 1e-3 they must agree to 0.5 %
 //! relative, below that to 1e-5 absolute. The f32 gradient's own rounding is ~1e-6
 //! relative, so a 0.5 % bar leaves room while catching any wrong term;
-//! `wrong_gradient_is_caught` shows a 5 % error in one entry fails.
+//! `linear::tests::wrong_gradient_is_caught` shows a 5 % error in one entry fails.
 
 use ndarray::{Array, Array2, Array3, ArrayView2, Dimension};
 
@@ -231,37 +231,4 @@ pub fn reference_cross_entropy(logits: ArrayView2<f64>, targets: &[usize]) -> f6
         .map(|(row, &t)| row.iter().map(|v| v.exp()).sum::<f64>().ln() - row[t])
         .sum::<f64>()
         / targets.len() as f64
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::nn::Linear;
-
-    #[test]
-    fn wrong_gradient_is_caught() {
-        let mut rng = Rng::new(5);
-        let layer = Linear::new(3, 2, &mut rng);
-        let x: Array2<f32> = random_array((4, 3), &mut rng);
-        let x64 = to_f64(&x);
-        let loss = |t: &[Vec<f64>]| reference_linear(&x64, &t[0], &t[1]).mapv(|v| v * v).sum();
-        let mut grads = layer.zeros_like();
-        let d_out = layer.forward(x.view()) * 2.0;
-        layer.accumulate_grads(x.view(), d_out.view(), &mut grads);
-        compare_param_grads(&layer, &grads, loss).assert_ok();
-
-        // A 5 % error in one weight's gradient, and a bias gradient that forgot a row.
-        let mut off_by_5_percent = grads.clone();
-        off_by_5_percent.weight[[1, 2]] *= 1.05;
-        let report = compare_param_grads(&layer, &off_by_5_percent, loss);
-        assert_eq!(report.failures.len(), 1, "{:?}", report.failures);
-        let mut missing_row = grads.clone();
-        missing_row.bias -= &d_out.row(3);
-        assert_eq!(
-            compare_param_grads(&layer, &missing_row, loss)
-                .failures
-                .len(),
-            2
-        );
-    }
 }

@@ -16,9 +16,7 @@
 use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3, ArrayViewMut2};
 
 use super::kernels::{matmul, matmul_at_b, with_packed, Epilogue, Init, Layout, PackedSet};
-use super::linear::add_column_sums;
-use super::math::{multiversion, sigmoid, tanh};
-use super::mlp::ensure_shape;
+use super::math::{add_column_sums, ensure_shape, multiversion, sigmoid, tanh};
 use super::{Params, Tensor, TensorMut};
 use crate::rng::Rng;
 
@@ -580,80 +578,87 @@ mod tests {
         assert_grads_match, assert_input_grad_matches, params_f64, random_array, reference_gru,
         to_f64,
     };
+    use crate::nn::kernels::paths::on_both;
     use ndarray::Array3;
 
     #[test]
     fn forward_matches_torch_equations() {
-        let mut rng = Rng::new(21);
-        let gru = Gru::new(3, 5, &mut rng);
-        let x = random_array((4, 2, 3), &mut rng) * 2.0;
-        let mut tape = GruTape::default();
-        gru.forward_train(x.view(), &mut tape);
-        let reference = reference_gru(&to_f64(&x), &params_f64(&gru));
-        let worst = (tape.output().mapv(|v| v as f64) - &reference)
-            .iter()
-            .fold(0.0f64, |m, d| m.max(d.abs()));
-        assert!(worst < 2e-6, "max deviation {worst}");
+        on_both(|_path| {
+            let mut rng = Rng::new(21);
+            let gru = Gru::new(3, 5, &mut rng);
+            let x = random_array((4, 2, 3), &mut rng) * 2.0;
+            let mut tape = GruTape::default();
+            gru.forward_train(x.view(), &mut tape);
+            let reference = reference_gru(&to_f64(&x), &params_f64(&gru));
+            let worst = (tape.output().mapv(|v| v as f64) - &reference)
+                .iter()
+                .fold(0.0f64, |m, d| m.max(d.abs()));
+            assert!(worst < 2e-6, "max deviation {worst}");
+        });
     }
 
     #[test]
     fn bptt_gradients_match_finite_differences() {
-        let mut rng = Rng::new(22);
-        let gru = Gru::new(3, 4, &mut rng);
-        let (steps, batch) = (5, 3);
-        let x = random_array((steps, batch, 3), &mut rng);
-        // A loss on every step's output, so gradients flow both out and through time.
-        let probe = random_array((steps, batch, 4), &mut rng);
-        let probe64 = to_f64(&probe);
-        let loss = |t: &[Vec<f64>], x: &Array3<f64>| (reference_gru(x, t) * &probe64).sum();
-        let point = params_f64(&gru);
-        let mut tape = GruTape::default();
-        gru.forward_train(x.view(), &mut tape);
-        let mut grads = gru.zeros_like();
-        let d_x = gru
-            .backward_with_input_grad(&mut tape, probe.view(), &mut grads)
-            .to_owned();
-        for name in ["weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0"] {
-            let norm: f32 = grads
-                .params()
-                .iter()
-                .filter(|t| t.name == name)
-                .flat_map(|t| t.data.iter())
-                .map(|g| g * g)
-                .sum();
-            assert!(norm > 1e-4, "{name} got no gradient");
-        }
-        assert_grads_match(&gru, &grads, |t| loss(t, &to_f64(&x)));
-        assert_input_grad_matches(&x, &d_x, |x| loss(&point, x));
+        on_both(|_path| {
+            let mut rng = Rng::new(22);
+            let gru = Gru::new(3, 4, &mut rng);
+            let (steps, batch) = (5, 3);
+            let x = random_array((steps, batch, 3), &mut rng);
+            // A loss on every step's output, so gradients flow both out and through time.
+            let probe = random_array((steps, batch, 4), &mut rng);
+            let probe64 = to_f64(&probe);
+            let loss = |t: &[Vec<f64>], x: &Array3<f64>| (reference_gru(x, t) * &probe64).sum();
+            let point = params_f64(&gru);
+            let mut tape = GruTape::default();
+            gru.forward_train(x.view(), &mut tape);
+            let mut grads = gru.zeros_like();
+            let d_x = gru
+                .backward_with_input_grad(&mut tape, probe.view(), &mut grads)
+                .to_owned();
+            for name in ["weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0"] {
+                let norm: f32 = grads
+                    .params()
+                    .iter()
+                    .filter(|t| t.name == name)
+                    .flat_map(|t| t.data.iter())
+                    .map(|g| g * g)
+                    .sum();
+                assert!(norm > 1e-4, "{name} got no gradient");
+            }
+            assert_grads_match(&gru, &grads, |t| loss(t, &to_f64(&x)));
+            assert_input_grad_matches(&x, &d_x, |x| loss(&point, x));
 
-        // A loss on the last step only: everything must flow back through time.
-        let mut last_only = Array3::zeros((steps, batch, 4));
-        last_only
-            .slice_mut(s![steps - 1, .., ..])
-            .assign(&probe.slice(s![0, .., ..]));
-        let last_only64 = to_f64(&last_only);
-        let loss_last = |t: &[Vec<f64>]| (reference_gru(&to_f64(&x), t) * &last_only64).sum();
-        let mut grads = gru.zeros_like();
-        gru.backward(&mut tape, last_only.view(), &mut grads);
-        assert_grads_match(&gru, &grads, loss_last);
+            // A loss on the last step only: everything must flow back through time.
+            let mut last_only = Array3::zeros((steps, batch, 4));
+            last_only
+                .slice_mut(s![steps - 1, .., ..])
+                .assign(&probe.slice(s![0, .., ..]));
+            let last_only64 = to_f64(&last_only);
+            let loss_last = |t: &[Vec<f64>]| (reference_gru(&to_f64(&x), t) * &last_only64).sum();
+            let mut grads = gru.zeros_like();
+            gru.backward(&mut tape, last_only.view(), &mut grads);
+            assert_grads_match(&gru, &grads, loss_last);
+        });
     }
 
     #[test]
     fn single_steps_reproduce_the_sequence_and_reset_rows() {
-        let mut rng = Rng::new(23);
-        let gru = Gru::new(3, 4, &mut rng);
-        let x = random_array((6, 2, 3), &mut rng);
-        let mut tape = GruTape::default();
-        gru.forward_train(x.view(), &mut tape);
-        let mut state = gru.state(2);
-        for t in 0..6 {
-            let h = gru.step(x.slice(s![t, .., ..]), &mut state);
-            assert_eq!(h, tape.output().slice(s![t, .., ..]));
-        }
-        // Row 1 starts a new episode: it must equal a fresh sequence's first step.
-        state.reset(&[false, true]);
-        let h = gru.step(x.slice(s![0, .., ..]), &mut state).to_owned();
-        assert_eq!(h.row(1), tape.output().slice(s![0, 1, ..]));
-        assert_ne!(h.row(0), tape.output().slice(s![0, 0, ..]));
+        on_both(|_path| {
+            let mut rng = Rng::new(23);
+            let gru = Gru::new(3, 4, &mut rng);
+            let x = random_array((6, 2, 3), &mut rng);
+            let mut tape = GruTape::default();
+            gru.forward_train(x.view(), &mut tape);
+            let mut state = gru.state(2);
+            for t in 0..6 {
+                let h = gru.step(x.slice(s![t, .., ..]), &mut state);
+                assert_eq!(h, tape.output().slice(s![t, .., ..]));
+            }
+            // Row 1 starts a new episode: it must equal a fresh sequence's first step.
+            state.reset(&[false, true]);
+            let h = gru.step(x.slice(s![0, .., ..]), &mut state).to_owned();
+            assert_eq!(h.row(1), tape.output().slice(s![0, 1, ..]));
+            assert_ne!(h.row(0), tape.output().slice(s![0, 0, ..]));
+        });
     }
 }

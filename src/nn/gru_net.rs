@@ -9,7 +9,8 @@ use ndarray::s;
 use super::gru::{Gru, GruState, GruTape};
 use super::kernels::{matmul, Epilogue, Init, Layout, PackedSet};
 use super::linear::Linear;
-use super::mlp::{ensure_shape, Mlp, MlpTape, MlpWorkspace};
+use super::math::ensure_shape;
+use super::mlp::{Mlp, MlpTape, MlpWorkspace};
 use super::{Params, Tensor, TensorMut};
 use crate::rng::Rng;
 
@@ -232,63 +233,68 @@ mod tests {
         assert_grads_match, params_f64, random_array, reference_cross_entropy, reference_gru,
         reference_linear, reference_mlp, to_f64,
     };
+    use crate::nn::kernels::paths::on_both;
     use crate::nn::softmax_cross_entropy;
     use ndarray::{s, Array3};
 
     #[test]
     fn gru_net_gradients_match_finite_differences() {
-        let mut rng = Rng::new(31);
-        let net = GruNet::new(4, 5, 4, &[6, 3], &mut rng);
-        let (steps, batch) = (4, 2);
-        let x: Array3<f32> = random_array((steps, batch, 4), &mut rng);
-        let targets: Vec<usize> = (0..steps * batch).map(|i| i % 3).collect();
-        // f64 reference: tensors are encoder (2), GRU (4), head (4), in params() order.
-        let x64 = to_f64(&x)
-            .into_shape_with_order((steps * batch, 4))
-            .unwrap();
-        let loss = |t: &[Vec<f64>]| {
-            let embedded = reference_linear(&x64, &t[0], &t[1]).mapv(|v| v.max(0.0));
-            let hidden = reference_gru(
-                &embedded.into_shape_with_order((steps, batch, 5)).unwrap(),
-                &t[2..6],
+        on_both(|_path| {
+            let mut rng = Rng::new(31);
+            let net = GruNet::new(4, 5, 4, &[6, 3], &mut rng);
+            let (steps, batch) = (4, 2);
+            let x: Array3<f32> = random_array((steps, batch, 4), &mut rng);
+            let targets: Vec<usize> = (0..steps * batch).map(|i| i % 3).collect();
+            // f64 reference: tensors are encoder (2), GRU (4), head (4), in params() order.
+            let x64 = to_f64(&x)
+                .into_shape_with_order((steps * batch, 4))
+                .unwrap();
+            let loss = |t: &[Vec<f64>]| {
+                let embedded = reference_linear(&x64, &t[0], &t[1]).mapv(|v| v.max(0.0));
+                let hidden = reference_gru(
+                    &embedded.into_shape_with_order((steps, batch, 5)).unwrap(),
+                    &t[2..6],
+                );
+                let logits = reference_mlp(
+                    &hidden.into_shape_with_order((steps * batch, 4)).unwrap(),
+                    &t[6..],
+                );
+                // Summed over rows (mean_over = 1 below) so the gradients are well above f32 noise.
+                reference_cross_entropy(logits.view(), &targets) * (steps * batch) as f64
+            };
+            assert!(
+                (loss(&params_f64(&net)) - {
+                    let mut tape = GruNetTape::default();
+                    net.forward_train(x.view(), &mut tape);
+                    let mut d = Array2::zeros((steps * batch, 3));
+                    softmax_cross_entropy(tape.output_rows(), &targets, d.view_mut(), 1) as f64
+                })
+                .abs()
+                    < 1e-5
             );
-            let logits = reference_mlp(
-                &hidden.into_shape_with_order((steps * batch, 4)).unwrap(),
-                &t[6..],
-            );
-            // Summed over rows (mean_over = 1 below) so the gradients are well above f32 noise.
-            reference_cross_entropy(logits.view(), &targets) * (steps * batch) as f64
-        };
-        assert!(
-            (loss(&params_f64(&net)) - {
-                let mut tape = GruNetTape::default();
-                net.forward_train(x.view(), &mut tape);
-                let mut d = Array2::zeros((steps * batch, 3));
-                softmax_cross_entropy(tape.output_rows(), &targets, d.view_mut(), 1) as f64
-            })
-            .abs()
-                < 1e-5
-        );
-        let mut tape = GruNetTape::default();
-        net.forward_train(x.view(), &mut tape);
-        let mut d_logits = Array2::zeros((steps * batch, 3));
-        softmax_cross_entropy(tape.output_rows(), &targets, d_logits.view_mut(), 1);
-        let mut grads = net.zeros_like();
-        net.backward_rows(&mut tape, d_logits.view(), &mut grads);
-        assert_grads_match(&net, &grads, loss);
+            let mut tape = GruNetTape::default();
+            net.forward_train(x.view(), &mut tape);
+            let mut d_logits = Array2::zeros((steps * batch, 3));
+            softmax_cross_entropy(tape.output_rows(), &targets, d_logits.view_mut(), 1);
+            let mut grads = net.zeros_like();
+            net.backward_rows(&mut tape, d_logits.view(), &mut grads);
+            assert_grads_match(&net, &grads, loss);
+        });
     }
 
     #[test]
     fn stepping_matches_the_sequence_forward() {
-        let mut rng = Rng::new(32);
-        let net = GruNet::new(21, 16, 16, &[5], &mut rng);
-        let x: Array3<f32> = random_array((5, 3, 21), &mut rng);
-        let mut tape = GruNetTape::default();
-        net.forward_train(x.view(), &mut tape);
-        let mut state = net.state(3);
-        for t in 0..5 {
-            let q = net.step(x.slice(s![t, .., ..]), &mut state);
-            assert_eq!(q, tape.output().slice(s![t, .., ..]));
-        }
+        on_both(|_path| {
+            let mut rng = Rng::new(32);
+            let net = GruNet::new(21, 16, 16, &[5], &mut rng);
+            let x: Array3<f32> = random_array((5, 3, 21), &mut rng);
+            let mut tape = GruNetTape::default();
+            net.forward_train(x.view(), &mut tape);
+            let mut state = net.state(3);
+            for t in 0..5 {
+                let q = net.step(x.slice(s![t, .., ..]), &mut state);
+                assert_eq!(q, tape.output().slice(s![t, .., ..]));
+            }
+        });
     }
 }

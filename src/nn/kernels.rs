@@ -4,16 +4,17 @@
 //! On AVX-512 CPUs they run hand-blocked kernels: a tile of up to 12 rows × 64 columns
 //! lives in 24 zmm registers while the K loop streams one row of the small matrix, so the
 //! large operand is read once, unpacked (a general GEMM such as matrixmultiply copies it
-//! into panels first, which cost ~20 % of a training step here), and the bias, ReLU and
+//! into panels first, an extra pass over it on every product), and the bias, ReLU and
 //! ReLU-mask passes are folded into the tile's load and store. Elsewhere the same
-//! functions fall back to ndarray/matrixmultiply plus plain loops. The result of a call
-//! depends only on the shapes and the CPU, never on threads.
+//! functions fall back to ndarray/matrixmultiply plus plain loops ([`have_avx512`] picks
+//! the path). The result of a call depends only on the shapes and the CPU, never on
+//! threads.
 
 use std::cell::RefCell;
 
 use ndarray::{ArrayView2, ArrayViewMut2, Axis};
 
-use super::math::gemm;
+use super::math::{add_column_sums, gemm};
 
 /// What the output starts from before `a·b` is added.
 #[derive(Clone, Copy)]
@@ -37,19 +38,107 @@ pub(crate) enum Epilogue<'a> {
 }
 
 /// Whether the AVX-512 kernels run (else matrixmultiply, which also allocates a packing
-/// buffer per product, so only this path keeps inference allocation-free).
-/// `MPEDS_NN_PORTABLE=1` forces the portable path (read once), so the fallback used on
-/// other CPUs can be tested on this one.
+/// buffer per product, so only this path keeps inference allocation-free). Decided once
+/// per process: AVX-512F present and `MPEDS_NN_PORTABLE=1` not set (that variable forces
+/// the portable path, so the fallback used on other CPUs can be run on this one).
+///
+/// In the crate's unit tests, `paths` can also force the portable path on one thread.
 pub(crate) fn have_avx512() -> bool {
+    #[cfg(test)]
+    if paths::portable_forced() {
+        return false;
+    }
     static USE_AVX512: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *USE_AVX512.get_or_init(|| {
-        let forced_off = std::env::var_os("MPEDS_NN_PORTABLE").is_some_and(|v| v == "1");
-        #[cfg(target_arch = "x86_64")]
-        let present = std::is_x86_feature_detected!("avx512f");
-        #[cfg(not(target_arch = "x86_64"))]
-        let present = false;
-        present && !forced_off
-    })
+    *USE_AVX512.get_or_init(|| avx512_unavailable().is_none())
+}
+
+/// Why this process does not run the AVX-512 kernels, or `None` if it does.
+fn avx512_unavailable() -> Option<&'static str> {
+    let forced_off = std::env::var_os("MPEDS_NN_PORTABLE").is_some_and(|v| v == "1");
+    #[cfg(target_arch = "x86_64")]
+    let present = std::is_x86_feature_detected!("avx512f");
+    #[cfg(not(target_arch = "x86_64"))]
+    let present = false;
+    if !present {
+        Some("this CPU has no AVX-512F")
+    } else if forced_off {
+        Some("MPEDS_NN_PORTABLE=1 forces the portable path")
+    } else {
+        None
+    }
+}
+
+/// Test support: run a test on both matrix-product paths inside one `cargo test`.
+///
+/// The portable path (matrixmultiply) is what every CPU without AVX-512 runs, so the layer
+/// tests must pass on it too, not only on the path of the machine that runs them. Forcing
+/// is per thread: it does not reach rayon's worker threads.
+#[cfg(test)]
+pub(crate) mod paths {
+    use std::cell::Cell;
+    use std::io::Write;
+
+    thread_local! {
+        static PORTABLE: Cell<bool> = const { Cell::new(false) };
+    }
+
+    /// One of the two ways [`super::matmul`] and [`super::matmul_at_b`] can run.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub(crate) enum Path {
+        /// The hand-blocked AVX-512 kernels (packed weights, fused epilogues).
+        Avx512,
+        /// ndarray/matrixmultiply plus separate passes: the path of other CPUs.
+        Portable,
+    }
+
+    pub(super) fn portable_forced() -> bool {
+        PORTABLE.with(Cell::get)
+    }
+
+    /// Runs `f` with the portable path forced on the current thread; the previous setting
+    /// comes back afterwards, also when `f` panics.
+    pub(crate) fn with_portable<R>(f: impl FnOnce() -> R) -> R {
+        struct Restore(bool);
+        impl Drop for Restore {
+            fn drop(&mut self) {
+                PORTABLE.with(|p| p.set(self.0));
+            }
+        }
+        let _restore = Restore(PORTABLE.with(|p| p.replace(true)));
+        f()
+    }
+
+    /// Runs `test(path)` on the AVX-512 path when this process uses it, and then on the
+    /// portable path, forced on this thread. When the AVX-512 half cannot run, says so
+    /// and why on the test process's standard error instead of passing silently.
+    pub(crate) fn on_both(mut test: impl FnMut(Path)) {
+        assert!(
+            !portable_forced(),
+            "on_both inside a forced portable section"
+        );
+        if super::have_avx512() {
+            // Captured by libtest, so shown only when the pass fails: which one it was.
+            eprintln!("on the AVX-512 path");
+            test(Path::Avx512);
+        } else {
+            let reason = super::avx512_unavailable().unwrap_or("it is switched off");
+            skipped("AVX-512 pass", reason);
+        }
+        with_portable(|| {
+            assert!(!super::have_avx512(), "portable path not forced");
+            eprintln!("on the portable path");
+            test(Path::Portable)
+        });
+    }
+
+    /// Reports a skipped part of the current test on the process's standard error.
+    /// Written to the stream itself, not through `eprintln!`: libtest captures the
+    /// latter and shows it only for failing tests, and a skip must be visible.
+    pub(crate) fn skipped(what: &str, reason: &str) {
+        let thread = std::thread::current();
+        let test = thread.name().unwrap_or("an nn test");
+        let _ = writeln!(std::io::stderr(), "{test}: {what} skipped: {reason}");
+    }
 }
 
 fn rows_contiguous(a: &ArrayView2<f32>) -> bool {
@@ -129,8 +218,8 @@ fn pack_into(buffer: &mut Vec<f32>, w: ArrayView2<f32>, view: ArrayView2<f32>, l
                             for jj in 0..rows {
                                 // SAFETY: start + j0 + jj < start + columns and kk < k, so
                                 // both indices are inside the bounds asserted above; the
-                                // unchecked form keeps this copy ~1 cycle per element (it
-                                // runs on every inference call).
+                                // unchecked form keeps bounds checks out of this copy,
+                                // which runs on every inference call.
                                 unsafe {
                                     *panel.get_unchecked_mut(kk * width + j0 + jj) =
                                         *w.get_unchecked((start + j0 + jj) * k + kk);
@@ -400,7 +489,7 @@ pub(crate) fn matmul_at_b(
             gemm(1.0, a_block.t(), b_block, 1.0, &mut c);
         }
         if let Some(sums) = col_sums.as_deref_mut() {
-            super::linear::add_column_sums(a_block, sums);
+            add_column_sums(a_block, sums);
         }
         start = end;
     }
@@ -703,9 +792,28 @@ use avx512::Mode;
 
 #[cfg(test)]
 mod tests {
+    use super::paths::{on_both, with_portable, Path};
     use super::*;
     use crate::rng::Rng;
     use ndarray::Array2;
+
+    #[test]
+    fn the_test_switch_picks_the_path() {
+        let w = Array2::<f32>::zeros((3, 5));
+        let mut seen = Vec::new();
+        on_both(|path| {
+            let packed = with_packed(w.view(), Layout::AsIs, |p| p.panels.is_some());
+            assert_eq!(packed, path == Path::Avx512, "{path:?}");
+            seen.push(path);
+        });
+        assert_eq!(seen.last(), Some(&Path::Portable));
+        assert_eq!(seen.len(), 1 + usize::from(have_avx512()));
+        // The switch is restored after the portable section, also after a panic in it.
+        let before = have_avx512();
+        let caught = std::panic::catch_unwind(|| with_portable(|| panic!("inside")));
+        assert!(caught.is_err());
+        assert_eq!(have_avx512(), before);
+    }
 
     fn random(rows: usize, cols: usize, rng: &mut Rng) -> Array2<f32> {
         Array2::from_shape_simple_fn((rows, cols), || rng.uniform_f32(-1.0, 1.0))
@@ -727,139 +835,147 @@ mod tests {
 
     #[test]
     fn matmul_modes_match_a_naive_product() {
-        let mut rng = Rng::new(71);
-        for &(m, k, n) in &[
-            (1, 1, 1),
-            (7, 3, 5),
-            (13, 21, 64),
-            (25, 64, 70),
-            (50, 23, 128),
-            (19, 128, 1),
-            (30, 64, 192),
-            (6, 5, 200),
-        ] {
-            let a = random(m, k, &mut rng);
-            let b = random(k, n, &mut rng);
-            let bias: Vec<f32> = (0..n).map(|_| rng.uniform_f32(-1.0, 1.0)).collect();
-            let start = random(m, n, &mut rng);
-            let act = random(m, n, &mut rng);
-            let product = naive(&a, &b);
-            for fast in [true, false] {
-                let run = |init: Init, epilogue: Epilogue| {
-                    let mut c = start.clone();
-                    if fast {
-                        // Packed from b and from bᵀ must agree.
-                        let bt = b.t().to_owned();
-                        let mut c2 = start.clone();
-                        with_packed(b.view(), Layout::AsIs, |p| {
-                            matmul(a.view(), p, c.view_mut(), init, epilogue)
-                        });
-                        with_packed(bt.view(), Layout::Transposed, |p| {
-                            matmul(a.view(), p, c2.view_mut(), init, epilogue)
-                        });
-                        assert_eq!(c, c2);
-                    } else {
-                        matmul_portable(a.view(), b.view(), c.view_mut(), init, epilogue);
-                    }
-                    c
-                };
-                assert!(
-                    close(&run(Init::Zero, Epilogue::None), &product),
-                    "{m}x{k}x{n}"
-                );
-                let with_bias =
-                    &product + &ndarray::Array1::from_iter(bias.iter().map(|&v| v as f64));
-                assert!(close(&run(Init::Bias(&bias), Epilogue::None), &with_bias));
-                assert!(close(
-                    &run(Init::Bias(&bias), Epilogue::Relu),
-                    &with_bias.mapv(|v| v.max(0.0))
-                ));
-                let accumulated = &product + &start.mapv(|v| v as f64);
-                let masked = Array2::from_shape_fn((m, n), |(i, j)| {
-                    if act[[i, j]] > 0.0 {
-                        accumulated[[i, j]]
-                    } else {
-                        0.0
-                    }
-                });
-                assert!(close(
-                    &run(Init::Accumulate, Epilogue::ReluMask(act.view())),
-                    &masked
-                ));
+        on_both(|_path| {
+            let mut rng = Rng::new(71);
+            for &(m, k, n) in &[
+                (1, 1, 1),
+                (7, 3, 5),
+                (13, 21, 64),
+                (25, 64, 70),
+                (50, 23, 128),
+                (19, 128, 1),
+                (30, 64, 192),
+                (6, 5, 200),
+            ] {
+                let a = random(m, k, &mut rng);
+                let b = random(k, n, &mut rng);
+                let bias: Vec<f32> = (0..n).map(|_| rng.uniform_f32(-1.0, 1.0)).collect();
+                let start = random(m, n, &mut rng);
+                let act = random(m, n, &mut rng);
+                let product = naive(&a, &b);
+                for fast in [true, false] {
+                    let run = |init: Init, epilogue: Epilogue| {
+                        let mut c = start.clone();
+                        if fast {
+                            // Packed from b and from bᵀ must agree.
+                            let bt = b.t().to_owned();
+                            let mut c2 = start.clone();
+                            with_packed(b.view(), Layout::AsIs, |p| {
+                                matmul(a.view(), p, c.view_mut(), init, epilogue)
+                            });
+                            with_packed(bt.view(), Layout::Transposed, |p| {
+                                matmul(a.view(), p, c2.view_mut(), init, epilogue)
+                            });
+                            assert_eq!(c, c2);
+                        } else {
+                            matmul_portable(a.view(), b.view(), c.view_mut(), init, epilogue);
+                        }
+                        c
+                    };
+                    assert!(
+                        close(&run(Init::Zero, Epilogue::None), &product),
+                        "{m}x{k}x{n}"
+                    );
+                    let with_bias =
+                        &product + &ndarray::Array1::from_iter(bias.iter().map(|&v| v as f64));
+                    assert!(close(&run(Init::Bias(&bias), Epilogue::None), &with_bias));
+                    assert!(close(
+                        &run(Init::Bias(&bias), Epilogue::Relu),
+                        &with_bias.mapv(|v| v.max(0.0))
+                    ));
+                    let accumulated = &product + &start.mapv(|v| v as f64);
+                    let masked = Array2::from_shape_fn((m, n), |(i, j)| {
+                        if act[[i, j]] > 0.0 {
+                            accumulated[[i, j]]
+                        } else {
+                            0.0
+                        }
+                    });
+                    assert!(close(
+                        &run(Init::Accumulate, Epilogue::ReluMask(act.view())),
+                        &masked
+                    ));
+                }
             }
-        }
+        });
     }
 
     #[test]
     fn weight_gradient_product_matches_a_naive_one() {
-        let mut rng = Rng::new(72);
-        for &(m, o, i) in &[(700, 5, 21), (1030, 128, 23), (33, 192, 64), (3, 1, 128)] {
-            let a = random(m, o, &mut rng);
-            let b = random(m, i, &mut rng);
-            let start = random(o, i, &mut rng);
-            let expected = naive(&a.t().to_owned(), &b) + start.mapv(|v| v as f64);
-            let mut c = start.clone();
-            let mut sums = vec![1.0; o];
-            matmul_at_b(a.view(), b.view(), c.view_mut(), Some(&mut sums));
-            let worst = c
-                .iter()
-                .zip(expected.iter())
-                .map(|(&x, &y)| (x as f64 - y).abs())
-                .fold(0.0, f64::max);
-            // f32 sums of m terms: allow rounding that grows with m (a bug gives O(1) errors).
-            assert!(worst < 1e-7 * m as f64 + 1e-5, "{m}x{o}x{i}: worst {worst}");
-            for (j, s) in sums.iter().enumerate() {
-                let direct: f64 = 1.0 + a.column(j).iter().map(|&v| v as f64).sum::<f64>();
-                assert!((*s as f64 - direct).abs() < 1e-4, "{s} vs {direct}");
+        on_both(|_path| {
+            let mut rng = Rng::new(72);
+            for &(m, o, i) in &[(700, 5, 21), (1030, 128, 23), (33, 192, 64), (3, 1, 128)] {
+                let a = random(m, o, &mut rng);
+                let b = random(m, i, &mut rng);
+                let start = random(o, i, &mut rng);
+                let expected = naive(&a.t().to_owned(), &b) + start.mapv(|v| v as f64);
+                let mut c = start.clone();
+                let mut sums = vec![1.0; o];
+                matmul_at_b(a.view(), b.view(), c.view_mut(), Some(&mut sums));
+                let worst = c
+                    .iter()
+                    .zip(expected.iter())
+                    .map(|(&x, &y)| (x as f64 - y).abs())
+                    .fold(0.0, f64::max);
+                // f32 sums of m terms: allow rounding that grows with m (a bug gives O(1) errors).
+                assert!(worst < 1e-7 * m as f64 + 1e-5, "{m}x{o}x{i}: worst {worst}");
+                for (j, s) in sums.iter().enumerate() {
+                    let direct: f64 = 1.0 + a.column(j).iter().map(|&v| v as f64).sum::<f64>();
+                    assert!((*s as f64 - direct).abs() < 1e-4, "{s} vs {direct}");
+                }
             }
-        }
+        });
     }
 
     #[test]
     fn strided_operands_agree_with_contiguous_ones() {
-        // A column-major input (e.g. a transposed view) cannot use the row kernels and
-        // must give the same result through the fallback.
-        let mut rng = Rng::new(74);
-        let a_t = random(21, 37, &mut rng);
-        let a = a_t.t();
-        let b = random(21, 70, &mut rng);
-        let mut strided = Array2::zeros((37, 70));
-        let mut contiguous = Array2::zeros((37, 70));
-        with_packed(b.view(), Layout::AsIs, |p| {
-            matmul(a, p, strided.view_mut(), Init::Zero, Epilogue::Relu);
-            matmul(
-                a.as_standard_layout().view(),
-                p,
-                contiguous.view_mut(),
-                Init::Zero,
-                Epilogue::Relu,
-            );
+        on_both(|_path| {
+            // A column-major input (e.g. a transposed view) cannot use the row kernels and
+            // must give the same result through the fallback.
+            let mut rng = Rng::new(74);
+            let a_t = random(21, 37, &mut rng);
+            let a = a_t.t();
+            let b = random(21, 70, &mut rng);
+            let mut strided = Array2::zeros((37, 70));
+            let mut contiguous = Array2::zeros((37, 70));
+            with_packed(b.view(), Layout::AsIs, |p| {
+                matmul(a, p, strided.view_mut(), Init::Zero, Epilogue::Relu);
+                matmul(
+                    a.as_standard_layout().view(),
+                    p,
+                    contiguous.view_mut(),
+                    Init::Zero,
+                    Epilogue::Relu,
+                );
+            });
+            assert!(close(
+                &strided,
+                &naive(&a.to_owned(), &b).mapv(|v| v.max(0.0))
+            ));
+            assert!(close(
+                &contiguous,
+                &naive(&a.to_owned(), &b).mapv(|v| v.max(0.0))
+            ));
         });
-        assert!(close(
-            &strided,
-            &naive(&a.to_owned(), &b).mapv(|v| v.max(0.0))
-        ));
-        assert!(close(
-            &contiguous,
-            &naive(&a.to_owned(), &b).mapv(|v| v.max(0.0))
-        ));
     }
 
     #[test]
     fn packed_operands_nest() {
-        let mut rng = Rng::new(73);
-        let (w1, w2) = (random(5, 3, &mut rng), random(40, 70, &mut rng));
-        let x = random(4, 5, &mut rng);
-        let y = random(4, 70, &mut rng);
-        with_packed(w1.view(), Layout::AsIs, |p1| {
-            with_packed(w2.view(), Layout::Transposed, |p2| {
-                let mut c1 = Array2::zeros((4, 3));
-                let mut c2 = Array2::zeros((4, 40));
-                matmul(x.view(), p1, c1.view_mut(), Init::Zero, Epilogue::None);
-                matmul(y.view(), p2, c2.view_mut(), Init::Zero, Epilogue::None);
-                assert!(close(&c1, &naive(&x, &w1)));
-                assert!(close(&c2, &naive(&y, &w2.t().to_owned())));
-            })
+        on_both(|_path| {
+            let mut rng = Rng::new(73);
+            let (w1, w2) = (random(5, 3, &mut rng), random(40, 70, &mut rng));
+            let x = random(4, 5, &mut rng);
+            let y = random(4, 70, &mut rng);
+            with_packed(w1.view(), Layout::AsIs, |p1| {
+                with_packed(w2.view(), Layout::Transposed, |p2| {
+                    let mut c1 = Array2::zeros((4, 3));
+                    let mut c2 = Array2::zeros((4, 40));
+                    matmul(x.view(), p1, c1.view_mut(), Init::Zero, Epilogue::None);
+                    matmul(y.view(), p2, c2.view_mut(), Init::Zero, Epilogue::None);
+                    assert!(close(&c1, &naive(&x, &w1)));
+                    assert!(close(&c2, &naive(&y, &w2.t().to_owned())));
+                })
+            });
         });
     }
 }

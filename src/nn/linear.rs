@@ -131,23 +131,6 @@ impl Params for Linear {
     }
 }
 
-/// `out[j] += Σ_i a[i, j]`, row by row so the inner loop is contiguous and vectorises.
-pub(crate) fn add_column_sums(a: ArrayView2<f32>, out: &mut [f32]) {
-    assert_eq!(a.ncols(), out.len());
-    for row in a.rows() {
-        match row.as_slice() {
-            Some(row) => add_slice(out, row),
-            None => out.iter_mut().zip(row.iter()).for_each(|(o, x)| *o += x),
-        }
-    }
-}
-
-multiversion! {
-    fn add_slice(dst: &mut [f32], src: &[f32]) {
-        dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
-    }
-}
-
 multiversion! {
     fn relu_slice(x: &mut [f32]) {
         x.iter_mut().for_each(|v| *v = v.max(0.0));
@@ -190,29 +173,63 @@ pub fn relu_backward_inplace(mut d: ArrayViewMut2<f32>, y: ArrayView2<f32>) {
 mod tests {
     use super::*;
     use crate::nn::gradcheck::{
-        assert_grads_match, assert_input_grad_matches, params_f64, random_array, reference_linear,
-        to_f64,
+        assert_grads_match, assert_input_grad_matches, compare_param_grads, params_f64,
+        random_array, reference_linear, to_f64,
     };
+    use crate::nn::kernels::paths::on_both;
 
     #[test]
     fn linear_gradients_match_finite_differences() {
-        let mut rng = Rng::new(11);
-        let layer = Linear::new(4, 3, &mut rng);
-        let x = random_array((5, 4), &mut rng);
-        let probe = random_array((5, 3), &mut rng);
-        let probe64 = to_f64(&probe);
-        // L = Σ probe ⊙ (x·Wᵀ + b): a loss whose gradient reaches every output.
-        let loss =
-            |t: &[Vec<f64>], x: &Array2<f64>| (reference_linear(x, &t[0], &t[1]) * &probe64).sum();
-        let worst = (to_f64(&layer.forward(x.view()))
-            - reference_linear(&to_f64(&x), &params_f64(&layer)[0], &params_f64(&layer)[1]))
-        .fold(0.0f64, |m, d| m.max(d.abs()));
-        assert!(worst < 1e-6, "forward deviates by {worst}");
-        let mut grads = layer.zeros_like();
-        let d_x = layer.backward(x.view(), probe.view(), &mut grads);
-        assert_grads_match(&layer, &grads, |t| loss(t, &to_f64(&x)));
-        let point = params_f64(&layer);
-        assert_input_grad_matches(&x, &d_x, |x| loss(&point, x));
+        on_both(|_path| {
+            let mut rng = Rng::new(11);
+            let layer = Linear::new(4, 3, &mut rng);
+            let x = random_array((5, 4), &mut rng);
+            let probe = random_array((5, 3), &mut rng);
+            let probe64 = to_f64(&probe);
+            // L = Σ probe ⊙ (x·Wᵀ + b): a loss whose gradient reaches every output.
+            let loss = |t: &[Vec<f64>], x: &Array2<f64>| {
+                (reference_linear(x, &t[0], &t[1]) * &probe64).sum()
+            };
+            let worst = (to_f64(&layer.forward(x.view()))
+                - reference_linear(&to_f64(&x), &params_f64(&layer)[0], &params_f64(&layer)[1]))
+            .fold(0.0f64, |m, d| m.max(d.abs()));
+            assert!(worst < 1e-6, "forward deviates by {worst}");
+            let mut grads = layer.zeros_like();
+            let d_x = layer.backward(x.view(), probe.view(), &mut grads);
+            assert_grads_match(&layer, &grads, |t| loss(t, &to_f64(&x)));
+            let point = params_f64(&layer);
+            assert_input_grad_matches(&x, &d_x, |x| loss(&point, x));
+        });
+    }
+
+    #[test]
+    fn wrong_gradient_is_caught() {
+        // The gradient check itself: it passes the true gradient and fails wrong ones.
+        on_both(|_path| {
+            let mut rng = Rng::new(5);
+            let layer = Linear::new(3, 2, &mut rng);
+            let x: Array2<f32> = random_array((4, 3), &mut rng);
+            let x64 = to_f64(&x);
+            let loss = |t: &[Vec<f64>]| reference_linear(&x64, &t[0], &t[1]).mapv(|v| v * v).sum();
+            let mut grads = layer.zeros_like();
+            let d_out = layer.forward(x.view()) * 2.0;
+            layer.accumulate_grads(x.view(), d_out.view(), &mut grads);
+            compare_param_grads(&layer, &grads, loss).assert_ok();
+
+            // A 5 % error in one weight's gradient, and a bias gradient that forgot a row.
+            let mut off_by_5_percent = grads.clone();
+            off_by_5_percent.weight[[1, 2]] *= 1.05;
+            let report = compare_param_grads(&layer, &off_by_5_percent, loss);
+            assert_eq!(report.failures.len(), 1, "{:?}", report.failures);
+            let mut missing_row = grads.clone();
+            missing_row.bias -= &d_out.row(3);
+            assert_eq!(
+                compare_param_grads(&layer, &missing_row, loss)
+                    .failures
+                    .len(),
+                2
+            );
+        });
     }
 
     #[test]

@@ -1,14 +1,16 @@
-//! Numeric kernels shared by the layers: matrix products, a vectorisable `exp`, and
-//! CPU-feature dispatch for the element-wise loops.
+//! Numeric helpers shared by the layers, the bottom of the nn module: the portable matrix
+//! product, a vectorisable `exp`, CPU-feature dispatch for the element-wise loops, and
+//! small array helpers. It uses no other nn file.
 //!
-//! Matrix products go to `matrixmultiply` (through ndarray's `general_mat_mul`), which has
-//! its own AVX-512 / AVX2 kernels. The element-wise loops (gates, ReLU, Adam) are plain
-//! Rust that LLVM vectorises; [`multiversion!`] compiles them once per instruction set and
-//! picks one at run time, because the crate is built for baseline x86-64 (SSE2), where a
-//! GRU gate loop would run at a quarter of the width the CPU has.
+//! The portable matrix product goes to `matrixmultiply` (through ndarray's
+//! `general_mat_mul`), which has its own AVX-512 / AVX2 kernels; `kernels.rs` uses it where
+//! its hand-blocked AVX-512 kernels do not run. The element-wise loops (gates, ReLU, Adam)
+//! are plain Rust that LLVM vectorises; [`multiversion!`] compiles them once per
+//! instruction set and picks one at run time, because the crate is built for baseline
+//! x86-64 (SSE2), where a GRU gate loop would run at a quarter of the width the CPU has.
 
 use ndarray::linalg::general_mat_mul;
-use ndarray::{ArrayView2, ArrayViewMut2};
+use ndarray::{Array2, ArrayView2, ArrayViewMut2};
 
 /// `c = alpha · a · b + beta · c`, single-threaded (parallelism is across batch shards).
 #[inline]
@@ -53,6 +55,30 @@ macro_rules! multiversion {
     };
 }
 pub(crate) use multiversion;
+
+/// Resizes `a` to `rows × cols` if it is not already; contents are then unspecified.
+pub(crate) fn ensure_shape(a: &mut Array2<f32>, rows: usize, cols: usize) {
+    if a.dim() != (rows, cols) {
+        *a = Array2::zeros((rows, cols));
+    }
+}
+
+/// `out[j] += Σ_i a[i, j]`, row by row so the inner loop is contiguous and vectorises.
+pub(crate) fn add_column_sums(a: ArrayView2<f32>, out: &mut [f32]) {
+    assert_eq!(a.ncols(), out.len());
+    for row in a.rows() {
+        match row.as_slice() {
+            Some(row) => add_slice(out, row),
+            None => out.iter_mut().zip(row.iter()).for_each(|(o, x)| *o += x),
+        }
+    }
+}
+
+multiversion! {
+    fn add_slice(dst: &mut [f32], src: &[f32]) {
+        dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
+    }
+}
 
 /// e^x to about 2 ulp for x in [-87, 88] (clamped outside), written without branches or
 /// calls so that loops over it vectorise; libm's `expf` is a scalar call and would make

@@ -5,6 +5,7 @@ use ndarray::{s, Array2, ArrayView2, ArrayViewMut2};
 
 use super::kernels::{matmul, matmul_at_b, Epilogue, Init, Layout, PackedSet};
 use super::linear::Linear;
+use super::math::ensure_shape;
 use super::{Params, Tensor, TensorMut};
 use crate::rng::Rng;
 
@@ -60,13 +61,6 @@ fn row_blocks(rows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
     (0..rows)
         .step_by(ROW_BLOCK)
         .map(move |start| start..(start + ROW_BLOCK).min(rows))
-}
-
-/// Resizes `a` to `rows × cols` if it is not already; contents are then unspecified.
-pub(crate) fn ensure_shape(a: &mut Array2<f32>, rows: usize, cols: usize) {
-    if a.dim() != (rows, cols) {
-        *a = Array2::zeros((rows, cols));
-    }
 }
 
 impl Mlp {
@@ -418,90 +412,97 @@ mod tests {
         assert_grads_match, assert_input_grad_matches, params_f64, random_array, reference_mlp,
         to_f64,
     };
+    use crate::nn::kernels::paths::{on_both, Path};
     use ndarray::s;
 
     #[test]
     fn mlp_gradients_match_finite_differences() {
-        let mut rng = Rng::new(3);
-        let mlp = Mlp::new(&[4, 6, 5, 3], &mut rng);
-        let x = random_array((7, 4), &mut rng);
-        let probe = random_array((7, 3), &mut rng);
-        let probe64 = to_f64(&probe);
-        let loss = |t: &[Vec<f64>], x: &Array2<f64>| (reference_mlp(x, t) * &probe64).sum();
-        let point = params_f64(&mlp);
-        let worst = (to_f64(&mlp.forward(x.view())) - reference_mlp(&to_f64(&x), &point))
-            .fold(0.0f64, |m, d| m.max(d.abs()));
-        assert!(worst < 1e-6, "forward deviates by {worst}");
+        on_both(|_path| {
+            let mut rng = Rng::new(3);
+            let mlp = Mlp::new(&[4, 6, 5, 3], &mut rng);
+            let x = random_array((7, 4), &mut rng);
+            let probe = random_array((7, 3), &mut rng);
+            let probe64 = to_f64(&probe);
+            let loss = |t: &[Vec<f64>], x: &Array2<f64>| (reference_mlp(x, t) * &probe64).sum();
+            let point = params_f64(&mlp);
+            let worst = (to_f64(&mlp.forward(x.view())) - reference_mlp(&to_f64(&x), &point))
+                .fold(0.0f64, |m, d| m.max(d.abs()));
+            assert!(worst < 1e-6, "forward deviates by {worst}");
 
-        let mut tape = MlpTape::default();
-        mlp.forward_train(x.view(), &mut tape);
-        let mut grads = mlp.zeros_like();
-        let d_x = mlp
-            .backward_with_input_grad(&mut tape, probe.view(), &mut grads)
-            .to_owned();
-        assert_grads_match(&mlp, &grads, |t| loss(t, &to_f64(&x)));
-        assert_input_grad_matches(&x, &d_x, |x| loss(&point, x));
+            let mut tape = MlpTape::default();
+            mlp.forward_train(x.view(), &mut tape);
+            let mut grads = mlp.zeros_like();
+            let d_x = mlp
+                .backward_with_input_grad(&mut tape, probe.view(), &mut grads)
+                .to_owned();
+            assert_grads_match(&mlp, &grads, |t| loss(t, &to_f64(&x)));
+            assert_input_grad_matches(&x, &d_x, |x| loss(&point, x));
 
-        // backward without the input gradient gives the same parameter gradients, and a
-        // second backward accumulates.
-        let mut again = mlp.zeros_like();
-        mlp.backward(&mut tape, probe.view(), &mut again);
-        assert_eq!(again, grads);
-        mlp.backward(&mut tape, probe.view(), &mut again);
-        let doubled = &grads.layers[1].weight * 2.0;
-        assert!(again.layers[1]
-            .weight
-            .iter()
-            .zip(&doubled)
-            .all(|(a, b)| (a - b).abs() < 1e-6));
+            // backward without the input gradient gives the same parameter gradients, and a
+            // second backward accumulates.
+            let mut again = mlp.zeros_like();
+            mlp.backward(&mut tape, probe.view(), &mut again);
+            assert_eq!(again, grads);
+            mlp.backward(&mut tape, probe.view(), &mut again);
+            let doubled = &grads.layers[1].weight * 2.0;
+            assert!(again.layers[1]
+                .weight
+                .iter()
+                .zip(&doubled)
+                .all(|(a, b)| (a - b).abs() < 1e-6));
+        });
     }
 
     #[test]
     fn recomputing_the_first_layer_gives_the_same_gradients() {
-        // 8 200 rows × 128 crosses the recompute threshold; each half stays below it.
-        let mut rng = Rng::new(8);
-        let mlp = Mlp::new(&[23, 128, 3], &mut rng);
-        let x = random_array((8200, 23), &mut rng);
-        let d = random_array((8200, 3), &mut rng);
-        assert!(recompute_first(&mlp, 8200) && !recompute_first(&mlp, 4100));
-        let mut tape = MlpTape::default();
-        mlp.forward_train(x.view(), &mut tape);
-        assert_eq!(tape.output(), mlp.forward(x.view()));
-        let mut whole = mlp.zeros_like();
-        mlp.backward(&mut tape, d.view(), &mut whole);
-        let mut halves = mlp.zeros_like();
-        for rows in [s![..4100, ..], s![4100.., ..]] {
-            mlp.forward_train(x.slice(rows), &mut tape);
-            mlp.backward(&mut tape, d.slice(rows), &mut halves);
-        }
-        let mut diff = whole.clone();
-        diff.scale(-1.0);
-        diff.add_assign(&halves);
-        assert!(
-            diff.global_norm() < 1e-5 * whole.global_norm(),
-            "{}",
-            diff.global_norm()
-        );
+        on_both(|_path| {
+            // 8 200 rows × 128 crosses the recompute threshold; each half stays below it.
+            let mut rng = Rng::new(8);
+            let mlp = Mlp::new(&[23, 128, 3], &mut rng);
+            let x = random_array((8200, 23), &mut rng);
+            let d = random_array((8200, 3), &mut rng);
+            assert!(recompute_first(&mlp, 8200) && !recompute_first(&mlp, 4100));
+            let mut tape = MlpTape::default();
+            mlp.forward_train(x.view(), &mut tape);
+            assert_eq!(tape.output(), mlp.forward(x.view()));
+            let mut whole = mlp.zeros_like();
+            mlp.backward(&mut tape, d.view(), &mut whole);
+            let mut halves = mlp.zeros_like();
+            for rows in [s![..4100, ..], s![4100.., ..]] {
+                mlp.forward_train(x.slice(rows), &mut tape);
+                mlp.backward(&mut tape, d.slice(rows), &mut halves);
+            }
+            let mut diff = whole.clone();
+            diff.scale(-1.0);
+            diff.add_assign(&halves);
+            assert!(
+                diff.global_norm() < 1e-5 * whole.global_norm(),
+                "{}",
+                diff.global_norm()
+            );
+        });
     }
 
     #[test]
     fn inference_paths_agree_with_training_forward() {
-        let mut rng = Rng::new(4);
-        let mlp = Mlp::new(&[21, 64, 64, 5], &mut rng);
-        let x = random_array((192, 21), &mut rng);
-        let mut tape = MlpTape::default();
-        mlp.forward_train(x.view(), &mut tape);
-        let mut ws = MlpWorkspace::default();
-        assert_eq!(mlp.infer(x.view(), &mut ws), tape.output());
-        let mut out = Array2::zeros((192, 5));
-        mlp.infer_into(x.view(), &mut ws, out.view_mut());
-        assert_eq!(out.view(), tape.output());
-        // A smaller batch through the same workspace.
-        let head = x.slice(ndarray::s![..10, ..]);
-        assert_eq!(
-            mlp.infer(head, &mut ws),
-            tape.output().slice(ndarray::s![..10, ..])
-        );
+        on_both(|_path| {
+            let mut rng = Rng::new(4);
+            let mlp = Mlp::new(&[21, 64, 64, 5], &mut rng);
+            let x = random_array((192, 21), &mut rng);
+            let mut tape = MlpTape::default();
+            mlp.forward_train(x.view(), &mut tape);
+            let mut ws = MlpWorkspace::default();
+            assert_eq!(mlp.infer(x.view(), &mut ws), tape.output());
+            let mut out = Array2::zeros((192, 5));
+            mlp.infer_into(x.view(), &mut ws, out.view_mut());
+            assert_eq!(out.view(), tape.output());
+            // A smaller batch through the same workspace.
+            let head = x.slice(ndarray::s![..10, ..]);
+            assert_eq!(
+                mlp.infer(head, &mut ws),
+                tape.output().slice(ndarray::s![..10, ..])
+            );
+        });
     }
 
     /// Counts this thread's heap allocations, to check the inference path's promise.
@@ -535,31 +536,64 @@ mod tests {
         }
     }
 
+    /// Heap allocations of each of `calls` calls of `f`, after one warm-up call.
+    fn allocations_per_call(calls: usize, mut f: impl FnMut()) -> Vec<usize> {
+        f();
+        (0..calls)
+            .map(|_| {
+                let before = counting::allocations();
+                f();
+                counting::allocations() - before
+            })
+            .collect()
+    }
+
     #[test]
     fn warm_inference_allocates_nothing() {
-        if !crate::nn::kernels::have_avx512() {
-            // The portable path's matrixmultiply allocates a packing buffer per product.
-            return;
-        }
-        let mut work = crate::nn::workloads::QInference::new(64, 5);
-        work.act();
-        let before = counting::allocations();
-        for _ in 0..10 {
-            work.act();
-        }
-        assert_eq!(counting::allocations(), before, "Q inference allocated");
-        let mlp = Mlp::new(&[23, 128, 128, 1], &mut Rng::new(6));
-        let x = Array2::zeros((600, 23));
-        let mut out = Array2::zeros((600, 1));
-        let mut ws = MlpWorkspace::default();
-        mlp.infer_into(x.view(), &mut ws, out.view_mut());
-        let before = counting::allocations();
-        mlp.infer_into(x.view(), &mut ws, out.view_mut());
-        assert_eq!(
-            counting::allocations(),
-            before,
-            "blocked inference allocated"
-        );
+        // The rollout's Q inference (what `QPolicy::act` runs): the shared Q-net
+        // 21-64-64-5 on 64 envs × 3 agents, one row each, and the greedy argmax.
+        let q_net = Mlp::new(&[21, 64, 64, 5], &mut Rng::new(5));
+        let q_input = random_array((64 * 3, 21), &mut Rng::new(6));
+        let mut q_ws = MlpWorkspace::default();
+        let mut greedy = vec![0; 64 * 3];
+        // The reward model 23-128-128-1 scoring 600 rows: three row blocks.
+        let reward_net = Mlp::new(&[23, 128, 128, 1], &mut Rng::new(7));
+        let reward_input = random_array((600, 23), &mut Rng::new(8));
+        let mut reward_out = Array2::zeros((600, 1));
+        let mut reward_ws = MlpWorkspace::default();
+        on_both(|path| {
+            let q_calls = allocations_per_call(10, || {
+                argmax_rows(q_net.infer(q_input.view(), &mut q_ws), &mut greedy);
+            });
+            let reward_calls = allocations_per_call(10, || {
+                reward_net.infer_into(reward_input.view(), &mut reward_ws, reward_out.view_mut());
+            });
+            match path {
+                Path::Avx512 => {
+                    assert!(
+                        q_calls.iter().all(|&n| n == 0),
+                        "Q inference allocated: {q_calls:?}"
+                    );
+                    assert!(
+                        reward_calls.iter().all(|&n| n == 0),
+                        "blocked inference allocated: {reward_calls:?}"
+                    );
+                }
+                Path::Portable => {
+                    // matrixmultiply (0.3) allocates one packing buffer in every product,
+                    // so what holds here is that those are the only allocations: exactly
+                    // one per product (layers × row blocks) on every warm call, none for
+                    // the layers' own buffers.
+                    for (calls, products) in [(&q_calls, 3), (&reward_calls, 3 * 3)] {
+                        assert!(
+                            calls.iter().all(|&n| n == products),
+                            "{calls:?} allocations for {products} products"
+                        );
+                    }
+                }
+            }
+        });
+        assert!(greedy.iter().all(|&a| a < 5));
     }
 
     #[test]

@@ -43,10 +43,19 @@
 //! * No threads inside a layer; [`Shards`] splits a batch into fixed row ranges on rayon
 //!   and sums the gradients in a fixed order, so results do not depend on the thread count.
 //!   Matrix products run single-threaded on hand-blocked AVX-512 kernels (`kernels.rs`),
-//!   or on matrixmultiply where AVX-512 is missing.
+//!   or on matrixmultiply where AVX-512 is missing or `MPEDS_NN_PORTABLE=1` is set. The
+//!   unit tests run the layers on both paths.
 //! * A model made of layers implements [`Params`] by concatenating its parts' tensors
 //!   with a prefix, e.g. `self.encoder.params().into_iter().map(|t| t.prefixed("encoder"))`
-//!   (see [`GruNet`]). [`workloads`] has complete VDN, BC and reward-model steps.
+//!   (see [`GruNet`]). The trainers (`mpeds::train`) put these pieces together into
+//!   complete VDN, BC and reward-model updates.
+//!
+//! # Files
+//! Each file uses only the files before it in this chain, so there are no import cycles:
+//! `math` (portable matrix product, `exp`, CPU dispatch, array helpers) ← `kernels`
+//! (matrix products for these shapes) ← `linear` ← `mlp` ← `gru` ← `gru_net`. Beside
+//! the chain, `loss`, `optim`, `io` and `shard` (and the tests' `gradcheck`) use at most
+//! `math` and the [`Params`] interface defined here.
 
 mod gru;
 mod gru_net;
@@ -58,7 +67,6 @@ pub(crate) mod math;
 mod mlp;
 mod optim;
 mod shard;
-pub mod workloads;
 
 #[cfg(test)]
 mod gradcheck;

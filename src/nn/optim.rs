@@ -185,45 +185,48 @@ fn cosine(peak: f32, end: f32, done: u64, total: u64) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::kernels::paths::on_both;
     use crate::nn::{mse, Linear, Mlp, MlpTape};
     use crate::rng::Rng;
     use ndarray::Array2;
 
     #[test]
     fn adam_reduces_a_regression_loss() {
-        let mut rng = Rng::new(51);
-        let mut model = Mlp::new(&[3, 16, 1], &mut rng);
-        let x = Array2::from_shape_simple_fn((64, 3), || rng.uniform_f32(-1.0, 1.0));
-        let y: Vec<f32> = x
-            .rows()
-            .into_iter()
-            .map(|r| r[0] * 2.0 - r[1] + 0.5 * r[2] * r[2])
-            .collect();
-        let mut grads = model.zeros_like();
-        let mut adam = Adam::new(1e-8);
-        let mut tape = MlpTape::default();
-        let mut d = Array2::zeros((64, 1));
-        let mut losses = Vec::new();
-        for _ in 0..300 {
-            model.forward_train(x.view(), &mut tape);
-            let loss = mse(
-                tape.output().as_slice().unwrap(),
-                &y,
-                d.as_slice_mut().unwrap(),
-                64,
+        on_both(|_path| {
+            let mut rng = Rng::new(51);
+            let mut model = Mlp::new(&[3, 16, 1], &mut rng);
+            let x = Array2::from_shape_simple_fn((64, 3), || rng.uniform_f32(-1.0, 1.0));
+            let y: Vec<f32> = x
+                .rows()
+                .into_iter()
+                .map(|r| r[0] * 2.0 - r[1] + 0.5 * r[2] * r[2])
+                .collect();
+            let mut grads = model.zeros_like();
+            let mut adam = Adam::new(1e-8);
+            let mut tape = MlpTape::default();
+            let mut d = Array2::zeros((64, 1));
+            let mut losses = Vec::new();
+            for _ in 0..300 {
+                model.forward_train(x.view(), &mut tape);
+                let loss = mse(
+                    tape.output().as_slice().unwrap(),
+                    &y,
+                    d.as_slice_mut().unwrap(),
+                    64,
+                );
+                losses.push(loss);
+                grads.set_zero();
+                model.backward(&mut tape, d.view(), &mut grads);
+                adam.step(&mut model, &grads, 1e-2);
+            }
+            assert!(
+                losses[299] < 0.05 * losses[0],
+                "{} → {}",
+                losses[0],
+                losses[299]
             );
-            losses.push(loss);
-            grads.set_zero();
-            model.backward(&mut tape, d.view(), &mut grads);
-            adam.step(&mut model, &grads, 1e-2);
-        }
-        assert!(
-            losses[299] < 0.05 * losses[0],
-            "{} → {}",
-            losses[0],
-            losses[299]
-        );
-        assert_eq!(adam.updates(), 300);
+            assert_eq!(adam.updates(), 300);
+        });
     }
 
     #[test]

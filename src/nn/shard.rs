@@ -79,6 +79,68 @@ impl<S: Send> Shards<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::{softmax_cross_entropy, Mlp, MlpTape};
+    use crate::rng::Rng;
+    use ndarray::{s, Array2};
+
+    #[test]
+    fn shard_gradients_sum_to_the_batch_gradient_on_any_thread_count() {
+        // 37 rows through an MLP with a mean cross-entropy, as 1 shard and as 3; each
+        // shard divides by the whole batch's row count (`mean_over`), so the sums agree
+        // up to rounding, and the same shards on 1 or 2 threads agree bit for bit.
+        let mut rng = Rng::new(81);
+        let mlp = Mlp::new(&[6, 8, 4], &mut rng);
+        let x = Array2::from_shape_simple_fn((37, 6), || rng.uniform_f32(-1.0, 1.0));
+        let targets: Vec<usize> = (0..37).map(|i| i % 4).collect();
+        struct State {
+            tape: MlpTape,
+            d_logits: Array2<f32>,
+            grads: Mlp,
+        }
+        let run = |shards: usize, threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let ranges = shard_ranges(x.nrows(), shards);
+                let mut states = Shards::new(shards, |_| State {
+                    tape: MlpTape::default(),
+                    d_logits: Array2::zeros((0, 0)),
+                    grads: mlp.zeros_like(),
+                });
+                let losses = states.run(|i, state| {
+                    let rows = ranges[i].clone();
+                    state.d_logits = Array2::zeros((rows.len(), mlp.outputs()));
+                    mlp.forward_train(x.slice(s![rows.clone(), ..]), &mut state.tape);
+                    let loss = softmax_cross_entropy(
+                        state.tape.output(),
+                        &targets[rows],
+                        state.d_logits.view_mut(),
+                        x.nrows(),
+                    );
+                    state.grads.set_zero();
+                    mlp.backward(&mut state.tape, state.d_logits.view(), &mut state.grads);
+                    loss
+                });
+                let mut total = mlp.zeros_like();
+                states.sum_into(&mut total, |state| &state.grads);
+                (losses.iter().sum::<f32>(), total)
+            })
+        };
+        let (loss_whole, whole) = run(1, 1);
+        let (loss_sharded, sharded) = run(3, 1);
+        assert_eq!(run(3, 2), (loss_sharded, sharded.clone()));
+        assert!((loss_whole - loss_sharded).abs() < 1e-6 * loss_whole.abs());
+        let mut diff = whole.clone();
+        diff.scale(-1.0);
+        diff.add_assign(&sharded);
+        assert!(
+            diff.global_norm() < 1e-5 * whole.global_norm(),
+            "{}",
+            diff.global_norm()
+        );
+    }
 
     #[test]
     fn ranges_cover_rows_in_order() {
