@@ -79,7 +79,7 @@ fn rm_step(c: &mut Criterion) {
         let layout = Layout::new(&data, ACTIONS, cfg.input);
         assert_eq!(layout.input_width(), width);
         let net = RewardNet::new(cfg.model, &layout, cfg.hidden, &mut Rng::new(5));
-        let mut learner = Learner::new(&cfg, layout, net);
+        let mut learner = Learner::new(&cfg.update(), layout, net);
         group.bench_function(name, |b| {
             b.iter(|| black_box(learner.step(&data, &batch, &pairs).total))
         });

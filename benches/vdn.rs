@@ -33,7 +33,7 @@ fn vdn(c: &mut Criterion) {
             &team,
         );
     }
-    let mut learner = Learner::new(&cfg, n, d, spec.num_actions, &mut Rng::new(1));
+    let mut learner = Learner::new(&cfg.learner, n, d, spec.num_actions, &mut Rng::new(1));
     let mut rng = Rng::new(2);
     let mut picks = vec![0usize; 32];
     c.bench_function("vdn/update_32x26x3", |b| {
