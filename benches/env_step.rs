@@ -1,5 +1,5 @@
 //! Env-steps/s with random actions and auto-reset, at the batch sizes of the
-//! JaxMARL anchor (perf-anchors.md): one iteration = one batched step of B envs.
+//! JaxMARL comparison: one iteration = one batched step of B envs.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use mpeds::env::EnvKind;
