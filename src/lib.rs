@@ -74,6 +74,9 @@ mod tests {
     fn choices_read_as_a_sentence() {
         assert_eq!(super::one_of(&["csv"]), "csv");
         assert_eq!(super::one_of(&["zscore", "range"]), "zscore or range");
-        assert_eq!(super::one_of(&["mlp", "gru", "linear"]), "mlp, gru or linear");
+        assert_eq!(
+            super::one_of(&["mlp", "gru", "linear"]),
+            "mlp, gru or linear"
+        );
     }
 }

@@ -309,6 +309,9 @@ mod tests {
         assert_eq!(filled, 1);
         std::fs::write(dir.join("vdn.json"), r#"{"mean": 1}"#).unwrap();
         let err = read_grid(tmp.path(), "vdn.json").unwrap_err().to_string();
-        assert!(err.contains("vdn.json") && err.contains("return_mean"), "{err}");
+        assert!(
+            err.contains("vdn.json") && err.contains("return_mean"),
+            "{err}"
+        );
     }
 }

@@ -108,7 +108,12 @@ impl Layout {
     }
 
     /// `[e, t, agent, features]` for the given episodes: rows in reward order.
-    pub(crate) fn encode_batch_major(&self, data: &StepTensors, episodes: &[u32], out: &mut Vec<f32>) {
+    pub(crate) fn encode_batch_major(
+        &self,
+        data: &StepTensors,
+        episodes: &[u32],
+        out: &mut Vec<f32>,
+    ) {
         let per_step = self.agents * (self.obs_dim + self.num_actions);
         out.resize(episodes.len() * EPISODE_LEN * per_step, 0.0);
         for (k, &e) in episodes.iter().enumerate() {
@@ -120,7 +125,12 @@ impl Layout {
     }
 
     /// `[t, e, agent, features]`: the GRU's time-major layout.
-    pub(crate) fn encode_time_major(&self, data: &StepTensors, episodes: &[u32], out: &mut Vec<f32>) {
+    pub(crate) fn encode_time_major(
+        &self,
+        data: &StepTensors,
+        episodes: &[u32],
+        out: &mut Vec<f32>,
+    ) {
         let per_step = self.agents * (self.obs_dim + self.num_actions);
         let batch = episodes.len();
         out.resize(batch * EPISODE_LEN * per_step, 0.0);
@@ -187,8 +197,6 @@ pub fn episode_returns(rewards: &[f32], outputs_per_step: usize, out: &mut Vec<f
     );
 }
 
-
-
 /// Rows `t·(E·k) + e·k + i` → `(e·T + t)·k + i`.
 pub(crate) fn time_major_to_episode_major(src: &[f32], episodes: usize, k: usize, dst: &mut [f32]) {
     for t in 0..EPISODE_LEN {
@@ -209,7 +217,6 @@ pub(crate) fn episode_major_to_time_major(src: &[f32], episodes: usize, k: usize
         }
     }
 }
-
 
 /// Episodes per inference chunk: fixed, so predictions never depend on the thread count.
 const INFER_CHUNK: usize = 256;
@@ -318,9 +325,8 @@ impl RewardModel {
             )
             .into());
         }
-        let card: CardHeader = serde_json::from_value(value).map_err(|e| {
-            DataError::new(&card_path, format!("malformed reward-model card: {e}"))
-        })?;
+        let card: CardHeader = serde_json::from_value(value)
+            .map_err(|e| DataError::new(&card_path, format!("malformed reward-model card: {e}")))?;
         let mut net = RewardNet::new(card.model, &card.layout, card.hidden, &mut Rng::new(0));
         crate::nn::load_weights(&dir.join(WEIGHTS_FILE), &mut net)?;
         Ok(RewardModel {

@@ -151,12 +151,24 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
         std::fs::read(bc.join("model.safetensors")).unwrap()
     );
     let parents = card["parents"].as_array().unwrap();
-    let names: Vec<&str> = parents.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    let names: Vec<&str> = parents
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
     assert_eq!(names, ["dataset", "reward_model", "reference"]);
     let hash = mpeds::data::manifest::sha256_file;
-    assert_eq!(parents[0]["sha256"], hash(&ds.join("manifest.json")).unwrap().as_str());
-    assert_eq!(parents[1]["sha256"], hash(&rm.join("model.safetensors")).unwrap().as_str());
-    assert_eq!(parents[2]["sha256"], hash(&bc.join("model.safetensors")).unwrap().as_str());
+    assert_eq!(
+        parents[0]["sha256"],
+        hash(&ds.join("manifest.json")).unwrap().as_str()
+    );
+    assert_eq!(
+        parents[1]["sha256"],
+        hash(&rm.join("model.safetensors")).unwrap().as_str()
+    );
+    assert_eq!(
+        parents[2]["sha256"],
+        hash(&bc.join("model.safetensors")).unwrap().as_str()
+    );
     assert_eq!(card["metrics"]["episodes"], 300);
     // It is a policy for generate too.
     ok(mpeds()

@@ -147,7 +147,11 @@ fn a_guide_collects_part_of_the_replay_and_is_recorded() {
     let (g, o) = (summary("g"), summary("o"));
     let iterations = g["episodes"].as_u64().unwrap() / 32;
     assert_eq!(iterations, 40000u64.div_ceil(32 * 26), "{g}");
-    assert_eq!(g["guided_episodes"].as_u64().unwrap(), iterations / 2 * 32, "{g}");
+    assert_eq!(
+        g["guided_episodes"].as_u64().unwrap(),
+        iterations / 2 * 32,
+        "{g}"
+    );
     assert_eq!(o["guided_episodes"], 0, "{o}");
     let card: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("g/last/card.json")).unwrap())

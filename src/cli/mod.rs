@@ -34,7 +34,9 @@ pub struct Cli {
 // struct's doc comment. (A doc comment here would replace both and hide the long help.)
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    #[command(about = "Run every env with random actions: returns beside JaxMARL's, and env-steps/s")]
+    #[command(
+        about = "Run every env with random actions: returns beside JaxMARL's, and env-steps/s"
+    )]
     Demo(demo::Args),
     /// The MPE environments: list them, check them against JaxMARL, benchmark them.
     #[command(subcommand)]
@@ -66,7 +68,9 @@ pub enum Command {
     Verify(verify::Args),
     #[command(about = "Export a dataset's tables as CSV, JSON Lines or Arrow IPC")]
     Export(export::Args),
-    #[command(about = "Collect an experiment's eval results into the paper's Tables 2–7 and plots")]
+    #[command(
+        about = "Collect an experiment's eval results into the paper's Tables 2–7 and plots"
+    )]
     Report(report::Args),
 }
 

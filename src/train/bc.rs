@@ -85,7 +85,10 @@ impl Config {
     /// The first invalid setting, as the flag a user would fix.
     pub fn validate(&self) -> Result<(), String> {
         require(self.epochs > 0, "--epochs must be at least 1")?;
-        require(self.batch_episodes > 0, "--batch-episodes must be at least 1")?;
+        require(
+            self.batch_episodes > 0,
+            "--batch-episodes must be at least 1",
+        )?;
         require(self.hidden > 0, "--hidden must be at least 1")?;
         require(
             !self.head.contains(&0),
@@ -318,7 +321,11 @@ pub fn train(
     let start = std::time::Instant::now();
     let (n, d) = (data.agents, data.obs_dim);
     let (obs, actions) = (&data.obs[..], &data.actions[..]);
-    let split = EpisodeSplit::new(data.episodes, cfg.val_fraction, &mut Rng::stream(cfg.seed, 0));
+    let split = EpisodeSplit::new(
+        data.episodes,
+        cfg.val_fraction,
+        &mut Rng::stream(cfg.seed, 0),
+    );
     let as_indices = |episodes: &[u32]| episodes.iter().map(|&e| e as usize).collect::<Vec<_>>();
     let (train_eps, val) = (as_indices(&split.train), as_indices(&split.val));
 
@@ -477,13 +484,55 @@ mod tests {
         let ok = Config::default();
         assert_eq!(ok.validate(), Ok(()));
         for (bad, flag) in [
-            (Config { epochs: 0, ..ok.clone() }, "--epochs"),
-            (Config { batch_episodes: 0, ..ok.clone() }, "--batch-episodes"),
-            (Config { hidden: 0, ..ok.clone() }, "--hidden"),
-            (Config { head: vec![0], ..ok.clone() }, "--head"),
-            (Config { lr: 0.0, ..ok.clone() }, "--lr"),
-            (Config { val_fraction: -0.1, ..ok.clone() }, "--val-fraction"),
-            (Config { shards: 0, ..ok.clone() }, "shards"),
+            (
+                Config {
+                    epochs: 0,
+                    ..ok.clone()
+                },
+                "--epochs",
+            ),
+            (
+                Config {
+                    batch_episodes: 0,
+                    ..ok.clone()
+                },
+                "--batch-episodes",
+            ),
+            (
+                Config {
+                    hidden: 0,
+                    ..ok.clone()
+                },
+                "--hidden",
+            ),
+            (
+                Config {
+                    head: vec![0],
+                    ..ok.clone()
+                },
+                "--head",
+            ),
+            (
+                Config {
+                    lr: 0.0,
+                    ..ok.clone()
+                },
+                "--lr",
+            ),
+            (
+                Config {
+                    val_fraction: -0.1,
+                    ..ok.clone()
+                },
+                "--val-fraction",
+            ),
+            (
+                Config {
+                    shards: 0,
+                    ..ok.clone()
+                },
+                "shards",
+            ),
         ] {
             assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
         }

@@ -97,7 +97,10 @@ impl Config {
             (0.0..=1.0).contains(&self.support_threshold),
             "--support-threshold must be in [0, 1]",
         )?;
-        require(non_negative(self.beta), "--beta must be a non-negative number")?;
+        require(
+            non_negative(self.beta),
+            "--beta must be a non-negative number",
+        )?;
         require(
             self.kl_clip.0 <= self.kl_clip.1,
             "the KL clip range must have lo ≤ hi",

@@ -26,8 +26,8 @@ use serde::{Deserialize, Serialize};
 
 use super::reward_linear;
 use super::scaffold::{
-    non_negative, positive, require, shuffle, Card, EarlyStopping, EpisodeSplit, Result, TrainError,
-    Verdict,
+    non_negative, positive, require, shuffle, Card, EarlyStopping, EpisodeSplit, Result,
+    TrainError, Verdict,
 };
 use crate::data::manifest::{dataset_parent, LineageStep, Parent};
 use crate::data::pairs::{load_pairs, Pairs};
@@ -45,7 +45,6 @@ pub use crate::reward_model::{InputKind, Layout, ModelKind, RewardNet};
 // ================================================================================
 // Config
 // ================================================================================
-
 
 /// Every hyper-parameter of a reward-model run; saved into the model card. Defaults
 /// ([`Config::for_env`]) are the reference code's (`train/reward_model.py`,
@@ -92,7 +91,6 @@ pub struct Config {
     pub shards: usize,
 }
 
-
 impl Config {
     /// The paper's and reference code's settings for `env`.
     pub fn for_env(env: EnvKind) -> Config {
@@ -124,9 +122,15 @@ impl Config {
     /// The first invalid setting, as the flag a user would fix.
     pub fn validate(&self) -> Result<(), String> {
         require(self.hidden > 0, "--hidden must be at least 1")?;
-        require(non_negative(self.alpha), "--alpha must be a finite number ≥ 0")?;
+        require(
+            non_negative(self.alpha),
+            "--alpha must be a finite number ≥ 0",
+        )?;
         require(positive(self.lr), "--lr must be a positive number")?;
-        require(self.batch_episodes > 0, "--batch-episodes must be at least 1")?;
+        require(
+            self.batch_episodes > 0,
+            "--batch-episodes must be at least 1",
+        )?;
         require(self.epochs > 0, "--epochs must be at least 1")?;
         require(
             (0.0..1.0).contains(&self.val_fraction),
@@ -140,7 +144,10 @@ impl Config {
             positive(self.adam_eps) && non_negative(self.weight_decay),
             "adam_eps must be positive and weight_decay ≥ 0",
         )?;
-        require(positive(self.max_grad_norm), "max_grad_norm must be positive")
+        require(
+            positive(self.max_grad_norm),
+            "max_grad_norm must be positive",
+        )
     }
 
     /// The settings one update uses.
@@ -829,7 +836,9 @@ mod tests {
             hidden: 4,
             ..Config::for_env(EnvKind::Spread)
         };
-        let fitted = Trainer::new(cfg, &data, &pairs, 5).unwrap().fit(&mut |_| {});
+        let fitted = Trainer::new(cfg, &data, &pairs, 5)
+            .unwrap()
+            .fit(&mut |_| {});
         assert_eq!(fitted.best_epoch, 1);
     }
 
@@ -838,13 +847,55 @@ mod tests {
         let ok = Config::for_env(EnvKind::Tag);
         assert_eq!(ok.validate(), Ok(()));
         for (bad, flag) in [
-            (Config { hidden: 0, ..ok.clone() }, "--hidden"),
-            (Config { lr: f32::NAN, ..ok.clone() }, "--lr"),
-            (Config { alpha: -1.0, ..ok.clone() }, "--alpha"),
-            (Config { epochs: 0, ..ok.clone() }, "--epochs"),
-            (Config { batch_episodes: 0, ..ok.clone() }, "--batch-episodes"),
-            (Config { val_fraction: 1.0, ..ok.clone() }, "--val-fraction"),
-            (Config { shards: 0, ..ok.clone() }, "shards"),
+            (
+                Config {
+                    hidden: 0,
+                    ..ok.clone()
+                },
+                "--hidden",
+            ),
+            (
+                Config {
+                    lr: f32::NAN,
+                    ..ok.clone()
+                },
+                "--lr",
+            ),
+            (
+                Config {
+                    alpha: -1.0,
+                    ..ok.clone()
+                },
+                "--alpha",
+            ),
+            (
+                Config {
+                    epochs: 0,
+                    ..ok.clone()
+                },
+                "--epochs",
+            ),
+            (
+                Config {
+                    batch_episodes: 0,
+                    ..ok.clone()
+                },
+                "--batch-episodes",
+            ),
+            (
+                Config {
+                    val_fraction: 1.0,
+                    ..ok.clone()
+                },
+                "--val-fraction",
+            ),
+            (
+                Config {
+                    shards: 0,
+                    ..ok.clone()
+                },
+                "shards",
+            ),
         ] {
             assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
         }

@@ -84,7 +84,10 @@ pub fn fit(
     // Scale of each feature over the training episodes (constant features get 1).
     let mut scale = vec![1.0f64; width];
     for (j, s) in scale.iter_mut().enumerate() {
-        let col: Vec<f64> = train_episodes.iter().map(|&e| phi[[e as usize, j]]).collect();
+        let col: Vec<f64> = train_episodes
+            .iter()
+            .map(|&e| phi[[e as usize, j]])
+            .collect();
         let mean = col.iter().sum::<f64>() / col.len().max(1) as f64;
         let var = col.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / col.len().max(1) as f64;
         if var > 1e-12 {

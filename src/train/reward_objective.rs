@@ -19,8 +19,8 @@ use serde::Serialize;
 use crate::data::tensor::StepTensors;
 use crate::env::EPISODE_LEN;
 use crate::nn::{
-    bradley_terry, shard_ranges, step_smoothness, variance, Adam, GruNetTape, LrSchedule,
-    MlpTape, Params, Shards,
+    bradley_terry, shard_ranges, step_smoothness, variance, Adam, GruNetTape, LrSchedule, MlpTape,
+    Params, Shards,
 };
 use crate::reward_model::{
     episode_major_to_time_major, episode_returns, time_major_to_episode_major, Layout, RewardNet,
@@ -354,7 +354,6 @@ fn backward(net: &RewardNet, layout: &Layout, d_rewards: &[f32], shard: &mut Sha
         _ => unreachable!("gradient holder built from the same network"),
     }
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -330,7 +330,11 @@ mod tests {
         assert_eq!(stop.observe(1, 1.0, true), Verdict::Improved);
         assert_eq!(stop.observe(2, 1.5, true), Verdict::Worse);
         assert_eq!(stop.observe(3, 0.5, true), Verdict::Improved);
-        assert_eq!(stop.observe(4, 0.5, true), Verdict::Worse, "equal is not better");
+        assert_eq!(
+            stop.observe(4, 0.5, true),
+            Verdict::Worse,
+            "equal is not better"
+        );
         assert_eq!(stop.observe(5, 0.9, true), Verdict::Stop);
         assert_eq!(stop.best_epoch(), 3);
         // patience 0 never stops; a baseline that nothing beats keeps epoch 0.

@@ -376,7 +376,14 @@ pub fn train(
                     updates,
                     env_steps,
                 };
-                save_checkpoint(&out.join("best"), kind, &learner.online, cfg, &metrics, &parents)?;
+                save_checkpoint(
+                    &out.join("best"),
+                    kind,
+                    &learner.online,
+                    cfg,
+                    &metrics,
+                    &parents,
+                )?;
             }
             let point = CurvePoint {
                 updates,
@@ -469,7 +476,14 @@ pub fn train_dir(
     cfg.validate().map_err(TrainError::Config)?;
     let dir = OutputDir::create(out, force)?;
     let (mut summary, curve) = train(kind, &cfg, guide, init, save_at, &dir.tmp, report)?;
-    let mut csv = CurveCsv::new(&["updates", "env_steps", "epsilon", "loss", "test_return", "seconds"]);
+    let mut csv = CurveCsv::new(&[
+        "updates",
+        "env_steps",
+        "epsilon",
+        "loss",
+        "test_return",
+        "seconds",
+    ]);
     for p in &curve {
         csv.row(&[
             &p.updates,
@@ -517,7 +531,12 @@ mod tests {
             let mut guided = 0;
             for k in 0..200u64 {
                 guided += u64::from(guided_iteration(k, fraction));
-                assert_eq!(guided, ((k + 1) as f64 * fraction).floor() as u64, "f {fraction}, K {}", k + 1);
+                assert_eq!(
+                    guided,
+                    ((k + 1) as f64 * fraction).floor() as u64,
+                    "f {fraction}, K {}",
+                    k + 1
+                );
             }
         }
         // f = ½: every other iteration, starting with the second.
@@ -539,14 +558,62 @@ mod tests {
             (learner(|l| l.hidden = vec![64, 0]), "--hidden"),
             (learner(|l| l.gamma = 1.5), "gamma"),
             (learner(|l| l.cql_alpha = f32::NAN), "--cql"),
-            (Config { num_envs: 0, ..ok.clone() }, "--num-envs"),
-            (Config { test_episodes: 0, ..ok.clone() }, "--test-episodes"),
-            (Config { target_update_interval: 0, ..ok.clone() }, "target update interval"),
-            (Config { buffer_episodes: 8, ..ok.clone() }, "replay buffer"),
-            (Config { lr_end: 0.0, ..ok.clone() }, "--lr-end"),
-            (Config { epsilon_end: 1.5, ..ok.clone() }, "--epsilon-end"),
-            (Config { guide_fraction: -0.5, ..ok.clone() }, "--guide-fraction"),
-            (Config { guide_steps: 10, ..ok.clone() }, "--guide-steps needs --guide"),
+            (
+                Config {
+                    num_envs: 0,
+                    ..ok.clone()
+                },
+                "--num-envs",
+            ),
+            (
+                Config {
+                    test_episodes: 0,
+                    ..ok.clone()
+                },
+                "--test-episodes",
+            ),
+            (
+                Config {
+                    target_update_interval: 0,
+                    ..ok.clone()
+                },
+                "target update interval",
+            ),
+            (
+                Config {
+                    buffer_episodes: 8,
+                    ..ok.clone()
+                },
+                "replay buffer",
+            ),
+            (
+                Config {
+                    lr_end: 0.0,
+                    ..ok.clone()
+                },
+                "--lr-end",
+            ),
+            (
+                Config {
+                    epsilon_end: 1.5,
+                    ..ok.clone()
+                },
+                "--epsilon-end",
+            ),
+            (
+                Config {
+                    guide_fraction: -0.5,
+                    ..ok.clone()
+                },
+                "--guide-fraction",
+            ),
+            (
+                Config {
+                    guide_steps: 10,
+                    ..ok.clone()
+                },
+                "--guide-steps needs --guide",
+            ),
         ] {
             assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
         }

@@ -53,7 +53,10 @@ impl Default for UpdateConfig {
 
 impl UpdateConfig {
     pub fn validate(&self) -> Result<(), String> {
-        require(self.batch_episodes > 0, "--batch-episodes must be at least 1")?;
+        require(
+            self.batch_episodes > 0,
+            "--batch-episodes must be at least 1",
+        )?;
         require(
             !self.hidden.is_empty() && !self.hidden.contains(&0),
             "--hidden needs one or more positive widths, e.g. 64,64",
@@ -66,7 +69,10 @@ impl UpdateConfig {
             self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma),
             "gamma must be in [0, 1]",
         )?;
-        require(non_negative(self.cql_alpha), "--cql must be a non-negative number")
+        require(
+            non_negative(self.cql_alpha),
+            "--cql must be a non-negative number",
+        )
     }
 }
 
@@ -304,4 +310,3 @@ const ARCHITECTURE: &str =
 pub fn q_header(kind: EnvKind, net: &Mlp, trainer: &'static str) -> PolicyHeader {
     PolicyHeader::new(CARD_KIND, ARCHITECTURE, net.sizes(), kind, trainer)
 }
-
