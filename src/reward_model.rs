@@ -13,7 +13,7 @@ use ndarray::ArrayView2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::data::manifest::{sha256_file, LineageStep, Parent};
+use crate::data::manifest::{file_parent, LineageStep};
 use crate::data::score::{write_scores, ScoreSummary};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset};
@@ -390,22 +390,18 @@ impl RewardModel {
         Ok(())
     }
 
-    /// The model as a lineage parent: its path and the hash of its weights.
-    pub fn parent(&self, name: &str) -> Result<Parent> {
-        Ok(Parent {
-            name: Some(name.into()),
-            path: self.dir.display().to_string(),
-            sha256: sha256_file(&self.dir.join(WEIGHTS_FILE))?,
-        })
-    }
-
     /// `score`: fills `pred_reward` and `pred_return` of `ds` and records a `score` step
     /// whose parent is the model's weights.
     pub fn score_dataset(&self, ds: &Dataset, args: &[String]) -> Result<ScoreSummary> {
         self.check_fits(ds)?;
         let data = load_steps(ds, false)?;
         let (per_step, returns) = self.score(&data);
-        let step = LineageStep::new("score", args, None, vec![self.parent("model")?]);
+        let step = LineageStep::new(
+            "score",
+            args,
+            None,
+            vec![file_parent(Some("model"), &self.dir, WEIGHTS_FILE)?],
+        );
         Ok(write_scores(ds, &data.ids, &per_step, &returns, step)?)
     }
 }

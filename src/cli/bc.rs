@@ -82,7 +82,6 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         seed: a.seed,
         ..Config::default()
     };
-    cfg.validate().map_err(anyhow::Error::msg)?;
     let bar = super::progress_bar(cfg.epochs as u64, "epochs");
     let summary = train_dataset(&a.dataset, &cfg, &a.output, a.force, &mut |p| {
         if let Some(b) = &bar {

@@ -124,7 +124,6 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         cfg.lr = lr;
     }
     cfg.seed = args.seed;
-    cfg.validate().map_err(anyhow::Error::msg)?;
 
     let bar = super::progress_bar(0, "updates");
     if let Some(b) = &bar {

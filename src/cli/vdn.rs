@@ -202,7 +202,6 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         seed: a.seed,
         ..Config::default()
     };
-    cfg.validate().map_err(anyhow::Error::msg)?;
     let bar = super::progress_bar(a.timesteps, "env steps");
     let summary = train_dir(a.env, cfg, &a.save_at, &a.output, a.force, &mut |p| {
         if let Some(b) = &bar {
@@ -253,7 +252,6 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
         seed: a.seed,
         ..defaults
     };
-    cfg.validate().map_err(anyhow::Error::msg)?;
     let bar = super::progress_bar(cfg.updates, "updates");
     let summary = offline::finetune_dir(
         &a.dataset,

@@ -216,10 +216,15 @@ pub fn hex(bytes: &[u8]) -> String {
 /// A parent entry for a dataset directory: its manifest's hash, which covers the
 /// hashes of all its tables.
 pub fn dataset_parent(name: Option<&str>, dir: &Path) -> Result<Parent> {
-    let m = dir.join(super::MANIFEST_FILE);
+    file_parent(name, dir, super::MANIFEST_FILE)
+}
+
+/// A parent entry for the directory `dir`, identified by the hash of its file `file`
+/// (a model's weights, a dataset's manifest).
+pub fn file_parent(name: Option<&str>, dir: &Path, file: &str) -> Result<Parent> {
     Ok(Parent {
         name: name.map(String::from),
         path: dir.display().to_string(),
-        sha256: sha256_file(&m)?,
+        sha256: sha256_file(&dir.join(file))?,
     })
 }

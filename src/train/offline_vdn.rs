@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use super::scaffold::{non_negative, positive, require, Card, Result, TrainError};
 use super::vdn_update::{q_header, Learner, Replay, UpdateConfig};
-use crate::data::manifest::{dataset_parent, sha256_file, Parent};
+use crate::data::manifest::{dataset_parent, file_parent, Parent};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset, OutputDir};
 use crate::env::{EnvKind, EPISODE_LEN};
@@ -327,17 +327,10 @@ pub fn finetune_dir(
     let num_actions = kind.scenario().spec().num_actions;
     let (rewards, stats) = team_rewards(cfg, &pred, &log_probs, data.agents, num_actions);
     let support = (cfg.support_threshold > 0.0).then_some(masks);
-    let weights = |dir: &Path, name: &str| -> Result<Parent> {
-        Ok(Parent {
-            name: Some(name.into()),
-            path: dir.display().to_string(),
-            sha256: sha256_file(&dir.join(nn::WEIGHTS_FILE))?,
-        })
-    };
     let parents = vec![
         dataset_parent(Some("dataset"), dataset)?,
-        model.parent("reward_model")?,
-        weights(reference, "reference")?,
+        file_parent(Some("reward_model"), reward_model, nn::WEIGHTS_FILE)?,
+        file_parent(Some("reference"), reference, nn::WEIGHTS_FILE)?,
     ];
     let dir = OutputDir::create(out, force)?;
     let (net, updates, loss) = train(&data, &rewards, support, num_actions, cfg, report)?;

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::scaffold::{positive, require, Card, CurveCsv, Fixed, Result, TrainError};
 pub use super::vdn_update::{q_header, Learner, Replay, UpdateConfig};
-use crate::data::manifest::{sha256_file, Parent};
+use crate::data::manifest::{file_parent, Parent};
 use crate::data::{atomic_write, OutputDir};
 use crate::env::{EnvKind, EPISODE_LEN};
 use crate::nn::{Mlp, NnError, Params, WEIGHTS_FILE};
@@ -245,11 +245,7 @@ impl InitialNetwork {
         }
         Ok(InitialNetwork {
             net: policy.net,
-            source: Parent {
-                name: Some("init".into()),
-                path: dir.display().to_string(),
-                sha256: sha256_file(&dir.join(WEIGHTS_FILE))?,
-            },
+            source: file_parent(Some("init"), dir, WEIGHTS_FILE)?,
         })
     }
 }
@@ -459,6 +455,7 @@ pub fn train_dir(
     force: bool,
     report: &mut dyn FnMut(&CurvePoint),
 ) -> Result<TrainSummary> {
+    cfg.validate().map_err(TrainError::Config)?;
     let guide = match &cfg.guide {
         Some(spec) => Some(crate::policy::load(spec, kind).map_err(TrainError::Config)?),
         None => None,
@@ -473,7 +470,6 @@ pub fn train_dir(
         }
         None => None,
     };
-    cfg.validate().map_err(TrainError::Config)?;
     let dir = OutputDir::create(out, force)?;
     let (mut summary, curve) = train(kind, &cfg, guide, init, save_at, &dir.tmp, report)?;
     let mut csv = CurveCsv::new(&[
