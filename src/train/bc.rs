@@ -478,64 +478,23 @@ pub fn train_dataset(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::train::scaffold::assert_refused;
 
     #[test]
     fn every_invalid_setting_is_refused_by_name() {
-        let ok = Config::default();
-        assert_eq!(ok.validate(), Ok(()));
-        for (bad, flag) in [
-            (
-                Config {
-                    epochs: 0,
-                    ..ok.clone()
-                },
-                "--epochs",
-            ),
-            (
-                Config {
-                    batch_episodes: 0,
-                    ..ok.clone()
-                },
-                "--batch-episodes",
-            ),
-            (
-                Config {
-                    hidden: 0,
-                    ..ok.clone()
-                },
-                "--hidden",
-            ),
-            (
-                Config {
-                    head: vec![0],
-                    ..ok.clone()
-                },
-                "--head",
-            ),
-            (
-                Config {
-                    lr: 0.0,
-                    ..ok.clone()
-                },
-                "--lr",
-            ),
-            (
-                Config {
-                    val_fraction: -0.1,
-                    ..ok.clone()
-                },
-                "--val-fraction",
-            ),
-            (
-                Config {
-                    shards: 0,
-                    ..ok.clone()
-                },
-                "shards",
-            ),
-        ] {
-            assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
-        }
+        assert_refused(
+            &Config::default(),
+            Config::validate,
+            &[
+                (|c| c.epochs = 0, "--epochs"),
+                (|c| c.batch_episodes = 0, "--batch-episodes"),
+                (|c| c.hidden = 0, "--hidden"),
+                (|c| c.head = vec![0], "--head"),
+                (|c| c.lr = 0.0, "--lr"),
+                (|c| c.val_fraction = -0.1, "--val-fraction"),
+                (|c| c.shards = 0, "shards"),
+            ],
+        );
     }
 
     #[test]

@@ -801,6 +801,7 @@ pub fn train_dataset(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::train::scaffold::assert_refused;
 
     fn tiny(episodes: usize) -> (StepTensors, Pairs) {
         let data = StepTensors {
@@ -844,60 +845,18 @@ mod tests {
 
     #[test]
     fn every_invalid_setting_is_refused_by_name() {
-        let ok = Config::for_env(EnvKind::Tag);
-        assert_eq!(ok.validate(), Ok(()));
-        for (bad, flag) in [
-            (
-                Config {
-                    hidden: 0,
-                    ..ok.clone()
-                },
-                "--hidden",
-            ),
-            (
-                Config {
-                    lr: f32::NAN,
-                    ..ok.clone()
-                },
-                "--lr",
-            ),
-            (
-                Config {
-                    alpha: -1.0,
-                    ..ok.clone()
-                },
-                "--alpha",
-            ),
-            (
-                Config {
-                    epochs: 0,
-                    ..ok.clone()
-                },
-                "--epochs",
-            ),
-            (
-                Config {
-                    batch_episodes: 0,
-                    ..ok.clone()
-                },
-                "--batch-episodes",
-            ),
-            (
-                Config {
-                    val_fraction: 1.0,
-                    ..ok.clone()
-                },
-                "--val-fraction",
-            ),
-            (
-                Config {
-                    shards: 0,
-                    ..ok.clone()
-                },
-                "shards",
-            ),
-        ] {
-            assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
-        }
+        assert_refused(
+            &Config::for_env(EnvKind::Tag),
+            Config::validate,
+            &[
+                (|c| c.hidden = 0, "--hidden"),
+                (|c| c.lr = f32::NAN, "--lr"),
+                (|c| c.alpha = -1.0, "--alpha"),
+                (|c| c.epochs = 0, "--epochs"),
+                (|c| c.batch_episodes = 0, "--batch-episodes"),
+                (|c| c.val_fraction = 1.0, "--val-fraction"),
+                (|c| c.shards = 0, "shards"),
+            ],
+        );
     }
 }

@@ -292,6 +292,23 @@ impl Display for Fixed {
     }
 }
 
+/// Test helper: `ok` validates, and each case's change makes `validate` fail with a
+/// message naming the flag.
+#[cfg(test)]
+pub(crate) fn assert_refused<C: Clone>(
+    ok: &C,
+    validate: fn(&C) -> Result<(), String>,
+    cases: &[(fn(&mut C), &str)],
+) {
+    assert_eq!(validate(ok), Ok(()));
+    for (change, flag) in cases {
+        let mut bad = ok.clone();
+        change(&mut bad);
+        let err = validate(&bad).expect_err(flag);
+        assert!(err.contains(flag), "{flag}: {err}");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -520,6 +520,7 @@ pub fn train_dir(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::train::scaffold::assert_refused;
 
     #[test]
     fn guided_iterations_are_the_fraction_spread_evenly() {
@@ -542,76 +543,23 @@ mod tests {
 
     #[test]
     fn every_invalid_setting_is_refused_by_name() {
-        let ok = Config::default();
-        assert_eq!(ok.validate(), Ok(()));
-        let learner = |f: fn(&mut UpdateConfig)| {
-            let mut cfg = ok.clone();
-            f(&mut cfg.learner);
-            cfg
-        };
-        for (bad, flag) in [
-            (learner(|l| l.batch_episodes = 0), "--batch-episodes"),
-            (learner(|l| l.hidden = vec![64, 0]), "--hidden"),
-            (learner(|l| l.gamma = 1.5), "gamma"),
-            (learner(|l| l.cql_alpha = f32::NAN), "--cql"),
-            (
-                Config {
-                    num_envs: 0,
-                    ..ok.clone()
-                },
-                "--num-envs",
-            ),
-            (
-                Config {
-                    test_episodes: 0,
-                    ..ok.clone()
-                },
-                "--test-episodes",
-            ),
-            (
-                Config {
-                    target_update_interval: 0,
-                    ..ok.clone()
-                },
-                "target update interval",
-            ),
-            (
-                Config {
-                    buffer_episodes: 8,
-                    ..ok.clone()
-                },
-                "replay buffer",
-            ),
-            (
-                Config {
-                    lr_end: 0.0,
-                    ..ok.clone()
-                },
-                "--lr-end",
-            ),
-            (
-                Config {
-                    epsilon_end: 1.5,
-                    ..ok.clone()
-                },
-                "--epsilon-end",
-            ),
-            (
-                Config {
-                    guide_fraction: -0.5,
-                    ..ok.clone()
-                },
-                "--guide-fraction",
-            ),
-            (
-                Config {
-                    guide_steps: 10,
-                    ..ok.clone()
-                },
-                "--guide-steps needs --guide",
-            ),
-        ] {
-            assert!(bad.validate().unwrap_err().contains(flag), "{flag}");
-        }
+        assert_refused(
+            &Config::default(),
+            Config::validate,
+            &[
+                (|c| c.learner.batch_episodes = 0, "--batch-episodes"),
+                (|c| c.learner.hidden = vec![64, 0], "--hidden"),
+                (|c| c.learner.gamma = 1.5, "gamma"),
+                (|c| c.learner.cql_alpha = f32::NAN, "--cql"),
+                (|c| c.num_envs = 0, "--num-envs"),
+                (|c| c.test_episodes = 0, "--test-episodes"),
+                (|c| c.target_update_interval = 0, "target update interval"),
+                (|c| c.buffer_episodes = 8, "replay buffer"),
+                (|c| c.lr_end = 0.0, "--lr-end"),
+                (|c| c.epsilon_end = 1.5, "--epsilon-end"),
+                (|c| c.guide_fraction = -0.5, "--guide-fraction"),
+                (|c| c.guide_steps = 10, "--guide-steps needs --guide"),
+            ],
+        );
     }
 }
