@@ -1,10 +1,14 @@
 # The paper's experiment (MARLHF, Tables 2–7) as a dependency graph of mpeds verbs.
 #
-#   make quick      reduced profile: 3,840 episodes per dataset, short training (about
-#                   9 minutes on 2 cores once mpeds is built)
+#   make quick      reduced profile: 3,840 episodes per dataset, short training
 #   make paper      the full protocol: 38,400 episodes per dataset, so with the same 10
-#                   pairs per episode 10× the pairs (about 80 minutes on 2 cores)
+#                   pairs per episode 10× the pairs
 #   make quick ENVS=spread          one env only
+#   make quick SEEDS="0 1 2"        the trained steps' seeds (default 0 1 2; SEEDS=0 is
+#                                   the single run of earlier versions)
+#   make quick JOBS=1               steps one at a time (default 2: side by side; the
+#                                   results are the same bytes either way)
+#   make times PROFILE=quick        wall and CPU time per verb, from the step log
 #   make clean-quick / clean-paper  remove a profile's runs and results
 #   make active     active query selection against uniform labels on the quick
 #                   Diversified data of spread and tag → results/active/active.md
@@ -15,13 +19,22 @@
 # sources → mix Diversified, Mix-Expert, Pure-Expert → label (simulated human, the only
 # step that reads true returns) → reward train → score → filter at 1.0/0.8/0.6/0.4 →
 # BC → eval → offline VDN fine-tune (learned reward + KL to that BC) → eval →
-# results/<profile>/tables.md and plots (`mpeds report`). Steps that are up to date are
-# not rerun; every seed is on the command lines below and in each manifest and card.
-# Datasets and models go to runs/<profile>/ (not committed), eval results and tables
-# to results/<profile>/.
+# results/<profile>/tables.md, cells.csv and plots (`mpeds report`). Steps that are up
+# to date are not rerun; every seed is on the command lines below and in each manifest
+# and card. Datasets and models go to runs/<profile>/ (not committed), eval results and
+# tables to results/<profile>/.
+#
+# Seeds: the datasets are the benchmark and are built once; every trained step (reward
+# model, BC, fine-tune) and its eval runs once per seed k of SEEDS, in
+# runs/<profile>/<env>/<mix>/seed-<k>/ and results/<profile>/<env>/<mix>/[<ratio>/]seed-<k>/,
+# with each base seed moved by 100·k (k = 0: the seeds of the single-seed protocol).
+# Every mpeds step appends its start, end, wall and CPU seconds to runs/<profile>/steps.tsv
+# (MPEDS_STEP_LOG), so a run's time is measured even when make resumes it later.
 
 PROFILE ?= quick
 ENVS ?= spread reference tag
+SEEDS ?= 0 1 2
+JOBS ?= 2
 MIXES := diversified mix-expert pure-expert
 RATIOS := 1.0 0.8 0.6 0.4
 
@@ -46,21 +59,28 @@ MPEDS := $(TARGET_DIR)/release/mpeds
 RUNS := runs/$(PROFILE)
 RES := results/$(PROFILE)
 POL := datasets/policies
+export MPEDS_STEP_LOG := $(abspath $(RUNS))/steps.tsv
+
+# Seed k's value of base seed $(1): $(1) + 100·$(2).
+sd = $(shell echo $$(($(1) + 100 * $(2))))
 
 .DELETE_ON_ERROR:
-.PHONY: quick paper all report bin install clean-quick clean-paper active active-report clean-active
+.PHONY: quick paper all report bin install clean-quick clean-paper active active-report clean-active times
 
 # Build first (a no-op when up to date), so the runs never use a stale binary. The
 # build is the test command's (`cargo test --release` builds the same binary): a plain
 # `cargo build` resolves the dependencies' features without the dev-dependencies and
 # would compile polars a second time.
 BUILD := cargo test --release --no-run --quiet
+# The steps run $(JOBS) at a time, each step's output printed whole when it ends.
 quick:
 	$(BUILD)
-	@$(MAKE) --no-print-directory PROFILE=quick report
+	@mkdir -p runs/quick
+	@$(MAKE) --no-print-directory -j$(JOBS) --output-sync=target PROFILE=quick report
 paper:
 	$(BUILD)
-	@$(MAKE) --no-print-directory PROFILE=paper report
+	@mkdir -p runs/paper
+	@$(MAKE) --no-print-directory -j$(JOBS) --output-sync=target PROFILE=paper report
 
 bin:
 	$(BUILD)
@@ -114,54 +134,84 @@ $(RUNS)/$(1)/pure-expert/labelled: $(RUNS)/$(1)/src/expert/manifest.json
 	touch $$@
 endef
 
-# ---- per env and mix: reward model, score ------------------------------------------
+# ---- per env, mix and seed: reward model, score ------------------------------------
 
-define MIX_RULES
-$(RUNS)/$(1)/$(2)/rm/card.json: $(RUNS)/$(1)/$(2)/labelled
-	$(MPEDS) reward train $(RUNS)/$(1)/$(2)/data -o $$(@D) --seed 41 --force
-$(RES)/$(1)/$(2)/rm.json: $(RUNS)/$(1)/$(2)/rm/card.json
+# $(1) env, $(2) mix, $(3) seed index k. The scored copy of the data is the seed's own:
+# each seed's reward model filters the same episodes differently.
+define SEED_RULES
+$(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json: $(RUNS)/$(1)/$(2)/labelled
+	$(MPEDS) reward train $(RUNS)/$(1)/$(2)/data -o $$(@D) --seed $(call sd,41,$(3)) --force
+$(RES)/$(1)/$(2)/seed-$(3)/rm.json: $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
 	@mkdir -p $$(@D)
 	cp $$< $$@
-$(RUNS)/$(1)/$(2)/scored: $(RUNS)/$(1)/$(2)/rm/card.json
-	$(MPEDS) score --model $(RUNS)/$(1)/$(2)/rm $(RUNS)/$(1)/$(2)/data
+$(RUNS)/$(1)/$(2)/seed-$(3)/scored: $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
+	rm -rf $$(@D)/data
+	cp -r $(RUNS)/$(1)/$(2)/data $$(@D)/data
+	$(MPEDS) score --model $$(@D)/rm $$(@D)/data
 	touch $$@
 endef
 
-# ---- per env, mix and ratio: filter, BC, fine-tune, evals --------------------------
+# ---- per env, mix, seed and ratio: filter, BC, fine-tune, evals --------------------
 
 # The fine-tune learns from the whole mix (the learned reward is its signal; the
 # filter acts through the BC reference), as the reference code's offline VDN does.
+# $(1) env, $(2) mix, $(3) seed index, $(4) ratio. Each seed evaluates on its own test
+# episodes (seed 1000003 + 100·k), so the intervals hold the evaluation's noise too.
 define RATIO_RULES
-$(RUNS)/$(1)/$(2)/$(3)/data/manifest.json: $(RUNS)/$(1)/$(2)/scored
-	$(MPEDS) filter --ratio $(3) $(RUNS)/$(1)/$(2)/data -o $$(@D) --force
-$(RUNS)/$(1)/$(2)/$(3)/bc/card.json: $(RUNS)/$(1)/$(2)/$(3)/data/manifest.json
-	$(MPEDS) bc train $$(<D) -o $$(@D) --epochs $(BC_EPOCHS) --seed 51 --force
-$(RUNS)/$(1)/$(2)/$(3)/vdn/card.json: $(RUNS)/$(1)/$(2)/$(3)/bc/card.json $(RUNS)/$(1)/$(2)/rm/card.json
-	$(MPEDS) vdn finetune $(RUNS)/$(1)/$(2)/data --reward-model $(RUNS)/$(1)/$(2)/rm \
-	  --reference $(RUNS)/$(1)/$(2)/$(3)/bc $(FT_UPDATES) --seed 61 -o $$(@D) --force
-$(RES)/$(1)/$(2)/$(3)/bc.json: $(RUNS)/$(1)/$(2)/$(3)/bc/card.json
+$(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json: $(RUNS)/$(1)/$(2)/seed-$(3)/scored
+	$(MPEDS) filter --ratio $(4) $(RUNS)/$(1)/$(2)/seed-$(3)/data -o $$(@D) --force
+$(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json
+	$(MPEDS) bc train $$(<D) -o $$(@D) --epochs $(BC_EPOCHS) --seed $(call sd,51,$(3)) --force
+$(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
+	$(MPEDS) vdn finetune $(RUNS)/$(1)/$(2)/data --reward-model $(RUNS)/$(1)/$(2)/seed-$(3)/rm \
+	  --reference $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc $(FT_UPDATES) --seed $(call sd,61,$(3)) -o $$(@D) --force
+$(RES)/$(1)/$(2)/$(4)/seed-$(3)/bc.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --json > $$@
-$(RES)/$(1)/$(2)/$(3)/bc-sample.json: $(RUNS)/$(1)/$(2)/$(3)/bc/card.json
+	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+$(RES)/$(1)/$(2)/$(4)/seed-$(3)/bc-sample.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) $$(<D) --sample --episodes $(EVAL_EPISODES) --json > $$@
-$(RES)/$(1)/$(2)/$(3)/vdn.json: $(RUNS)/$(1)/$(2)/$(3)/vdn/card.json
+	$(MPEDS) eval --env $(1) $$(<D) --sample --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+$(RES)/$(1)/$(2)/$(4)/seed-$(3)/vdn.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --json > $$@
+	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+endef
+
+# ---- per env: the anchors of the normalised scores (report's aggregate) -------------
+
+# The uniform-random policy and the shipped expert (greedy), on seed 0's test episodes.
+define ANCHOR_RULES
+$(RES)/$(1)/anchors/random.json: | $(MPEDS)
+	@mkdir -p $$(@D)
+	$(MPEDS) eval --env $(1) random --episodes $(EVAL_EPISODES) --json > $$@
+$(RES)/$(1)/anchors/expert.json: $(POL)/$(1)/expert/card.json | $(MPEDS)
+	@mkdir -p $$(@D)
+	$(MPEDS) eval --env $(1) $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
 endef
 
 $(foreach e,$(ENVS),$(eval $(call ENV_RULES,$(e))))
-$(foreach e,$(ENVS),$(foreach m,$(MIXES),$(eval $(call MIX_RULES,$(e),$(m)))))
-$(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach r,$(RATIOS),$(eval $(call RATIO_RULES,$(e),$(m),$(r))))))
+$(foreach e,$(ENVS),$(eval $(call ANCHOR_RULES,$(e))))
+$(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach k,$(SEEDS),$(eval $(call SEED_RULES,$(e),$(m),$(k))))))
+$(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach k,$(SEEDS),$(foreach r,$(RATIOS),\
+  $(eval $(call RATIO_RULES,$(e),$(m),$(k),$(r)))))))
 
-EVALS := $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(RES)/$(e)/$(m)/rm.json $(foreach r,$(RATIOS),\
-  $(foreach k,bc bc-sample vdn,$(RES)/$(e)/$(m)/$(r)/$(k).json))))
+EVALS := $(foreach e,$(ENVS),$(RES)/$(e)/anchors/random.json $(RES)/$(e)/anchors/expert.json \
+  $(foreach m,$(MIXES),$(foreach k,$(SEEDS),$(RES)/$(e)/$(m)/seed-$(k)/rm.json $(foreach r,$(RATIOS),\
+  $(foreach a,bc bc-sample vdn,$(RES)/$(e)/$(m)/$(r)/seed-$(k)/$(a).json)))))
 
 all: $(EVALS)
 
 report: $(EVALS)
-	$(MPEDS) report $(RES) --note "Profile \`$(PROFILE)\`: $(EPISODES) episodes per dataset, 10 pairs per episode, steepness 5, BC ≤ $(BC_EPOCHS) epochs, eval $(EVAL_EPISODES) episodes."
+	$(MPEDS) report $(RES) --note "Profile \`$(PROFILE)\`: $(EPISODES) episodes per dataset, 10 pairs per episode, steepness 5, BC ≤ $(BC_EPOCHS) epochs, eval $(EVAL_EPISODES) episodes, seeds $(SEEDS)."
 	@echo "see $(RES)/tables.md"
+
+# Summed wall and CPU seconds per verb (and in all) of runs/<profile>/steps.tsv.
+times:
+	@test -f $(RUNS)/steps.tsv || { echo "no $(RUNS)/steps.tsv yet (run make $(PROFILE))"; exit 1; }
+	@awk -F'\t' '{ split($$6, w, " "); v = w[2]; if (v == "reward" || v == "bc" || v == "vdn") v = v " " w[3]; \
+	  n[v]++; wall[v] += $$3; cpu[v] += $$4; W += $$3; C += $$4; \
+	  if (first == "" || $$1 < first) first = $$1; if ($$2 > last) last = $$2 } \
+	  END { for (v in n) printf "%-16s %5d steps %9.1f s wall %9.1f s cpu\n", v, n[v], wall[v], cpu[v] | "sort -k4 -rn"; \
+	  close("sort -k4 -rn"); printf "%-16s %5d steps %9.1f s wall %9.1f s cpu (first start to last end: %.1f s)\n", "all", NR, W, C, last - first }' $(RUNS)/steps.tsv
 
 clean-quick:
 	rm -rf runs/quick results/quick

@@ -6,8 +6,11 @@ mod cli;
 use clap::Parser;
 
 fn main() {
+    let started = std::time::SystemTime::now();
     let args = cli::Cli::parse();
-    if let Err(e) = cli::run(args) {
+    let result = cli::run(args);
+    log_step(started, result.is_ok());
+    if let Err(e) = result {
         // One line: what failed, with its causes joined on the same line.
         let msg = e
             .chain()
@@ -24,4 +27,57 @@ fn main() {
         eprintln!("mpeds: error: {msg}");
         std::process::exit(1);
     }
+}
+
+/// With MPEDS_STEP_LOG=FILE, appends one tab-separated line per run: start and end (Unix
+/// seconds), wall and CPU seconds, `ok` or `failed`, and the command line. The Makefile
+/// sets it, so the time of an experiment that make resumed across sessions still adds up
+/// (`make times`). A log that cannot be written is reported and does not fail the step.
+fn log_step(started: std::time::SystemTime, ok: bool) {
+    let Some(path) = std::env::var_os("MPEDS_STEP_LOG").filter(|p| !p.is_empty()) else {
+        return;
+    };
+    let unix = |t: std::time::SystemTime| {
+        t.duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64())
+    };
+    let ended = std::time::SystemTime::now();
+    let wall = ended
+        .duration_since(started)
+        .map_or(0.0, |d| d.as_secs_f64());
+    let cpu = cpu_seconds().map_or(String::new(), |s| format!("{s:.2}"));
+    let command: Vec<String> = std::env::args()
+        .map(|a| a.replace(['\t', '\n'], " "))
+        .collect();
+    let line = format!(
+        "{:.3}\t{:.3}\t{wall:.3}\t{cpu}\t{}\t{}\n",
+        unix(started),
+        unix(ended),
+        if ok { "ok" } else { "failed" },
+        command.join(" ")
+    );
+    // One write of one line in append mode: lines of steps run side by side stay whole.
+    let written = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, line.as_bytes()));
+    if let Err(e) = written {
+        eprintln!(
+            "mpeds: warning: cannot append to the step log {}: {e}",
+            std::path::Path::new(&path).display()
+        );
+    }
+}
+
+/// User + system CPU seconds of this process so far (Linux: /proc/self/stat, in clock
+/// ticks of 1/100 s); `None` elsewhere.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The command name (field 2) may hold spaces; the fields after its ')' do not.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let mut fields = rest.split_whitespace().skip(11); // fields 14 (utime) and 15 (stime)
+    let utime: f64 = fields.next()?.parse().ok()?;
+    let stime: f64 = fields.next()?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }

@@ -62,13 +62,25 @@ named_enum!(ModelKind, "model": Mlp = "mlp", Gru = "gru", Linear = "linear");
 named_enum!(InputKind, "input": PerAgent = "per-agent", Joint = "joint");
 
 /// How a step becomes network input: per agent `[o_i, one-hot a_i]`, or all agents'
-/// blocks concatenated (joint).
+/// blocks concatenated (joint); without the one-hot when `actions` is false.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Layout {
     pub agents: usize,
     pub obs_dim: usize,
     pub num_actions: usize,
     pub input: InputKind,
+    /// Whether the actions are input (left out of the card when true, as in cards
+    /// written before it existed).
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub actions: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 impl Layout {
@@ -78,7 +90,13 @@ impl Layout {
             obs_dim: data.obs_dim,
             num_actions,
             input,
+            actions: true,
         }
+    }
+
+    /// Width of one agent's block: its observation, then its action one-hot (if input).
+    pub fn block_width(&self) -> usize {
+        self.obs_dim + if self.actions { self.num_actions } else { 0 }
     }
 
     /// Rewards the network predicts per step: one per agent, or one (joint).
@@ -91,7 +109,7 @@ impl Layout {
 
     /// Width of one network input row.
     pub fn input_width(&self) -> usize {
-        (self.obs_dim + self.num_actions) * self.agents / self.outputs_per_step()
+        self.block_width() * self.agents / self.outputs_per_step()
     }
 
     /// Rewards per episode, `T · outputs_per_step`.
@@ -101,14 +119,16 @@ impl Layout {
 
     /// One agent's block: its observation, then its action one-hot.
     fn write_agent(&self, data: &StepTensors, e: usize, t: usize, dst: &mut [f32]) {
-        let (n, d, f) = (self.agents, self.obs_dim, self.obs_dim + self.num_actions);
+        let (n, d, f) = (self.agents, self.obs_dim, self.block_width());
         let step = e * EPISODE_LEN + t;
         let obs = &data.obs[step * n * d..(step + 1) * n * d];
         let actions = &data.actions[step * n..(step + 1) * n];
         for (i, block) in dst.chunks_exact_mut(f).enumerate() {
             block[..d].copy_from_slice(&obs[i * d..(i + 1) * d]);
-            block[d..].fill(0.0);
-            block[d + actions[i] as usize] = 1.0;
+            if self.actions {
+                block[d..].fill(0.0);
+                block[d + actions[i] as usize] = 1.0;
+            }
         }
     }
 
@@ -119,7 +139,7 @@ impl Layout {
         episodes: &[u32],
         out: &mut Vec<f32>,
     ) {
-        let per_step = self.agents * (self.obs_dim + self.num_actions);
+        let per_step = self.agents * self.block_width();
         out.resize(episodes.len() * EPISODE_LEN * per_step, 0.0);
         for (k, &e) in episodes.iter().enumerate() {
             for t in 0..EPISODE_LEN {
@@ -136,7 +156,7 @@ impl Layout {
         episodes: &[u32],
         out: &mut Vec<f32>,
     ) {
-        let per_step = self.agents * (self.obs_dim + self.num_actions);
+        let per_step = self.agents * self.block_width();
         let batch = episodes.len();
         out.resize(batch * EPISODE_LEN * per_step, 0.0);
         for t in 0..EPISODE_LEN {
@@ -616,6 +636,7 @@ mod tests {
             obs_dim: 3,
             num_actions: 5,
             input: InputKind::Joint,
+            actions: true,
         };
         let nets: Vec<RewardNet> = (0..3)
             .map(|k| RewardNet::new(ModelKind::Mlp, &layout, 4, &mut Rng::new(k)))

@@ -133,6 +133,39 @@ fn generate_verify_inspect_export() {
 }
 
 #[test]
+fn a_labelled_dataset_exports_its_pairs_utc_timestamp_column_and_all() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = generate(tmp.path(), "spread", "random", 40, 5, &[]);
+    mpeds()
+        .arg("label")
+        .arg(&ds)
+        .args(["--pairs-per-episode", "2", "--seed", "3"])
+        .assert()
+        .success();
+    for fmt in ["csv", "jsonl"] {
+        let out = tmp.path().join(format!("pairs-{fmt}"));
+        mpeds()
+            .args(["export", "--format", fmt])
+            .arg(&ds)
+            .arg("-o")
+            .arg(&out)
+            .assert()
+            .success();
+        let text = std::fs::read_to_string(out.join(format!("pairs.{fmt}"))).unwrap();
+        assert_eq!(
+            text.lines().count(),
+            80 + usize::from(fmt == "csv"),
+            "{fmt}"
+        );
+        // labelled_at (null for simulated labels) no longer stops the writers
+        assert!(
+            fmt == "jsonl" || text.lines().next().unwrap().contains("labelled_at"),
+            "{fmt}"
+        );
+    }
+}
+
+#[test]
 fn same_seed_gives_byte_identical_tables_with_one_or_two_threads() {
     let tmp = tempfile::tempdir().unwrap();
     let mut files = Vec::new();

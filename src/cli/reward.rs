@@ -92,6 +92,19 @@ pub struct TrainArgs {
     /// Members of a bootstrap ensemble (1: a single model).
     #[arg(long, default_value_t = 1)]
     ensemble: usize,
+    /// Train on observations normalised to zero mean and unit variance over the
+    /// training episodes (folded into the first layer: the model reads raw ones).
+    #[arg(long, conflicts_with = "no_normalize_input")]
+    normalize_input: bool,
+    /// Train on the raw observations.
+    #[arg(long)]
+    no_normalize_input: bool,
+    /// Leave the actions out of the input: a reward of the observations alone.
+    #[arg(long, conflicts_with = "with_actions")]
+    no_actions: bool,
+    /// Input the actions beside the observations.
+    #[arg(long)]
+    with_actions: bool,
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
@@ -137,6 +150,12 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     }
     cfg.seed = args.seed;
     cfg.ensemble = args.ensemble;
+    if args.normalize_input || args.no_normalize_input {
+        cfg.normalize_input = args.normalize_input;
+    }
+    if args.no_actions || args.with_actions {
+        cfg.actions = args.with_actions;
+    }
 
     let bar = super::progress_bar(0, "updates");
     if let Some(b) = &bar {

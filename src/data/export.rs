@@ -72,6 +72,31 @@ pub fn flatten_lists(batch: &RecordBatch) -> RecordBatch {
         .expect("flattened columns are consistent")
 }
 
+/// Timestamps in zone "UTC" (the pairs' `labelled_at`) relabelled "+00:00": the same
+/// instants, in the form arrow's CSV and JSON writers format without a time-zone
+/// database (they refuse named zones).
+pub fn offset_timezones(batch: &RecordBatch) -> RecordBatch {
+    let mut fields = Vec::new();
+    let mut columns: Vec<ArrayRef> = Vec::new();
+    for (f, c) in batch.schema().fields().iter().zip(batch.columns()) {
+        match f.data_type() {
+            DataType::Timestamp(unit, Some(tz))
+                if tz.eq_ignore_ascii_case("utc") || tz.as_ref() == "Z" =>
+            {
+                let to = DataType::Timestamp(*unit, Some("+00:00".into()));
+                columns.push(arrow::compute::cast(c, &to).expect("a timestamp takes any zone"));
+                fields.push(f.as_ref().clone().with_data_type(to));
+            }
+            _ => {
+                fields.push(f.as_ref().clone());
+                columns.push(c.clone());
+            }
+        }
+    }
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), columns)
+        .expect("relabelled columns are consistent")
+}
+
 /// The `[a, b]` shape recorded in a list column's metadata.
 fn shape(f: &Field) -> Option<Vec<usize>> {
     let s = f.metadata().get(META_SHAPE)?;
@@ -101,13 +126,13 @@ pub fn export(ds: &Dataset, format: Format, out: &Path, force: bool) -> Result<V
                     .with_header(true)
                     .build(file);
                 for b in &mut batches {
-                    w.write(&flatten_lists(&b?)).at(&path)?;
+                    w.write(&flatten_lists(&offset_timezones(&b?))).at(&path)?;
                 }
             }
             Format::Jsonl => {
                 let mut w = arrow::json::LineDelimitedWriter::new(file);
                 for b in &mut batches {
-                    w.write(&b?).at(&path)?;
+                    w.write(&offset_timezones(&b?)).at(&path)?;
                 }
                 w.finish().at(&path)?;
             }
@@ -131,4 +156,38 @@ pub fn export(ds: &Dataset, format: Format, out: &Path, force: bool) -> Result<V
     }
     dir.commit()?;
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arrow::array::TimestampMillisecondArray;
+
+    #[test]
+    fn utc_timestamps_write_as_csv_with_their_offset() {
+        let at = TimestampMillisecondArray::from(vec![Some(1_797_425_189_723), None])
+            .with_timezone("UTC");
+        let schema = Schema::new(vec![Field::new(
+            "labelled_at",
+            at.data_type().clone(),
+            true,
+        )]);
+        let batch = RecordBatch::try_new(Arc::new(schema), vec![Arc::new(at)]).unwrap();
+        let mut out = Vec::new();
+        let mut w = arrow::csv::WriterBuilder::new()
+            .with_header(true)
+            .build(&mut out);
+        assert!(w.write(&batch).is_err(), "the writer refuses named zones");
+        let mut out = Vec::new();
+        let mut w = arrow::csv::WriterBuilder::new()
+            .with_header(true)
+            .build(&mut out);
+        w.write(&offset_timezones(&batch)).unwrap();
+        drop(w);
+        let text = String::from_utf8(out).unwrap();
+        assert_eq!(
+            text, "labelled_at\n2026-12-16T12:46:29.723+00:00\n\n",
+            "{text}"
+        );
+    }
 }

@@ -11,6 +11,7 @@
 pub mod bc;
 pub mod offline_vdn;
 pub mod reward;
+pub mod reward_input;
 pub mod reward_linear;
 pub mod reward_objective;
 pub mod scaffold;

@@ -25,6 +25,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::reward_input::InputNorm;
 use super::reward_linear;
 use super::scaffold::{
     non_negative, positive, require, shuffle, Card, EarlyStopping, EpisodeSplit, Result,
@@ -99,6 +100,29 @@ pub struct Config {
     /// Left out of the card when 1, so a single model's card is what it always was.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub ensemble: usize,
+    /// Train on observations normalised over the training episodes (per feature, zero
+    /// mean and unit variance; folded into the first layer afterwards, so the saved
+    /// model reads raw observations: [`super::reward_input`]). Left out of the card
+    /// when false, as in cards written before it existed.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub normalize_input: bool,
+    /// Whether the actions are input beside the observations. A reward of the state
+    /// alone cannot tell the behaviour policies apart by how they act, only by what
+    /// happens. Left out of the card when true (the default of older cards).
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub actions: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn one() -> usize {
@@ -135,6 +159,8 @@ impl Config {
             seed: 0,
             shards: 2,
             ensemble: 1,
+            normalize_input: false,
+            actions: true,
         }
     }
 
@@ -377,7 +403,10 @@ impl<'d> Trainer<'d> {
     ) -> Result<Trainer<'d>, String> {
         cfg.validate()?;
         check_actions(&data.actions, num_actions)?;
-        let layout = Layout::new(data, num_actions, cfg.input);
+        let layout = Layout {
+            actions: cfg.actions,
+            ..Layout::new(data, num_actions, cfg.input)
+        };
         if split.train_pairs.is_empty() {
             return Err(format!(
                 "no training pairs left after holding out {} of {} episodes (lower --val-fraction or label more pairs)",
@@ -619,6 +648,27 @@ pub fn fit_ensemble(
 ) -> Result<(Split, Vec<Member>), String> {
     cfg.validate()?;
     let split = Split::new(data.episodes, pairs, cfg.val_fraction, cfg.seed);
+    if cfg.normalize_input && cfg.model != ModelKind::Linear {
+        let norm = InputNorm::fit(data, &split.train, cfg.input);
+        let (split, mut members) =
+            fit_members(cfg, &norm.apply(data), pairs, num_actions, split, progress)?;
+        for m in &mut members {
+            norm.fold_into(&mut m.fitted.net, &m.fitted.layout);
+        }
+        return Ok((split, members));
+    }
+    fit_members(cfg, data, pairs, num_actions, split, progress)
+}
+
+/// [`fit_ensemble`] on `data` as given.
+fn fit_members(
+    cfg: &Config,
+    data: &StepTensors,
+    pairs: &Pairs,
+    num_actions: usize,
+    split: Split,
+    progress: &(dyn Fn(usize, &Progress) + Sync),
+) -> Result<(Split, Vec<Member>), String> {
     if cfg.ensemble == 1 {
         let trainer = Trainer::with_split(cfg.clone(), data, pairs, num_actions, split.clone())?;
         let fitted = fit_member(trainer, data, pairs, &mut |p| progress(0, p))?;

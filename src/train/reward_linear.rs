@@ -45,11 +45,7 @@ impl Default for Config {
 /// a per-agent layout).
 pub fn episode_features(layout: &Layout, data: &StepTensors) -> Array2<f64> {
     let width = layout.input_width();
-    let (n, d, f) = (
-        layout.agents,
-        layout.obs_dim,
-        layout.obs_dim + layout.num_actions,
-    );
+    let (n, d, f) = (layout.agents, layout.obs_dim, layout.block_width());
     let per_agent = layout.outputs_per_step() > 1;
     let mut phi = Array2::<f64>::zeros((data.episodes, width));
     for (e, mut row) in phi.outer_iter_mut().enumerate() {
@@ -62,7 +58,9 @@ pub fn episode_features(layout: &Layout, data: &StepTensors) -> Array2<f64> {
                 for (k, &o) in obs[i * d..(i + 1) * d].iter().enumerate() {
                     row[base + k] += o as f64;
                 }
-                row[base + d + actions[i] as usize] += 1.0;
+                if layout.actions {
+                    row[base + d + actions[i] as usize] += 1.0;
+                }
             }
         }
     }
