@@ -1,5 +1,7 @@
 //! Small statistics over f64 samples, for reports and model cards.
 
+use crate::rng::Rng;
+
 /// Pearson correlation (NaN when either side is constant or empty).
 pub fn pearson(x: &[f64], y: &[f64]) -> f64 {
     let n = x.len() as f64;
@@ -41,6 +43,171 @@ pub fn ranks(x: &[f64]) -> Vec<f64> {
     r
 }
 
+/// P(|T| ≤ t) for Student's t with `df` degrees of freedom: the finite series of
+/// Abramowitz & Stegun 26.7.3–4, exact for integer df (no incomplete beta needed).
+fn t_two_sided_cdf(t: f64, df: u64) -> f64 {
+    let nu = df as f64;
+    let theta = (t / nu.sqrt()).atan();
+    let (s, c) = (theta.sin(), theta.cos());
+    let c2 = c * c;
+    let (mut sum, mut term) = (1.0, 1.0);
+    if df.is_multiple_of(2) {
+        for k in 1..df / 2 {
+            let k = k as f64;
+            term *= c2 * (2.0 * k - 1.0) / (2.0 * k);
+            sum += term;
+        }
+        s * sum
+    } else if df == 1 {
+        theta * std::f64::consts::FRAC_2_PI
+    } else {
+        for k in 1..(df - 1) / 2 {
+            let k = k as f64;
+            term *= c2 * (2.0 * k) / (2.0 * k + 1.0);
+            sum += term;
+        }
+        std::f64::consts::FRAC_2_PI * (theta + s * c * sum)
+    }
+}
+
+/// The 0.975 quantile of Student's t with `df` degrees of freedom: the half-width
+/// factor of a 95 % interval. NaN for df = 0 (one sample has no interval).
+pub fn t_975(df: u64) -> f64 {
+    if df == 0 {
+        return f64::NAN;
+    }
+    if df > 1000 {
+        // The exact series grows with df; Cornish–Fisher (A&S 26.7.5) is within 1e-12
+        // of it here.
+        let z: f64 = 1.959_963_984_540_054;
+        let nu = df as f64;
+        let g1 = (z.powi(3) + z) / 4.0;
+        let g2 = (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / 96.0;
+        let g3 = (3.0 * z.powi(7) + 19.0 * z.powi(5) + 17.0 * z.powi(3) - 15.0 * z) / 384.0;
+        let g4 = (79.0 * z.powi(9) + 776.0 * z.powi(7) + 1482.0 * z.powi(5)
+            - 1920.0 * z.powi(3)
+            - 945.0 * z)
+            / 92160.0;
+        return z + g1 / nu + g2 / nu.powi(2) + g3 / nu.powi(3) + g4 / nu.powi(4);
+    }
+    // Bisection on the monotone CDF: slow but exact to the last bit, and the same
+    // bits on every machine.
+    let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+    while t_two_sided_cdf(hi, df) < 0.95 {
+        hi *= 2.0;
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if t_two_sided_cdf(mid, df) < 0.95 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi
+}
+
+/// A sample's mean with the half-width of its 95 % Student-t interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeanCi {
+    pub n: usize,
+    pub mean: f64,
+    /// t_{0.975, n−1} · s / √n (s with the n − 1 denominator); `None` for n = 1.
+    pub half_width: Option<f64>,
+}
+
+impl MeanCi {
+    pub fn low(&self) -> Option<f64> {
+        self.half_width.map(|h| self.mean - h)
+    }
+    pub fn high(&self) -> Option<f64> {
+        self.half_width.map(|h| self.mean + h)
+    }
+}
+
+/// Mean and 95 % Student-t interval of `xs`; `None` when empty.
+pub fn mean_ci95(xs: &[f64]) -> Option<MeanCi> {
+    let n = xs.len();
+    if n == 0 {
+        return None;
+    }
+    let mean = xs.iter().sum::<f64>() / n as f64;
+    let half_width = (n >= 2).then(|| {
+        let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
+        t_975(n as u64 - 1) * (var / n as f64).sqrt()
+    });
+    Some(MeanCi {
+        n,
+        mean,
+        half_width,
+    })
+}
+
+/// `b − a` for every key present in both, in `a`'s order: differences paired by seed.
+pub fn paired_differences(a: &[(u64, f64)], b: &[(u64, f64)]) -> Vec<f64> {
+    a.iter()
+        .filter_map(|(k, x)| b.iter().find(|(j, _)| j == k).map(|(_, y)| y - x))
+        .collect()
+}
+
+/// scipy's `trim_mean`: the mean after cutting floor(proportion · n) values off each
+/// end of the sorted sample (NaN when nothing is left).
+pub fn trim_mean(xs: &[f64], proportion: f64) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let cut = (proportion * v.len() as f64).floor() as usize;
+    if 2 * cut >= v.len() {
+        return f64::NAN;
+    }
+    let kept = &v[cut..v.len() - cut];
+    kept.iter().sum::<f64>() / kept.len() as f64
+}
+
+/// Interquartile mean (rliable's IQM): the mean of the middle 50 %.
+pub fn iqm(xs: &[f64]) -> f64 {
+    trim_mean(xs, 0.25)
+}
+
+/// The `q` quantile of sorted `v` by linear interpolation (numpy's default).
+fn quantile_sorted(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q * (v.len() - 1) as f64;
+    let i = pos.floor() as usize;
+    let j = (i + 1).min(v.len() - 1);
+    v[i] + (pos - i as f64) * (v[j] - v[i])
+}
+
+/// The 95 % percentile interval of `stat` under the stratified bootstrap (rliable's):
+/// each of `resamples` draws every stratum's values again with replacement, as many
+/// as it has, and keeps the strata apart. Empty strata stay empty.
+pub fn stratified_bootstrap_ci(
+    strata: &[Vec<f64>],
+    resamples: usize,
+    rng: &mut Rng,
+    stat: impl Fn(&[Vec<f64>]) -> f64,
+) -> (f64, f64) {
+    let mut draw: Vec<Vec<f64>> = strata.iter().map(|s| vec![0.0; s.len()]).collect();
+    let mut stats = Vec::with_capacity(resamples);
+    for _ in 0..resamples {
+        for (s, d) in strata.iter().zip(&mut draw) {
+            for x in d.iter_mut() {
+                *x = s[rng.below(s.len() as u32) as usize];
+            }
+        }
+        stats.push(stat(&draw));
+    }
+    stats.sort_by(f64::total_cmp);
+    (
+        quantile_sorted(&stats, 0.025),
+        quantile_sorted(&stats, 0.975),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -55,5 +222,92 @@ mod tests {
         assert!((spearman(&x, &rev) + 1.0).abs() < 1e-12);
         assert!(pearson(&[1.0, 1.0], &[0.0, 1.0]).is_nan());
         assert!(spearman(&[1.0, f64::NAN], &[0.0, 1.0]).is_nan());
+    }
+
+    #[test]
+    fn t_quantiles_match_the_tables() {
+        for (df, want) in [
+            (1, 12.706),
+            (2, 4.303),
+            (4, 2.776),
+            (10, 2.228),
+            (30, 2.042),
+        ] {
+            assert_eq!(format!("{:.3}", t_975(df)), format!("{want:.3}"), "df {df}");
+        }
+        // scipy.stats.t.ppf(0.975, df), to the ninth decimal
+        for (df, want) in [
+            (4, 2.776_445_105_2),
+            (10, 2.228_138_851_96),
+            (30, 2.042_272_456_3),
+        ] {
+            assert!((t_975(df) - want).abs() < 1e-9, "df {df}: {}", t_975(df));
+        }
+        // closed forms: df 1 is Cauchy, df 2 solves t / √(t² + 2) = 0.95
+        let cauchy = (0.95 * std::f64::consts::FRAC_PI_2).tan();
+        assert!((t_975(1) - cauchy).abs() < 1e-12 * cauchy);
+        let df2 = (2.0 * 0.95_f64.powi(2) / (1.0 - 0.95_f64.powi(2))).sqrt();
+        assert!((t_975(2) - df2).abs() < 1e-12);
+        // the series and the large-df expansion meet, and tend to the normal
+        let (a, b) = (t_975(1000), t_975(1001));
+        assert!(a > b && a - b < 1e-5, "{a} {b}");
+        assert!((t_975(1000) - 1.962_339).abs() < 1e-6);
+        assert!((t_975(1_000_000) - 1.959_966).abs() < 1e-6);
+        assert!(t_975(0).is_nan());
+        assert_eq!(t_975(3), t_975(3), "the same bits every call");
+    }
+
+    #[test]
+    fn intervals_are_student_t_over_the_sample() {
+        let ci = mean_ci95(&[-20.0, -21.0, -22.0]).unwrap();
+        assert_eq!((ci.n, ci.mean), (3, -21.0));
+        let h = ci.half_width.unwrap();
+        assert!((h - t_975(2) / 3f64.sqrt()).abs() < 1e-12 && (h - 2.484).abs() < 1e-3);
+        assert_eq!(ci.low(), Some(-21.0 - h));
+        let one = mean_ci95(&[5.0]).unwrap();
+        assert_eq!((one.mean, one.half_width, one.low()), (5.0, None, None));
+        assert_eq!(mean_ci95(&[]), None);
+    }
+
+    #[test]
+    fn differences_pair_by_key() {
+        let a = [(0, -20.0), (1, -21.0), (3, -19.0)];
+        let b = [(3, -10.0), (0, -11.0), (2, -99.0)];
+        assert_eq!(paired_differences(&a, &b), vec![9.0, 9.0]);
+        assert!(paired_differences(&a, &[]).is_empty());
+    }
+
+    #[test]
+    fn iqm_is_scipys_trim_mean_of_a_quarter() {
+        // 8 values: 2 cut from each end, the mean of 3, 4, 5, 6
+        assert_eq!(iqm(&[8.0, 1.0, 7.0, 2.0, 6.0, 3.0, 5.0, 4.0]), 4.5);
+        // 5 values: floor(1.25) = 1 cut each end; an outlier does not count
+        assert_eq!(iqm(&[100.0, 1.0, 2.0, 3.0, -50.0]), 2.0);
+        // fewer than 4: nothing is cut
+        assert_eq!(iqm(&[1.0, 2.0, 6.0]), 3.0);
+        assert_eq!(iqm(&[7.0]), 7.0);
+        assert!(iqm(&[]).is_nan());
+        assert_eq!(trim_mean(&[1.0, 2.0, 3.0, 4.0, 10.0], 0.2), 3.0);
+    }
+
+    #[test]
+    fn the_stratified_bootstrap_is_seeded_and_keeps_strata_apart() {
+        let strata = vec![vec![0.0, 1.0, 2.0], vec![10.0], vec![]];
+        let mean_all = |s: &[Vec<f64>]| {
+            let v: Vec<f64> = s.iter().flatten().copied().collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let a = stratified_bootstrap_ci(&strata, 2000, &mut Rng::new(7), mean_all);
+        let b = stratified_bootstrap_ci(&strata, 2000, &mut Rng::new(7), mean_all);
+        assert_eq!(a.0.to_bits(), b.0.to_bits());
+        assert_eq!(a.1.to_bits(), b.1.to_bits());
+        // the one-value stratum is in every draw: the pooled mean stays in [2.5, 4]
+        assert!(
+            a.0 >= 2.5 && a.1 <= 4.0 && a.0 < 3.25 && 3.25 < a.1,
+            "{a:?}"
+        );
+        let fixed = stratified_bootstrap_ci(&[vec![4.0; 3]], 100, &mut Rng::new(1), mean_all);
+        assert_eq!(fixed, (4.0, 4.0));
+        assert_eq!(quantile_sorted(&[0.0, 10.0], 0.25), 2.5);
     }
 }

@@ -1,19 +1,30 @@
-//! `mpeds report`: the experiment's eval results as the paper's Tables 2–7, with plots.
+//! `mpeds report`: the experiment's eval results over seeds as the paper's Tables 2–7,
+//! with intervals, an aggregate and plots.
 
 use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-/// Collect an experiment's results into tables.md and SVG plots (what `make quick`
-/// and `make paper` end with).
+/// Collect an experiment's results into tables.md, cells.csv, aggregate.csv and SVG
+/// plots (what `make quick` and `make paper` end with).
 ///
-/// Reads RESULTS/<env>/<mix>/<ratio>/{bc,bc-sample,vdn}.json (the output of
-/// `mpeds eval --json`) and RESULTS/<env>/<mix>/rm.json (a reward model's card.json),
-/// for env in spread, reference, tag; mix in diversified, mix-expert, pure-expert;
-/// ratio in 1.0, 0.8, 0.6, 0.4. Missing cells are shown as "–". Writes
-/// RESULTS/tables.md — the paper's Tables 2–7 layout, our number with the paper's
-/// beside it — and RESULTS/<env>-bc.svg, RESULTS/<env>-vdn.svg (return against the
-/// filter ratio; the paper's numbers dashed).
+/// Reads RESULTS/<env>/<mix>/<ratio>/seed-<k>/{bc,bc-sample,vdn}.json (the output of
+/// `mpeds eval --json`), RESULTS/<env>/<mix>/seed-<k>/rm.json (a reward model's
+/// card.json) and RESULTS/<env>/anchors/{random,expert}.json (`mpeds eval --json` of
+/// the uniform-random policy and of the shipped expert), for env in spread,
+/// reference, tag; mix in diversified, mix-expert, pure-expert; ratio in 1.0, 0.8,
+/// 0.6, 0.4; k any non-negative integer. A directory without seed-* directories holds
+/// one seed's files directly (<ratio>/bc.json, <mix>/rm.json). Missing cells are
+/// shown as "–".
+///
+/// Writes RESULTS/tables.md — the paper's Tables 2–7 layout, our mean over seeds
+/// ± the half-width of its 95 % Student-t interval with the paper's number beside
+/// it, how many cells match or beat the paper's, and an rliable aggregate (IQM of
+/// anchor-normalised scores, stratified-bootstrap intervals) —, RESULTS/cells.csv
+/// (env,mix,ratio,agent,mean,ci_low,ci_high,seeds,paper), RESULTS/aggregate.csv
+/// (what,env,value,ci_low,ci_high,cells) and RESULTS/<env>-bc.svg,
+/// RESULTS/<env>-vdn.svg (return against the filter ratio with interval bands; the
+/// paper's numbers dashed). Details: docs/report.md.
 ///
 /// --active reads RESULTS/<env>/<strategy>/<labels>/{rm,bc}.json (`make active`:
 /// strategy uniform, disagreement or entropy) and writes RESULTS/active.md and
