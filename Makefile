@@ -210,8 +210,8 @@ times:
 	@awk -F'\t' '{ split($$6, w, " "); v = w[2]; if (v == "reward" || v == "bc" || v == "vdn") v = v " " w[3]; \
 	  n[v]++; wall[v] += $$3; cpu[v] += $$4; W += $$3; C += $$4; \
 	  if (first == "" || $$1 < first) first = $$1; if ($$2 > last) last = $$2 } \
-	  END { for (v in n) printf "%-16s %5d steps %9.1f s wall %9.1f s cpu\n", v, n[v], wall[v], cpu[v] | "sort -k4 -rn"; \
-	  close("sort -k4 -rn"); printf "%-16s %5d steps %9.1f s wall %9.1f s cpu (first start to last end: %.1f s)\n", "all", NR, W, C, last - first }' $(RUNS)/steps.tsv
+	  END { for (v in n) printf "%9.1f s wall %9.1f s cpu %5d steps  %s\n", wall[v], cpu[v], n[v], v | "sort -rn"; \
+	  close("sort -rn"); printf "%9.1f s wall %9.1f s cpu %5d steps  all (first start to last end: %.1f s)\n", W, C, NR, last - first }' $(RUNS)/steps.tsv
 
 clean-quick:
 	rm -rf runs/quick results/quick

@@ -75,11 +75,12 @@ pub struct Layout {
     pub actions: bool,
 }
 
-fn yes() -> bool {
+/// Serde helpers of fields that default to true (left out of a file when true).
+pub(crate) fn yes() -> bool {
     true
 }
 
-fn is_true(b: &bool) -> bool {
+pub(crate) fn is_true(b: &bool) -> bool {
     *b
 }
 

@@ -19,9 +19,11 @@ pub enum RewardCommand {
 /// only observations, actions and the pairs' labels (a, b, y); true returns are read
 /// after training, for the card's report only.
 ///
-/// Episodes are held out (--val-fraction) with every pair touching them; training
-/// stops after --patience epochs without a lower held-out loss and keeps the best
-/// epoch. MODEL/card.json reports held-out pair accuracy, accuracy against noiseless
+/// Episodes are held out (--val-fraction) with every pair touching them. Training is
+/// budgeted by updates (--updates), not passes: the held-out loss is evaluated every
+/// --eval-every updates, training stops after --patience evaluations without a lower
+/// one and keeps the best, so small and large datasets both train until they stop
+/// improving. MODEL/card.json reports held-out pair accuracy, accuracy against noiseless
 /// labels, Pearson and Spearman correlation of predicted with true returns on the
 /// held-out episodes, the config and the dataset's lineage.
 ///
@@ -34,10 +36,10 @@ pub enum RewardCommand {
 /// default) is the single model.
 ///
 /// Defaults (paper / reference code): MLP 128 for spread, MLP 64 for reference,
-/// GRU 64 for tag; joint input (see results/README.md); alpha = 1, divided by
-/// Var(r) for spread only (on reference and tag that over-smooths); AdamW lr 1e-3
+/// GRU 64 for tag; joint input (see results/README.md); plain alpha = 1 (the paper's
+/// alpha / Var(r) ranked held-out episodes worse on every env measured); AdamW lr 1e-3
 /// (cosine, restarted every 200 updates), weight decay 1e-4, eps 1e-5, clip 0.5; 256
-/// episodes per minibatch; 60 epochs, patience 5.
+/// episodes per minibatch; at most 10,000 updates, evaluated every 200, patience 4.
 ///
 /// Example: mpeds reward train ds/spread/diversified -o models/spread-div-rm
 ///          mpeds reward train ds/spread/diversified --model linear -o models/spread-div-linear
@@ -65,19 +67,24 @@ pub struct TrainArgs {
     /// Weight of the temporal smoothness term.
     #[arg(long, default_value_t = 1.0)]
     alpha: f32,
-    /// Use plain alpha, not alpha / Var(r) (the reference code's form; the default for
-    /// reference and tag).
+    /// Use plain alpha, not alpha / Var(r) (the reference code's form; the default).
     #[arg(long, conflicts_with = "var_scale")]
     no_var_scale: bool,
-    /// Use alpha / Var(r) (the paper's eq. 1; the default for spread).
+    /// Use alpha / Var(r) (the paper's eq. 1).
     #[arg(long)]
     var_scale: bool,
-    /// Maximum passes over the training episodes.
+    /// The budget: at most this many updates.
     #[arg(long)]
-    epochs: Option<usize>,
-    /// Stop after this many epochs without a lower held-out loss (0: never).
+    updates: Option<u64>,
+    /// Updates between held-out evaluations.
+    #[arg(long)]
+    eval_every: Option<u64>,
+    /// Stop after this many evaluations without a lower held-out loss (0: never).
     #[arg(long)]
     patience: Option<usize>,
+    /// At most this many passes over the training episodes as well.
+    #[arg(long)]
+    epochs: Option<usize>,
     /// Share of episodes held out, in [0, 1).
     #[arg(long, default_value_t = 0.1)]
     val_fraction: f64,
@@ -135,8 +142,14 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     if args.no_var_scale || args.var_scale {
         cfg.var_scale = args.var_scale;
     }
-    if let Some(e) = args.epochs {
-        cfg.epochs = e;
+    if let Some(u) = args.updates {
+        cfg.updates = u;
+    }
+    if let Some(e) = args.eval_every {
+        cfg.eval_every = e;
+    }
+    if args.epochs.is_some() {
+        cfg.epochs = args.epochs;
     }
     if let Some(p) = args.patience {
         cfg.patience = p;
@@ -180,17 +193,17 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
                 return;
             };
             positions[k] = p.updates;
-            b.set_length(p.updates_per_epoch * p.epochs as u64 * members as u64);
+            b.set_length(p.budget * members as u64);
             b.set_position(positions.iter().sum());
-            if let Some(log) = p.epoch_done {
+            if let Some(log) = p.round_done {
                 let who = if members > 1 {
                     format!("member {k} ")
                 } else {
                     String::new()
                 };
                 b.set_message(format!(
-                    "{who}epoch {}: held-out loss {:.4}, pair accuracy {:.1}%",
-                    log.epoch,
+                    "{who}update {}: held-out loss {:.4}, pair accuracy {:.1}%",
+                    log.updates,
                     log.eval.val_preference,
                     100.0 * log.eval.val_pair_accuracy
                 ));
@@ -211,7 +224,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
             "model".to_string()
         };
         println!(
-            "trained {} {} reward {what} on {} episodes / {} pairs into {} in {:.1} s: held-out pair accuracy {:.1}%, Spearman {} (best epoch {} of {}, {} updates)",
+            "trained {} {} reward {what} on {} episodes / {} pairs into {} in {:.1} s: held-out pair accuracy {:.1}%, Spearman {} (best at update {} of {})",
             summary.model,
             summary.input,
             summary.train_episodes,
@@ -220,8 +233,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
             summary.seconds,
             100.0 * m.val_pair_accuracy,
             opt(m.val_spearman),
-            summary.best_epoch,
-            summary.epochs_run,
+            summary.best_updates,
             summary.updates
         );
     }

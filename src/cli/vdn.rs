@@ -158,6 +158,12 @@ pub struct TrainArgs {
     /// Share of the iterations the guide collects.
     #[arg(long, default_value_t = 0.5)]
     guide_fraction: f64,
+    /// Collect, then learn, one after the other (how the shipped policies were
+    /// trained). By default each iteration's episodes are collected while the learner
+    /// takes its updates on the replay so far, on two cores (one block of lag; the same
+    /// weights for any thread count).
+    #[arg(long)]
+    no_overlap: bool,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output directory.
@@ -199,6 +205,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
             (None, steps) => steps.unwrap_or(0),
         },
         guide_fraction: a.guide_fraction,
+        overlap: !a.no_overlap,
         seed: a.seed,
         ..Config::default()
     };

@@ -186,7 +186,7 @@ mod tests {
         drop(w);
         let text = String::from_utf8(out).unwrap();
         assert_eq!(
-            text, "labelled_at\n2026-12-16T12:46:29.723+00:00\n\n",
+            text, "labelled_at\n2026-12-16T12:46:29.723Z\n\"\"\n",
             "{text}"
         );
     }

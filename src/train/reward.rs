@@ -3,7 +3,7 @@
 //! are [`super::reward_objective`], the network and its input [`crate::reward_model`]).
 //!
 //! Sections, top to bottom: the [`Config`]; the split of episodes and pairs; the
-//! training loop ([`Trainer`]: epochs, evaluation, early stopping); the report (the
+//! training loop ([`Trainer`]: updates, evaluation rounds, early stopping); the report (the
 //! only place ground truth is read, after the weights are final); the card and
 //! [`train_dataset`], what `mpeds reward train` runs.
 //!
@@ -65,9 +65,11 @@ pub struct Config {
     pub hidden: usize,
     /// α, the weight of the temporal smoothness term (paper and scripts: 1).
     pub alpha: f32,
-    /// Divide α by Var(r̂) as the paper's eq. 1 does (spread's default); false is the
-    /// reference code's plain α, the default for reference and tag, where α/Var(r̂) with
-    /// α = 1 over-smooths until held-out pairs are at chance.
+    /// Divide α by Var(r̂) as the paper's eq. 1 does; false (the default everywhere) is
+    /// the reference code's plain α. On reference and tag α/Var(r̂) with α = 1
+    /// over-smooths until held-out pairs are at chance; on spread's quick Diversified
+    /// mix, trained to convergence, plain α ranked held-out episodes better (Spearman
+    /// 0.875 against 0.868).
     pub var_scale: bool,
     /// Peak AdamW learning rate (1e-3).
     pub lr: f32,
@@ -81,11 +83,19 @@ pub struct Config {
     pub max_grad_norm: f32,
     /// Episodes per minibatch (256), each with every training pair that touches it.
     pub batch_episodes: usize,
-    /// Passes over the training episodes (at most; see `patience`). The reference runs
-    /// 100; 60 keeps a paper-scale mix within minutes on two cores.
-    pub epochs: usize,
-    /// Stop after this many epochs without a lower held-out loss (0: never stop early).
+    /// The budget: at most this many updates (10⁴). Training is budgeted by updates and
+    /// stopped by the held-out loss, not by a count of passes: a 3,840-episode mix has
+    /// 14 minibatches per pass and a 38,400-episode one 135, and a fixed 60 passes left
+    /// the small one stopping while still improving.
+    pub updates: u64,
+    /// Updates between held-out evaluations (200: one cycle of the learning-rate
+    /// schedule, so every evaluation sees the network at the cycle's lowest rate).
+    pub eval_every: u64,
+    /// Stop after this many evaluations without a lower held-out loss (0: never).
     pub patience: usize,
+    /// At most this many passes over the training episodes as well (none by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epochs: Option<usize>,
     /// Share of episodes held out (0.1); every pair touching one of them is held out.
     pub val_fraction: f64,
     /// Seeds the initialisation, the split and the minibatch order.
@@ -109,16 +119,11 @@ pub struct Config {
     /// Whether the actions are input beside the observations. A reward of the state
     /// alone cannot tell the behaviour policies apart by how they act, only by what
     /// happens. Left out of the card when true (the default of older cards).
-    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    #[serde(
+        default = "crate::reward_model::yes",
+        skip_serializing_if = "crate::reward_model::is_true"
+    )]
     pub actions: bool,
-}
-
-fn yes() -> bool {
-    true
-}
-
-fn is_true(b: &bool) -> bool {
-    *b
 }
 
 fn is_false(b: &bool) -> bool {
@@ -146,15 +151,17 @@ impl Config {
             input: InputKind::Joint,
             hidden,
             alpha: 1.0,
-            var_scale: env == EnvKind::Spread,
+            var_scale: false,
             lr: 1e-3,
             lr_period: 200,
             weight_decay: 1e-4,
             adam_eps: 1e-5,
             max_grad_norm: 0.5,
             batch_episodes: 256,
-            epochs: 60,
-            patience: 5,
+            updates: 10_000,
+            eval_every: 200,
+            patience: 4,
+            epochs: None,
             val_fraction: 0.1,
             seed: 0,
             shards: 2,
@@ -176,7 +183,9 @@ impl Config {
             self.batch_episodes > 0,
             "--batch-episodes must be at least 1",
         )?;
-        require(self.epochs > 0, "--epochs must be at least 1")?;
+        require(self.updates > 0, "--updates must be at least 1")?;
+        require(self.eval_every > 0, "--eval-every must be at least 1")?;
+        require(self.epochs != Some(0), "--epochs must be at least 1")?;
         require(self.ensemble > 0, "--ensemble must be at least 1")?;
         require(
             (0.0..1.0).contains(&self.val_fraction),
@@ -319,7 +328,7 @@ impl Adjacency {
     }
 }
 
-/// Held-out numbers after an epoch (no ground truth involved).
+/// Held-out numbers after an evaluation round (no ground truth involved).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Eval {
     /// Preference loss + scaled smoothness on the held-out pairs and episodes (NaN
@@ -333,25 +342,27 @@ pub struct Eval {
     pub train_pair_accuracy: f64,
 }
 
-/// One line of the training history (saved in the card).
+/// One evaluation round of the training history (saved in the card): round r ends
+/// after r · `eval_every` updates (or at the budget).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpochLog {
-    pub epoch: usize,
+pub struct RoundLog {
+    pub round: usize,
     pub updates: u64,
-    /// Mean minibatch loss over the epoch (none for epoch 0, before training).
+    /// Passes over the training episodes so far.
+    pub epochs: f64,
+    /// Mean minibatch loss over the round (none for round 0, before training).
     pub train_loss: Option<f64>,
     pub eval: Eval,
 }
 
 /// What the progress callback sees after each update.
 pub struct Progress<'a> {
-    pub epoch: usize,
-    pub epochs: usize,
     pub updates: u64,
-    pub updates_per_epoch: u64,
+    /// The budget (`updates`, or fewer under an `epochs` cap).
+    pub budget: u64,
     pub loss: StepLoss,
-    /// Set at the end of an epoch.
-    pub epoch_done: Option<&'a EpochLog>,
+    /// Set at the end of an evaluation round.
+    pub round_done: Option<&'a RoundLog>,
 }
 
 /// A training run over one dataset's tensors and pairs.
@@ -374,10 +385,11 @@ pub struct Trainer<'d> {
 pub struct Fitted {
     pub net: RewardNet,
     pub layout: Layout,
-    pub best_epoch: usize,
-    pub epochs_run: usize,
+    /// The round of the kept network (0: none beat the untrained one) and its updates.
+    pub best_round: usize,
+    pub best_updates: u64,
     pub updates: u64,
-    pub history: Vec<EpochLog>,
+    pub history: Vec<RoundLog>,
 }
 
 impl<'d> Trainer<'d> {
@@ -480,25 +492,6 @@ impl<'d> Trainer<'d> {
         bp.weight = (sides as f64 / 2.0).max(1.0);
     }
 
-    /// One pass over the training episodes in shuffled minibatches; the mean loss.
-    pub fn epoch(&mut self, on_update: &mut dyn FnMut(&StepLoss)) -> f64 {
-        let mut order = self.split.train.clone();
-        shuffle(&mut order, &mut self.rng);
-        let mut total = 0.0f64;
-        let mut steps = 0usize;
-        for batch in order.chunks(self.cfg.batch_episodes) {
-            self.build_batch_pairs(batch);
-            let loss = self.learner.step(self.data, batch, &self.batch_pairs);
-            for (&e, &r) in batch.iter().zip(self.learner.returns()) {
-                self.cache[e as usize] = r;
-            }
-            total += loss.total as f64;
-            steps += 1;
-            on_update(&loss);
-        }
-        total / steps.max(1) as f64
-    }
-
     /// Fresh predictions for every episode: refreshes the cache and scores the held-out
     /// pairs and episodes with the loss being minimised.
     pub fn evaluate(&mut self) -> Eval {
@@ -524,67 +517,90 @@ impl<'d> Trainer<'d> {
         Fitted {
             net: self.learner.net,
             layout: self.learner.layout,
-            best_epoch: 1,
-            epochs_run: 1,
+            best_round: 1,
+            best_updates: 0,
             updates: 0,
-            history: vec![EpochLog {
-                epoch: 1,
+            history: vec![RoundLog {
+                round: 1,
                 updates: 0,
+                epochs: 0.0,
                 train_loss: None,
                 eval,
             }],
         }
     }
 
-    /// Epochs until `cfg.epochs` or early stopping; returns the network with the lowest
-    /// held-out preference loss (the last one when nothing is held out).
+    /// Updates until the budget or early stopping, in shuffled passes over the training
+    /// episodes, with a held-out evaluation every `eval_every` updates; returns the
+    /// network with the lowest held-out preference loss (the last one when nothing is
+    /// held out).
     pub fn fit(mut self, progress: &mut dyn FnMut(&Progress)) -> Fitted {
         let per_epoch = self.updates_per_epoch();
-        let mut history = vec![EpochLog {
-            epoch: 0,
+        let budget = match self.cfg.epochs {
+            Some(cap) => self.cfg.updates.min(cap as u64 * per_epoch),
+            None => self.cfg.updates,
+        };
+        let mut history = vec![RoundLog {
+            round: 0,
             updates: 0,
+            epochs: 0.0,
             train_loss: None,
             eval: self.evaluate(),
         }];
         let has_val = !self.split.val_pairs.is_empty();
         let mut stopping = EarlyStopping::new(self.cfg.patience, history[0].eval.val_preference);
         let mut best_net = self.learner.net.clone();
-        let mut epochs_run = 0;
-        let epochs = self.cfg.epochs;
-        for epoch in 1..=epochs {
-            let base = self.learner.updates();
-            let mut count = 0u64;
-            let mut last = StepLoss::default();
-            let train_loss = self.epoch(&mut |loss| {
-                last = *loss;
-                count += 1;
-                progress(&Progress {
-                    epoch,
-                    epochs,
-                    updates: base + count,
-                    updates_per_epoch: per_epoch,
-                    loss: *loss,
-                    epoch_done: None,
-                })
+        let mut best_updates = 0;
+        let mut order: Vec<u32> = Vec::new();
+        let mut cursor = 0;
+        let (mut round_loss, mut round_updates) = (0.0f64, 0u64);
+        while self.learner.updates() < budget {
+            if cursor >= order.len() {
+                order.clone_from(&self.split.train);
+                shuffle(&mut order, &mut self.rng);
+                cursor = 0;
+            }
+            let end = (cursor + self.cfg.batch_episodes).min(order.len());
+            let batch = &order[cursor..end];
+            cursor = end;
+            self.build_batch_pairs(batch);
+            let loss = self.learner.step(self.data, batch, &self.batch_pairs);
+            for (&e, &r) in batch.iter().zip(self.learner.returns()) {
+                self.cache[e as usize] = r;
+            }
+            round_loss += loss.total as f64;
+            round_updates += 1;
+            let updates = self.learner.updates();
+            progress(&Progress {
+                updates,
+                budget,
+                loss,
+                round_done: None,
             });
+            if updates % self.cfg.eval_every != 0 && updates < budget {
+                continue;
+            }
             let eval = self.evaluate();
-            history.push(EpochLog {
-                epoch,
-                updates: self.learner.updates(),
-                train_loss: Some(train_loss),
+            let round = history.len();
+            history.push(RoundLog {
+                round,
+                updates,
+                epochs: updates as f64 / per_epoch as f64,
+                train_loss: Some(round_loss / round_updates as f64),
                 eval,
             });
-            epochs_run = epoch;
+            (round_loss, round_updates) = (0.0, 0);
             progress(&Progress {
-                epoch,
-                epochs,
-                updates: self.learner.updates(),
-                updates_per_epoch: per_epoch,
-                loss: last,
-                epoch_done: history.last(),
+                updates,
+                budget,
+                loss,
+                round_done: history.last(),
             });
-            match stopping.observe(epoch, eval.val_preference, has_val) {
-                Verdict::Improved => best_net = self.learner.net.clone(),
+            match stopping.observe(round, eval.val_preference, has_val) {
+                Verdict::Improved => {
+                    best_net = self.learner.net.clone();
+                    best_updates = updates;
+                }
                 Verdict::Worse => {}
                 Verdict::Stop => break,
             }
@@ -592,8 +608,8 @@ impl<'d> Trainer<'d> {
         Fitted {
             net: best_net,
             layout: self.learner.layout,
-            best_epoch: stopping.best_epoch(),
-            epochs_run,
+            best_round: stopping.best_epoch(),
+            best_updates,
             updates: self.learner.updates(),
             history,
         }
@@ -827,7 +843,7 @@ pub fn report(
     let best = fitted
         .history
         .iter()
-        .find(|h| h.epoch == fitted.best_epoch)
+        .find(|h| h.round == fitted.best_round)
         .map(|h| h.eval)
         .unwrap_or_default();
     report_returns(&pred, best, pairs, split, true_returns)
@@ -916,10 +932,12 @@ pub struct TrainingData {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TrainingRun {
-    pub best_epoch: usize,
-    pub epochs_run: usize,
+    /// The evaluation round of the kept network and its update count.
+    pub best_round: usize,
+    pub best_updates: u64,
+    /// Updates run in all (the kept network's and the patience after it).
     pub updates: u64,
-    pub history: Vec<EpochLog>,
+    pub history: Vec<RoundLog>,
 }
 
 /// The one-line summary of `reward train`.
@@ -935,9 +953,8 @@ pub struct TrainSummary {
     pub train_episodes: usize,
     pub train_pairs: usize,
     pub val_pairs: usize,
-    /// For an ensemble, the latest best epoch and the most epochs of any member.
-    pub best_epoch: usize,
-    pub epochs_run: usize,
+    /// The kept network's updates (for an ensemble, the latest of any member).
+    pub best_updates: u64,
     /// For an ensemble, the members' updates together.
     pub updates: u64,
     pub seconds: f64,
@@ -990,8 +1007,8 @@ pub fn train_dataset(
     let (metrics, training, member_cards) = if members.len() == 1 {
         let f = &members[0].fitted;
         let training = TrainingRun {
-            best_epoch: f.best_epoch,
-            epochs_run: f.epochs_run,
+            best_round: f.best_round,
+            best_updates: f.best_updates,
             updates: f.updates,
             history: f.history.clone(),
         };
@@ -1016,8 +1033,8 @@ pub fn train_dataset(
                     unique_train_pairs: unique.len(),
                     metrics: report(&m.fitted, &data, &pairs, &m.split, &truth),
                     training: TrainingRun {
-                        best_epoch: m.fitted.best_epoch,
-                        epochs_run: m.fitted.epochs_run,
+                        best_round: m.fitted.best_round,
+                        best_updates: m.fitted.best_updates,
                         updates: m.fitted.updates,
                         history: m.fitted.history.clone(),
                     },
@@ -1030,14 +1047,9 @@ pub fn train_dataset(
             cards,
         )
     };
-    let best_epoch = members
+    let best_updates = members
         .iter()
-        .map(|m| m.fitted.best_epoch)
-        .max()
-        .unwrap_or(0);
-    let epochs_run = members
-        .iter()
-        .map(|m| m.fitted.epochs_run)
+        .map(|m| m.fitted.best_updates)
         .max()
         .unwrap_or(0);
     let updates = members.iter().map(|m| m.fitted.updates).sum();
@@ -1085,8 +1097,7 @@ pub fn train_dataset(
         train_episodes: split.train.len(),
         train_pairs: split.train_pairs.len(),
         val_pairs: split.val_pairs.len(),
-        best_epoch,
-        epochs_run,
+        best_updates,
         updates,
         seconds: start.elapsed().as_secs_f64(),
         metrics,
@@ -1128,14 +1139,14 @@ mod tests {
         let (data, pairs) = tiny(2);
         let cfg = Config {
             val_fraction: 0.0,
-            epochs: 1,
+            epochs: Some(1),
             hidden: 4,
             ..Config::for_env(EnvKind::Spread)
         };
         let fitted = Trainer::new(cfg, &data, &pairs, 5)
             .unwrap()
             .fit(&mut |_| {});
-        assert_eq!(fitted.best_epoch, 1);
+        assert_eq!((fitted.best_round, fitted.updates), (1, 1));
     }
 
     /// Random observations and actions; 4 pairs per episode labelled by which episode's
@@ -1170,10 +1181,60 @@ mod tests {
         (data, pairs)
     }
 
+    #[test]
+    fn training_is_budgeted_by_updates_and_evaluated_every_eval_every() {
+        let (data, pairs) = varied(80, 3);
+        // 64 training episodes in batches of 16: 4 updates a pass. 30 updates budget, an
+        // evaluation every 7: rounds end at 7, 14, 21, 28 and at the budget, 30.
+        let cfg = Config {
+            updates: 30,
+            eval_every: 7,
+            patience: 0,
+            epochs: None,
+            ..small(1)
+        };
+        let fitted = Trainer::new(cfg.clone(), &data, &pairs, 5)
+            .unwrap()
+            .fit(&mut |_| {});
+        let at: Vec<u64> = fitted.history.iter().map(|h| h.updates).collect();
+        assert_eq!(at, vec![0, 7, 14, 21, 28, 30]);
+        assert_eq!(fitted.updates, 30);
+        assert!((fitted.history[2].epochs - 3.5).abs() < 1e-12);
+        let best = &fitted.history[fitted.best_round];
+        assert_eq!(best.updates, fitted.best_updates);
+        assert!(fitted
+            .history
+            .iter()
+            .all(|h| h.eval.val_preference >= best.eval.val_preference));
+        // An epoch cap below the budget ends training there.
+        let capped = Config {
+            epochs: Some(2),
+            ..cfg.clone()
+        };
+        let fitted = Trainer::new(capped, &data, &pairs, 5)
+            .unwrap()
+            .fit(&mut |_| {});
+        assert_eq!(fitted.updates, 8);
+        // Patience counts evaluations: with a learning rate that cannot learn, the first
+        // `patience` rounds without a better held-out loss stop it.
+        let stuck = Config {
+            lr: 1e-12,
+            updates: 1000,
+            eval_every: 4,
+            patience: 2,
+            ..cfg
+        };
+        let fitted = Trainer::new(stuck, &data, &pairs, 5)
+            .unwrap()
+            .fit(&mut |_| {});
+        assert!(fitted.updates < 1000, "{} updates", fitted.updates);
+        assert_eq!(fitted.history.len() - 1 - fitted.best_round, 2);
+    }
+
     fn small(ensemble: usize) -> Config {
         Config {
             hidden: 8,
-            epochs: 3,
+            epochs: Some(3),
             batch_episodes: 16,
             val_fraction: 0.2,
             seed: 7,
@@ -1286,7 +1347,9 @@ mod tests {
                 (|c| c.hidden = 0, "--hidden"),
                 (|c| c.lr = f32::NAN, "--lr"),
                 (|c| c.alpha = -1.0, "--alpha"),
-                (|c| c.epochs = 0, "--epochs"),
+                (|c| c.epochs = Some(0), "--epochs"),
+                (|c| c.updates = 0, "--updates"),
+                (|c| c.eval_every = 0, "--eval-every"),
                 (|c| c.batch_episodes = 0, "--batch-episodes"),
                 (|c| c.val_fraction = 1.0, "--val-fraction"),
                 (|c| c.shards = 0, "shards"),

@@ -68,6 +68,14 @@ pub struct Config {
     /// `epsilon_end`). None: a fresh network.
     #[serde(default)]
     pub init: Option<String>,
+    /// Collect each iteration's episodes while the learner takes that iteration's
+    /// updates, on two threads: the updates then see the replay without the block being
+    /// collected (one block of lag), which keeps the run deterministic — the rollout
+    /// acts with the weights from before the updates, whatever the thread timing — and
+    /// puts both cores to work. False (serial: collect, then learn on everything) is how
+    /// the shipped policies were trained, and what older cards, without the field, mean.
+    #[serde(default)]
+    pub overlap: bool,
 }
 
 impl Default for Config {
@@ -94,6 +102,7 @@ impl Default for Config {
             guide_steps: 0,
             guide_fraction: 0.5,
             init: None,
+            overlap: true,
         }
     }
 }
@@ -308,29 +317,56 @@ pub fn train(
             .sum::<f32>()
             / cfg.test_episodes as f32
     };
+    let learn_from = cfg.learning_starts.max(cfg.learner.batch_episodes);
     while env_steps < cfg.timesteps {
         // act: ε-greedy rollouts of whole episodes with the current network
         let eps = epsilon(cfg, env_steps);
         let guided = env_steps < cfg.guide_steps
             && guided_iteration(episodes / cfg.num_envs as u64, cfg.guide_fraction);
-        let block = match guide.as_mut() {
-            Some(g) if guided => {
-                guided_episodes += cfg.num_envs as u64;
-                let mut policy = EpsilonNoise::new(g, &spec, eps, None);
-                rollout(kind, &mut policy, cfg.seed, episodes, cfg.num_envs)
-            }
-            _ => {
-                let mut policy = EpsilonNoise::new(
-                    QPolicy::new(learner.online.clone(), n, d, "vdn"),
-                    &spec,
-                    eps,
-                    None,
-                );
-                rollout(kind, &mut policy, cfg.seed, episodes, cfg.num_envs)
-            }
-        };
+        if guided {
+            guided_episodes += cfg.num_envs as u64;
+        }
+        let first_episode = episodes;
         episodes += cfg.num_envs as u64;
         env_steps += (cfg.num_envs * EPISODE_LEN) as u64;
+        let progress = (env_steps as f64 / cfg.timesteps.max(1) as f64).min(1.0) as f32;
+        let lr = cfg.lr + progress * (cfg.lr_end - cfg.lr);
+        let acting = learner.online.clone();
+        let collect = |guide: &mut Option<Box<dyn crate::policy::Policy>>| match guide.as_mut() {
+            Some(g) if guided => {
+                let mut policy = EpsilonNoise::new(g, &spec, eps, None);
+                rollout(kind, &mut policy, cfg.seed, first_episode, cfg.num_envs)
+            }
+            _ => {
+                let mut policy =
+                    EpsilonNoise::new(QPolicy::new(acting, n, d, "vdn"), &spec, eps, None);
+                rollout(kind, &mut policy, cfg.seed, first_episode, cfg.num_envs)
+            }
+        };
+        // learn, update target
+        let mut learn = |learner: &mut Learner, replay: &Replay| {
+            let mut loss = f32::NAN;
+            for _ in 0..cfg.updates_per_iteration {
+                for p in picks.iter_mut() {
+                    *p = sample_rng.below(replay.len() as u32) as usize;
+                }
+                loss = learner.update(replay, &picks, lr);
+                updates += 1;
+                if updates % cfg.target_update_interval == 0 {
+                    learner.target.copy_from(&learner.online);
+                }
+            }
+            loss
+        };
+        let overlapped = cfg.overlap && replay.len() >= learn_from;
+        let block = if overlapped {
+            let (block, loss) =
+                rayon::join(|| collect(&mut guide), || learn(&mut learner, &replay));
+            last_loss = loss;
+            block
+        } else {
+            collect(&mut guide)
+        };
         // store
         let per_ep = EPISODE_LEN * n * d;
         for k in 0..block.count {
@@ -344,21 +380,11 @@ pub fn train(
                 &team,
             );
         }
-        if replay.len() < cfg.learning_starts.max(cfg.learner.batch_episodes) {
-            continue;
-        }
-        // learn, update target
-        let progress = (env_steps as f64 / cfg.timesteps.max(1) as f64).min(1.0) as f32;
-        let lr = cfg.lr + progress * (cfg.lr_end - cfg.lr);
-        for _ in 0..cfg.updates_per_iteration {
-            for p in picks.iter_mut() {
-                *p = sample_rng.below(replay.len() as u32) as usize;
+        if !overlapped {
+            if replay.len() < learn_from {
+                continue;
             }
-            last_loss = learner.update(&replay, &picks, lr);
-            updates += 1;
-            if updates % cfg.target_update_interval == 0 {
-                learner.target.copy_from(&learner.online);
-            }
+            last_loss = learn(&mut learner, &replay);
         }
         // test, log, save
         if updates >= next_test || env_steps >= cfg.timesteps {
