@@ -82,8 +82,8 @@ fn vdn_learns_and_its_checkpoints_are_policies() {
             .unwrap();
     assert_eq!(card["kind"], "vdn-q");
     assert_eq!(card["sizes"], serde_json::json!([21, 64, 64, 5]));
-    // Collection and learning overlap by default, and the card says so.
-    assert_eq!(card["config"]["overlap"], true, "{card}");
+    // Collection and learning take turns by default, and the card says so.
+    assert_eq!(card["config"]["overlap"], false, "{card}");
     // Even a short run beats uniform random (−27.5) clearly.
     let best = eval_return(out.join("best").to_str().unwrap());
     let random = eval_return("random");

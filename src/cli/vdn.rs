@@ -158,12 +158,12 @@ pub struct TrainArgs {
     /// Share of the iterations the guide collects.
     #[arg(long, default_value_t = 0.5)]
     guide_fraction: f64,
-    /// Collect, then learn, one after the other (how the shipped policies were
-    /// trained). By default each iteration's episodes are collected while the learner
-    /// takes its updates on the replay so far, on two cores (one block of lag; the same
-    /// weights for any thread count).
+    /// Collect each iteration's episodes while the learner takes its updates on the
+    /// replay so far, on two threads (one block of lag; the same weights for any thread
+    /// count). Off by default: on spread it measured slower than collecting, then
+    /// learning (23.6 s against 20.9 s for 1.5e6 env steps).
     #[arg(long)]
-    no_overlap: bool,
+    overlap: bool,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output directory.
@@ -205,7 +205,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
             (None, steps) => steps.unwrap_or(0),
         },
         guide_fraction: a.guide_fraction,
-        overlap: !a.no_overlap,
+        overlap: a.overlap,
         seed: a.seed,
         ..Config::default()
     };

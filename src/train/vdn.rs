@@ -72,8 +72,10 @@ pub struct Config {
     /// updates, on two threads: the updates then see the replay without the block being
     /// collected (one block of lag), which keeps the run deterministic — the rollout
     /// acts with the weights from before the updates, whatever the thread timing — and
-    /// puts both cores to work. False (serial: collect, then learn on everything) is how
-    /// the shipped policies were trained, and what older cards, without the field, mean.
+    /// should put both cores to work. False (serial: collect, then learn on everything)
+    /// is the default, how the shipped policies were trained and what older cards,
+    /// without the field, mean: on spread's 1.5·10⁶ env steps here the overlap took
+    /// 23.6 s against 20.9 s serial (26.4 against 20.9 CPU-seconds).
     #[serde(default)]
     pub overlap: bool,
 }
@@ -102,7 +104,7 @@ impl Default for Config {
             guide_steps: 0,
             guide_fraction: 0.5,
             init: None,
-            overlap: true,
+            overlap: false,
         }
     }
 }
