@@ -188,6 +188,16 @@ $(RES)/$(1)/anchors/expert.json: $(POL)/$(1)/expert/card.json | $(MPEDS)
 	$(MPEDS) eval --env $(1) $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
 endef
 
+# tag-paper runs against the paper's learned prey, which mpeds cannot ship: say so
+# plainly before any step starts (README: "Tag against the paper's prey").
+PREY_DIR := $(or $(MPEDS_PREY),datasets/external/tag-paper-prey)
+ifneq ($(filter tag-paper,$(ENVS)),)
+  ifeq ($(wildcard $(PREY_DIR)/model.safetensors),)
+    $(error ENVS has tag-paper, but the paper's prey is not imported ($(PREY_DIR) is empty): download https://github.com/NataliaZhang/Jax-MARLHF/raw/main/model/tag/fixed_good_agent.msgpack and run `mpeds prey import fixed_good_agent.msgpack`)
+  endif
+  export MPEDS_PREY := $(abspath $(PREY_DIR))
+endif
+
 $(foreach e,$(ENVS),$(eval $(call ENV_RULES,$(e))))
 $(foreach e,$(ENVS),$(eval $(call ANCHOR_RULES,$(e))))
 $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach k,$(SEEDS),$(eval $(call SEED_RULES,$(e),$(m),$(k))))))

@@ -7,7 +7,8 @@ use mpeds::rng::Rng;
 
 #[test]
 fn episodes_are_26_transitions_and_auto_reset_keeps_the_terminal_obs() {
-    for kind in EnvKind::ALL {
+    // tag-paper steps only with an imported prey: tests/prey.rs covers it.
+    for kind in EnvKind::ALL.into_iter().filter(|&k| k != EnvKind::TagPaper) {
         let mut env = kind.vec_env(5, 11);
         let na = env.spec().num_agents();
         let ol = env.spec().obs_len();

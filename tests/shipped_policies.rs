@@ -2,7 +2,8 @@
 //! (ENV/expert, rookie1..3, trivial), not of the trainer that made them. Each
 //! checkpoint must load, and over 1,000 eval episodes (seed 77) its mean team return
 //! must sit where datasets/policies/README.md says:
-//! - the expert reaches at least spread −11.0, reference −11.5, tag +30.0;
+//! - the expert reaches at least spread −11.0, reference −11.5, tag +30.0, tag-paper
+//!   +40.0 (against the paper's prey, when it is imported);
 //! - expert > rookie1 > rookie2 > rookie3 > uniform random, strictly;
 //! - trivial is where the reference code's weak checkpoint is: below uniform random
 //!   on spread and reference, between random and rookie3 on tag.
@@ -69,11 +70,31 @@ fn shipped_spread_checkpoints() {
 }
 
 /// The committed tag checkpoints, against the scripted evader: expert ≥ +30.0, the
-/// ladder, trivial between random and rookie3. (The released experts reach +42.9
-/// against their learned prey, which was never released.)
+/// ladder, trivial between random and rookie3.
 #[test]
 fn shipped_tag_checkpoints() {
     check(EnvKind::Tag, 30.0, &ROOKIES, false);
+}
+
+/// The committed tag-paper checkpoints (adversaries trained against the paper's prey)
+/// load without the prey; against it (once imported: `mpeds prey import`), expert ≥
+/// +40.0 (the reference code's expert: +42.9), the ladder, trivial between random and
+/// rookie3. The prey is not ours to ship, so a clone without it checks loading only.
+#[test]
+fn shipped_tag_paper_checkpoints() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/policies/tag-paper");
+    for name in ["expert", "rookie1", "rookie2", "rookie3", "trivial"] {
+        let dir = root.join(name);
+        load(dir.to_str().unwrap(), EnvKind::TagPaper)
+            .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    }
+    let prey = Path::new(env!("CARGO_MANIFEST_DIR")).join(mpeds::policy::prey::DEFAULT_DIR);
+    if !prey.join("model.safetensors").exists() {
+        eprintln!("tag-paper: the paper's prey is not imported; checked loading only");
+        return;
+    }
+    mpeds::env::prey::install(mpeds::policy::prey::load(&prey).unwrap());
+    check(EnvKind::TagPaper, 40.0, &ROOKIES, false);
 }
 
 /// The committed reference checkpoints: expert ≥ −11.5, the ladder, trivial below

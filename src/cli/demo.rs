@@ -36,7 +36,7 @@ fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
         EnvKind::Spread => Some((-27.6, 8.3)),
         EnvKind::Reference => Some((-29.3, 10.7)),
         EnvKind::TagRaw => Some((4.49, 10.9)),
-        EnvKind::Tag => None,
+        EnvKind::Tag | EnvKind::TagPaper => None,
     }
 }
 
@@ -50,6 +50,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "env", "team return", "first agent's", "JaxMARL 0.2.0", "env-steps/s"
     );
     for kind in EnvKind::ALL {
+        if mpeds::policy::prey::ensure(kind).is_err() {
+            println!(
+                "{:<10} (skipped: the paper's prey is not imported; mpeds prey import --help)",
+                kind.name()
+            );
+            continue;
+        }
         let spec = kind.scenario().spec().clone();
         let na = spec.num_agents();
         let per_agent = random_policy_returns(kind, args.episodes as usize, args.seed, 1024);
@@ -62,7 +69,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let (mean0, std0) = mean_std(&first);
         let jax = jaxmarl_random(kind)
             .map(|(m, s)| format!("{m:+.2} ± {s:.1}"))
-            .unwrap_or_else(|| "(scripted prey)".into());
+            .unwrap_or_else(|| {
+                match kind {
+                    EnvKind::TagPaper => "(learned prey)",
+                    _ => "(scripted prey)",
+                }
+                .into()
+            });
         let mut env = kind.vec_env(1024, args.seed);
         let mut actions = Vec::new();
         run_random(env.as_mut(), 26, &mut actions);

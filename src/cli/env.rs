@@ -190,6 +190,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
             .context("starting the thread pool")?;
     }
     let batch = args.batch as usize;
+    mpeds::policy::prey::ensure(args.env).map_err(anyhow::Error::msg)?;
     let mut env = args.env.vec_env(batch, args.seed);
     let mut actions = Vec::new();
     // Chunks of whole episodes keep the auto-reset share the same in every measurement.

@@ -48,6 +48,7 @@ pub fn mean_std(xs: impl Iterator<Item = f32>) -> (f64, f64) {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    mpeds::policy::prey::ensure(args.env).map_err(anyhow::Error::msg)?;
     let spec = args.env.scenario().spec().clone();
     let mut p = policy::load_with(&args.policy, args.env, args.sample && !args.greedy)
         .map_err(anyhow::Error::msg)?;

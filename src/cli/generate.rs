@@ -70,6 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--epsilon must be in [0, 1], got {}", args.epsilon);
     }
     let kind = args.env;
+    mpeds::policy::prey::ensure(kind).map_err(anyhow::Error::msg)?;
     let spec = kind.scenario().spec().clone();
     let main = policy::load_with(&args.policy, kind, args.sample).map_err(anyhow::Error::msg)?;
     let deviator = match &args.deviate {

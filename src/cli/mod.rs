@@ -14,6 +14,7 @@ pub mod import;
 pub mod inspect;
 pub mod label;
 pub mod mix;
+pub mod prey;
 pub mod query;
 pub mod report;
 pub mod reward;
@@ -32,6 +33,10 @@ use clap::{Parser, Subcommand};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// The prey checkpoint `tag-paper` runs against (default: datasets/external/tag-paper-prey,
+    /// or $MPEDS_PREY); see `mpeds prey import --help`.
+    #[arg(long, global = true, value_name = "DIR")]
+    pub prey: Option<std::path::PathBuf>,
 }
 
 // A verb with an Args struct: its summary here (`about`), its long help from that
@@ -74,6 +79,9 @@ pub enum Command {
     Bc(bc::BcCommand),
     #[command(about = "A policy's ground-truth test return (mean ± std over fresh episodes)")]
     Eval(eval::Args),
+    /// The paper's learned tag prey: `prey import` (what `--env tag-paper` runs against).
+    #[command(subcommand)]
+    Prey(prey::PreyCommand),
     #[command(about = "Check a dataset's hashes and invariants")]
     Verify(verify::Args),
     #[command(about = "Export a dataset's tables as CSV, JSON Lines or Arrow IPC")]
@@ -87,7 +95,11 @@ pub enum Command {
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    if let Some(dir) = cli.prey {
+        mpeds::policy::prey::set_dir(dir);
+    }
     match cli.command {
+        Command::Prey(c) => prey::run(c),
         Command::Demo(a) => demo::run(a),
         Command::Env(c) => env::run(c),
         Command::Generate(a) => generate::run(a),

@@ -183,6 +183,7 @@ pub fn run(cmd: VdnCommand) -> anyhow::Result<()> {
 }
 
 fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
+    mpeds::policy::prey::ensure(a.env).map_err(anyhow::Error::msg)?;
     let cfg = Config {
         timesteps: a.timesteps,
         num_envs: a.num_envs,

@@ -3,6 +3,7 @@
 //! One physics core ([`world`]), one file per scenario, and a batched stepper
 //! ([`vec`]). Knows nothing of datasets or training.
 
+pub mod prey;
 pub mod reference;
 pub mod replay;
 pub mod scene;
@@ -90,6 +91,16 @@ pub trait Scenario: Send + Sync {
     /// writes them): the entities where the state has them (reference, which observes no
     /// absolute position, in a frame centred on the landmarks), in the env's colours.
     fn scene(&self, obs: &[f32]) -> scene::Scene;
+    /// `Some` when a learned policy with memory moves a non-controlled agent (the prey
+    /// of `tag-paper`; `Some(None)` while its weights are not imported). The batch
+    /// stepper runs it and passes its move after the controlled agents' actions.
+    fn learned_prey(&self) -> Option<Option<&prey::PreyNet>> {
+        None
+    }
+    /// That policy's input in state `s`.
+    fn prey_input(&self, _s: &State) -> [f32; prey::PREY_INPUT] {
+        [0.0; prey::PREY_INPUT]
+    }
 }
 
 /// The environments mpeds knows.
@@ -97,19 +108,28 @@ pub trait Scenario: Send + Sync {
 pub enum EnvKind {
     Spread,
     Reference,
-    /// The paper's cooperative tag: 3 adversaries against the built-in evader.
+    /// Cooperative tag: 3 adversaries against the built-in scripted evader.
     Tag,
     /// JaxMARL's 4-agent simple_tag, prey controlled too.
     TagRaw,
+    /// The paper's cooperative tag: 3 adversaries against its learned prey, whose
+    /// weights the user imports ([`prey::install`]).
+    TagPaper,
 }
 
 impl EnvKind {
-    pub const ALL: [EnvKind; 4] = [
+    pub const ALL: [EnvKind; 5] = [
         EnvKind::Spread,
         EnvKind::Reference,
         EnvKind::Tag,
         EnvKind::TagRaw,
+        EnvKind::TagPaper,
     ];
+
+    /// Any form of tag (the same world, observations and actions).
+    pub fn is_tag(self) -> bool {
+        matches!(self, EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper)
+    }
 
     pub fn name(self) -> &'static str {
         match self {
@@ -117,6 +137,7 @@ impl EnvKind {
             EnvKind::Reference => "reference",
             EnvKind::Tag => "tag",
             EnvKind::TagRaw => "tag-raw",
+            EnvKind::TagPaper => "tag-paper",
         }
     }
 
@@ -126,6 +147,7 @@ impl EnvKind {
             EnvKind::Reference => Box::new(reference::Reference::new()),
             EnvKind::Tag => Box::new(tag::Tag::cooperative()),
             EnvKind::TagRaw => Box::new(tag::Tag::raw()),
+            EnvKind::TagPaper => Box::new(tag::Tag::paper(prey::installed())),
         }
     }
 
@@ -161,6 +183,12 @@ impl EnvKind {
                 seed,
                 first_episode,
             )),
+            EnvKind::TagPaper => Box::new(VecEnv::starting_at(
+                tag::Tag::paper(prey::installed()),
+                batch,
+                seed,
+                first_episode,
+            )),
         }
     }
 
@@ -190,9 +218,10 @@ impl std::str::FromStr for EnvKind {
             "reference" | "simple_reference" | "MPE_simple_reference_v3" => EnvKind::Reference,
             "tag" => EnvKind::Tag,
             "tag-raw" | "simple_tag" | "MPE_simple_tag_v3" => EnvKind::TagRaw,
+            "tag-paper" => EnvKind::TagPaper,
             _ => {
                 return Err(format!(
-                    "unknown env '{s}': expected one of spread, reference, tag, tag-raw"
+                    "unknown env '{s}': expected one of spread, reference, tag, tag-raw, tag-paper"
                 ))
             }
         };

@@ -1,16 +1,19 @@
 //! simple_tag (`MPE_simple_tag_v3`): 3 slower adversaries chase a faster prey among
 //! 2 obstacles.
 //!
-//! Two forms share this file:
+//! Three forms share this file:
 //! - `tag-raw`, JaxMARL's 4-agent game, the prey controlled like any agent;
-//! - `tag`, the paper's cooperative game: the 3 adversaries are controlled and the
-//!   prey follows [`evader_move`], a deterministic scripted policy inside the env.
-//!   The paper's learned prey was never released; a fixed rule keeps the task
-//!   stationary and every result reproducible.
+//! - `tag`, a cooperative game: the 3 adversaries are controlled and the prey follows
+//!   [`evader_move`], a deterministic scripted policy inside the env (needs no file);
+//! - `tag-paper`, the paper's cooperative game: the prey is the reference code's
+//!   learned GRU policy ([`super::prey`]), which samples its moves; its weights are
+//!   imported by the user (`mpeds prey import`), not shipped.
 
+use super::prey::{PreyNet, PREY_INPUT};
 use super::scene::{Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR, OBS_COLOUR};
 use super::world::{dist, move_direction, State, World};
 use super::{EnvSpec, Scenario, TeamReturn};
+use std::sync::Arc;
 
 const ADVERSARIES: usize = 3;
 const PREY: usize = 3;
@@ -20,8 +23,19 @@ const HIT_REWARD: f32 = 10.0;
 pub struct Tag {
     spec: EnvSpec,
     world: World,
-    /// true: the prey is scripted and only the adversaries are controlled.
-    scripted_prey: bool,
+    prey: Prey,
+}
+
+/// Who moves the prey.
+#[derive(Clone)]
+pub enum Prey {
+    /// The caller, as a fourth action (`tag-raw`).
+    Controlled,
+    /// [`evader_move`] (`tag`).
+    Scripted,
+    /// A learned policy with memory, run by the batch stepper, which passes its move
+    /// as a fourth action (`tag-paper`); `None` until a prey is imported.
+    Learned(Option<Arc<PreyNet>>),
 }
 
 impl Tag {
@@ -57,7 +71,7 @@ impl Tag {
                 summary: "JaxMARL's 4-agent tag: 3 adversaries and the prey, all controlled",
             },
             world: Self::world(),
-            scripted_prey: false,
+            prey: Prey::Controlled,
         }
     }
 
@@ -74,9 +88,41 @@ impl Tag {
                 summary: "cooperative tag: 3 adversaries chase a scripted evader (+10 per hit)",
             },
             world: Self::world(),
-            scripted_prey: true,
+            prey: Prey::Scripted,
         }
     }
+
+    /// The paper's cooperative form: 3 adversaries against its learned prey (`None`:
+    /// not imported yet; such an env describes itself but cannot step).
+    pub fn paper(prey: Option<Arc<PreyNet>>) -> Tag {
+        Tag {
+            spec: EnvSpec {
+                name: "tag-paper",
+                jaxmarl_id: "MPE_simple_tag_v3",
+                agents: vec!["adversary_0", "adversary_1", "adversary_2"],
+                obs_dims: vec![16; ADVERSARIES],
+                num_actions: 5,
+                team: TeamReturn::MeanOverAgents,
+                summary: "cooperative tag: 3 adversaries chase the paper's learned prey (+10 per hit; needs `mpeds prey import`)",
+            },
+            world: Self::world(),
+            prey: Prey::Learned(prey),
+        }
+    }
+}
+
+/// The prey's own observation (JaxMARL's `agent_0`: own velocity and position,
+/// obstacles, then the adversaries relative to it; 14 values), zero-padded to 16 as
+/// the reference code's wrapper feeds it.
+pub fn prey_observation(s: &State) -> [f32; PREY_INPUT] {
+    let mut o = [0.0f32; PREY_INPUT];
+    let mut k = observe_self(s, PREY, &mut o);
+    for a in 0..ADVERSARIES {
+        o[k] = s.pos[a][0] - s.pos[PREY][0];
+        o[k + 1] = s.pos[a][1] - s.pos[PREY][1];
+        k += 2;
+    }
+    o
 }
 
 /// How far ahead the evader looks, in steps (0.3 s).
@@ -167,21 +213,31 @@ impl Scenario for Tag {
         &self.world
     }
 
+    fn learned_prey(&self) -> Option<Option<&PreyNet>> {
+        match &self.prey {
+            Prey::Learned(net) => Some(net.as_deref()),
+            _ => None,
+        }
+    }
+
+    fn prey_input(&self, s: &State) -> [f32; PREY_INPUT] {
+        prey_observation(s)
+    }
+
     fn step(&self, s: &mut State, actions: &[u8], rewards: &mut [f32]) {
         let mut moves = [0u8; 4];
         moves[..ADVERSARIES].copy_from_slice(&actions[..ADVERSARIES]);
         // The scripted prey decides on the state before the step, as a policy would.
-        moves[PREY] = if self.scripted_prey {
-            evader_move(&self.world, s)
-        } else {
-            actions[PREY]
+        moves[PREY] = match self.prey {
+            Prey::Scripted => evader_move(&self.world, s),
+            Prey::Controlled | Prey::Learned(_) => actions[PREY],
         };
         self.world.step(s, &moves, &[]);
         let hits = (0..ADVERSARIES)
             .filter(|&a| self.world.is_collision(s, PREY, a))
             .count() as f32;
         rewards[..ADVERSARIES].fill(HIT_REWARD * hits);
-        if !self.scripted_prey {
+        if matches!(self.prey, Prey::Controlled) {
             let [x, y] = s.pos[PREY];
             rewards[PREY] = -HIT_REWARD * hits - (bound(x.abs()) + bound(y.abs()));
         }
@@ -200,14 +256,8 @@ impl Scenario for Tag {
             o[k] = s.vel[PREY][0];
             o[k + 1] = s.vel[PREY][1];
         }
-        if !self.scripted_prey {
-            let o = &mut obs[48..62];
-            let mut k = observe_self(s, PREY, o);
-            for a in 0..ADVERSARIES {
-                o[k] = s.pos[a][0] - s.pos[PREY][0];
-                o[k + 1] = s.pos[a][1] - s.pos[PREY][1];
-                k += 2;
-            }
+        if matches!(self.prey, Prey::Controlled) {
+            obs[48..62].copy_from_slice(&prey_observation(s)[..14]);
         }
     }
 

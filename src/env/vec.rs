@@ -7,6 +7,7 @@
 
 use rayon::prelude::*;
 
+use super::prey::{PreyMemory, PreyNet};
 use super::world::State;
 use super::{EnvSpec, Scenario};
 use crate::rng::Rng;
@@ -67,6 +68,8 @@ pub struct VecEnv<S: Scenario> {
     rewards: Vec<f32>,
     dones: Vec<bool>,
     action_rngs: Vec<Rng>,
+    /// Each env's learned prey between steps (empty when the scenario has none).
+    prey: Vec<PreyMemory>,
 }
 
 impl<S: Scenario> VecEnv<S> {
@@ -90,8 +93,19 @@ impl<S: Scenario> VecEnv<S> {
             action_rngs: (0..batch as u64)
                 .map(|b| Rng::stream(seed ^ ACTION_STREAM, b))
                 .collect(),
+            prey: Vec::new(),
             scenario,
         };
+        if let Some(net) = env.scenario.learned_prey() {
+            assert!(
+                net.is_some(),
+                "{}: the prey's weights are not loaded (mpeds prey import; the CLI checks this first)",
+                env.scenario.spec().name
+            );
+            env.prey = (0..batch as u64)
+                .map(|b| PreyMemory::start(seed, first_episode + b))
+                .collect();
+        }
         for b in 0..batch {
             let s = env
                 .scenario
@@ -158,6 +172,7 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
             });
         }
         let scenario = &self.scenario;
+        let prey_net: Option<&PreyNet> = scenario.learned_prey().flatten();
         let (seed, stride) = (self.seed, batch as u64);
         let step_chunk = |states: &mut [State],
                           episodes: &mut [u64],
@@ -165,20 +180,29 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
                           terminal: &mut [f32],
                           rewards: &mut [f32],
                           dones: &mut [bool],
-                          actions: &[u8]| {
+                          actions: &[u8],
+                          prey: &mut [PreyMemory]| {
+            let mut with_prey = [0u8; 8];
             for b in 0..states.len() {
                 let s = &mut states[b];
                 let o = &mut obs[b * ol..(b + 1) * ol];
-                scenario.step(
-                    s,
-                    &actions[b * na..(b + 1) * na],
-                    &mut rewards[b * na..(b + 1) * na],
-                );
+                let mut acts = &actions[b * na..(b + 1) * na];
+                // The learned prey decides on the observation of the state before the
+                // step (the one the last step returned), then moves with the others.
+                if let Some(net) = prey_net {
+                    with_prey[..na].copy_from_slice(acts);
+                    with_prey[na] = net.act(&mut prey[b], &scenario.prey_input(s));
+                    acts = &with_prey[..na + 1];
+                }
+                scenario.step(s, acts, &mut rewards[b * na..(b + 1) * na]);
                 dones[b] = s.done;
                 if s.done {
                     scenario.observe(s, &mut terminal[b * ol..(b + 1) * ol]);
                     episodes[b] += stride;
                     *s = scenario.reset(&mut Rng::stream(seed, episodes[b]));
+                    if prey_net.is_some() {
+                        prey[b] = PreyMemory::start(seed, episodes[b]);
+                    }
                 }
                 scenario.observe(s, o);
             }
@@ -192,9 +216,17 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
                 &mut self.rewards,
                 &mut self.dones,
                 actions,
+                &mut self.prey,
             );
         } else {
             let chunk = batch.div_ceil(4 * rayon::current_num_threads()).max(64);
+            // Without a learned prey there is no memory to split: empty slices.
+            let chunks = batch.div_ceil(chunk);
+            let prey: Vec<&mut [PreyMemory]> = if self.prey.is_empty() {
+                (0..chunks).map(|_| Default::default()).collect()
+            } else {
+                self.prey.chunks_mut(chunk).collect()
+            };
             self.states
                 .par_chunks_mut(chunk)
                 .zip(self.episodes.par_chunks_mut(chunk))
@@ -203,7 +235,10 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
                 .zip(self.rewards.par_chunks_mut(chunk * na))
                 .zip(self.dones.par_chunks_mut(chunk))
                 .zip(actions.par_chunks(chunk * na))
-                .for_each(|((((((s, e), o), t), r), d), a)| step_chunk(s, e, o, t, r, d, a));
+                .zip(prey.into_par_iter())
+                .for_each(|(((((((s, e), o), t), r), d), a), p)| {
+                    step_chunk(s, e, o, t, r, d, a, p)
+                });
         }
         Ok(())
     }

@@ -88,7 +88,7 @@ impl Policy for Heuristic {
                         mv + 5 * word
                     }
                     // adversary o = vel(2) pos(2) obstacles(4) others(6, prey last) prey vel(2)
-                    EnvKind::Tag | EnvKind::TagRaw if i < 3 => {
+                    k if k.is_tag() && i < 3 => {
                         toward(o[12] + 0.2 * o[14], o[13] + 0.2 * o[15], 0.0, 0.0)
                     }
                     // tag-raw prey o = vel(2) pos(2) obstacles(4) adversaries(6)

@@ -7,6 +7,7 @@
 
 pub mod bc;
 pub mod heuristic;
+pub mod prey;
 pub mod q;
 pub mod rollout;
 

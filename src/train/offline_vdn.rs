@@ -68,7 +68,7 @@ pub struct Config {
 impl Config {
     /// The reference code's settings for `env`.
     pub fn for_env(env: EnvKind) -> Config {
-        let tag = matches!(env, EnvKind::Tag | EnvKind::TagRaw);
+        let tag = env.is_tag();
         Config {
             updates: 10_000,
             learner: UpdateConfig {

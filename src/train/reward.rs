@@ -144,7 +144,7 @@ impl Config {
         let (model, hidden) = match env {
             EnvKind::Spread => (ModelKind::Mlp, 128),
             EnvKind::Reference => (ModelKind::Mlp, 64),
-            EnvKind::Tag | EnvKind::TagRaw => (ModelKind::Gru, 64),
+            EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper => (ModelKind::Gru, 64),
         };
         Config {
             model,
