@@ -22,6 +22,7 @@ fn config(seed: u64) -> GenerateConfig {
         deviator: None,
         args: vec![],
         force: true,
+        shard: None,
     }
 }
 

@@ -100,6 +100,7 @@ fn rm_epoch(c: &mut Criterion) {
         deviator: None,
         args: vec![],
         force: true,
+        shard: None,
     };
     generate(&dir, &gen, policy.as_mut(), &mut |_| {}).unwrap();
     let ds = Dataset::open(&dir).unwrap();

@@ -27,10 +27,11 @@ use mpeds::policy::{self, EpsilonNoise, Policy, Unilateral};
 ///       --source trivial --episodes 960 --seed 4 -o ds/spread/trivial
 ///   mpeds generate --env spread --policy heuristic --epsilon 0.05 --deviate 0=random \
 ///       --source unilateral --episodes 9600 --seed 2 -o ds/spread/unilateral
+///   mpeds generate --env spread --policy random --episodes 38400 --shard 1/4 -o shards/1
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
-    /// Environment: spread, reference, tag, tag-raw.
+    /// Environment: spread, reference, tag, tag-raw, tag-paper.
     #[arg(long)]
     env: EnvKind,
     /// The policy every agent follows.
@@ -63,6 +64,29 @@ pub struct Args {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    /// I/N: make only the I-th (0-based) of N contiguous parts of the --episodes
+    /// episodes, with their global ids, so N workers with the same command make one
+    /// dataset; `mpeds concat` joins the parts (byte-identical to one run).
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    shard: Option<(u64, u64)>,
+}
+
+fn parse_shard(s: &str) -> Result<(u64, u64), String> {
+    let (i, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("'{s}' is not I/N (e.g. 0/4)"))?;
+    let (i, n): (u64, u64) = (
+        i.trim()
+            .parse()
+            .map_err(|_| format!("'{s}': I is not a number"))?,
+        n.trim()
+            .parse()
+            .map_err(|_| format!("'{s}': N is not a number"))?,
+    );
+    if n == 0 || i >= n {
+        return Err(format!("'{s}': need 0 ≤ I < N"));
+    }
+    Ok((i, n))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -115,8 +139,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         deviator: dev_info,
         args: super::command_line(),
         force: args.force,
+        shard: args.shard,
     };
-    let bar = super::progress_bar(args.episodes, "episodes");
+    let bar = super::progress_bar(cfg.episode_range().count() as u64, "episodes");
     let summary = generate(&args.output, &cfg, policy.as_mut(), &mut |done| {
         if let Some(b) = &bar {
             b.set_position(done)

@@ -4,6 +4,7 @@
 pub mod annotate;
 pub mod bc;
 pub mod card;
+pub mod concat;
 pub mod demo;
 pub mod env;
 pub mod eval;
@@ -54,6 +55,8 @@ pub enum Command {
     Generate(generate::Args),
     #[command(about = "Mix source datasets in given proportions (the paper's Table 1 recipes)")]
     Mix(mix::Args),
+    #[command(about = "Join datasets of one env (the shards of generate --shard) into one")]
+    Concat(concat::Args),
     #[command(about = "Make a dataset from tables edited or written outside mpeds")]
     Import(import::Args),
     #[command(about = "Summarise a dataset per source: returns, steps, sizes")]
@@ -104,6 +107,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Env(c) => env::run(c),
         Command::Generate(a) => generate::run(a),
         Command::Mix(a) => mix::run(a),
+        Command::Concat(a) => concat::run(a),
         Command::Import(a) => import::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Label(a) => label::run(a),

@@ -40,6 +40,19 @@ pub struct GenerateConfig {
     /// The command line, recorded in the lineage.
     pub args: Vec<String>,
     pub force: bool,
+    /// `(i, n)`: only the i-th of n contiguous parts of the `episodes` episodes, with
+    /// their global ids (`concat` joins the parts into the unsharded dataset).
+    pub shard: Option<(u64, u64)>,
+}
+
+impl GenerateConfig {
+    /// The global episode ids this run makes.
+    pub fn episode_range(&self) -> std::ops::Range<u64> {
+        match self.shard {
+            None => 0..self.episodes,
+            Some((i, n)) => self.episodes * i / n..self.episodes * (i + 1) / n,
+        }
+    }
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -190,6 +203,18 @@ pub fn generate(
             "--episodes must fit in u32 episode ids",
         ));
     }
+    if let Some((i, n)) = cfg.shard {
+        if n == 0 || i >= n || n > cfg.episodes {
+            return Err(super::DataError::new(
+                out,
+                format!(
+                    "--shard {i}/{n}: need 0 ≤ I < N ≤ --episodes ({})",
+                    cfg.episodes
+                ),
+            ));
+        }
+    }
+    let range = cfg.episode_range();
     let dir = OutputDir::create(out, cfg.force)?;
     let spec = cfg.env.scenario().spec().clone();
     let dims = Dims {
@@ -219,9 +244,9 @@ pub fn generate(
             }
             Ok((eps_w.finish()?, steps_w.finish()?))
         });
-        let mut done = 0u64;
-        while done < cfg.episodes {
-            let count = BLOCK.min((cfg.episodes - done) as usize);
+        let mut done = range.start;
+        while done < range.end {
+            let count = BLOCK.min((range.end - done) as usize);
             let block = rollout(cfg.env, policy, cfg.seed, done, count);
             let eps = episodes_batch(&spec, dims, cfg, &policy_name, &block);
             let ids: Vec<u32> = (done..done + count as u64).map(|e| e as u32).collect();
@@ -235,7 +260,7 @@ pub fn generate(
             if tx.send((eps, steps)).is_err() {
                 break; // the writer failed; its error is reported below
             }
-            progress(done);
+            progress(done - range.start);
         }
         drop(tx);
         writer.join().expect("writer thread does not panic")

@@ -7,6 +7,7 @@
 
 pub mod annotations;
 pub mod card;
+pub mod concat;
 pub mod export;
 pub mod generate;
 pub mod import;
