@@ -20,12 +20,54 @@ use crate::plot::{band_chart_svg, line_chart, Line, Series};
 use crate::rng::Rng;
 use crate::stats::{iqm, mean_ci95, paired_differences, stratified_bootstrap_ci, MeanCi};
 
-/// The envs of the tables, in order: directory name and the paper's name.
-pub const ENVS: [(&str, &str); 3] = [
-    ("spread", "Simple Spread"),
-    ("reference", "Simple Reference"),
-    ("tag", "Simple Tag"),
+/// An env of the report.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Env {
+    /// Its directory in a results directory, and cells.csv's `env`.
+    pub dir: &'static str,
+    /// The title of its section.
+    pub name: &'static str,
+    /// The env of the paper it is compared with: an index into [`PaperGrid`].
+    pub paper: usize,
+    /// The bootstrap stream of its IQM in the aggregate: fixed per env, so that
+    /// tag-paper's coming left the other envs' intervals the same bytes.
+    pub stream: u64,
+}
+
+/// The envs of the tables, in order. tag-paper and tag both play the paper's Simple
+/// Tag, tag-paper against the paper's own prey and tag against a scripted evader.
+pub const ENVS: [Env; 4] = [
+    Env {
+        dir: "spread",
+        name: "Simple Spread",
+        paper: 0,
+        stream: 1,
+    },
+    Env {
+        dir: "reference",
+        name: "Simple Reference",
+        paper: 1,
+        stream: 2,
+    },
+    Env {
+        dir: "tag-paper",
+        name: "Simple Tag (the paper's prey)",
+        paper: 2,
+        stream: 6,
+    },
+    Env {
+        dir: "tag",
+        name: "Simple Tag (scripted evader)",
+        paper: 2,
+        stream: 3,
+    },
 ];
+/// [`ENVS`]' tag-paper: the tag that counts against the paper when it has results,
+/// since the paper's tag tables were measured against its prey.
+const TAG_PAPER: usize = 2;
+/// [`ENVS`]' tag: counts against the paper while tag-paper has no results, and is a
+/// second set beside it once tag-paper has.
+const TAG: usize = 3;
 /// The mixes (Table 1), in row order.
 pub const MIXES: [(&str, &str); 3] = [
     ("diversified", "Diversified"),
@@ -37,7 +79,8 @@ pub const RATIOS: [&str; 4] = ["1.0", "0.8", "0.6", "0.4"];
 /// The agents of a cell, in cells.csv's order: their result files are `<agent>.json`.
 pub const AGENTS: [&str; 3] = ["bc", "bc-sample", "vdn"];
 
-/// `[env][mix][ratio]`, in the order of [`ENVS`], [`MIXES`], [`RATIOS`].
+/// `[env][mix][ratio]` of the paper's three envs (spread, reference, tag), mixes in
+/// the order of [`MIXES`], ratios of [`RATIOS`].
 pub type PaperGrid = [[[f64; 4]; 3]; 3];
 
 /// The paper's Tables 2–4 (IL). The tag tables are garbled in the paper's text (the
@@ -91,8 +134,9 @@ pub fn paper_of(agent: &str) -> Option<&'static PaperGrid> {
 /// One cell's results: (seed, value) for every seed with a file, by seed.
 pub type Seeds = Vec<(u64, f64)>;
 
-/// `[env][mix][ratio]` seeds of one kind of result file; empty where missing.
-pub type Grid = [[[Seeds; 4]; 3]; 3];
+/// `[env][mix][ratio]` seeds of one kind of result file, in the order of [`ENVS`],
+/// [`MIXES`], [`RATIOS`]; empty where missing.
+pub type Grid = [[[Seeds; 4]; 3]; 4];
 
 /// The header of cells.csv.
 pub const CELLS_HEADER: &str = "env,mix,ratio,agent,mean,ci_low,ci_high,seeds,paper";
@@ -102,6 +146,10 @@ pub const AGGREGATE_HEADER: &str = "what,env,value,ci_low,ci_high,cells";
 pub const BOOTSTRAP_RESAMPLES: usize = 2000;
 /// Fixed so that a report is the same bytes every time it is written.
 const BOOTSTRAP_SEED: u64 = 2021;
+/// The bootstrap streams of the aggregate: each statistic its own (the IQMs: 0 over
+/// all envs, then [`Env::stream`]), so that adding one leaves the others' bytes alone.
+const PROB_IMPROVEMENT_STREAM: u64 = 4;
+const BC_DELTA_STREAM: u64 = 5;
 
 /// Parsed JSON of `path`, `None` when there is no such file.
 fn read_json(path: &Path) -> Result<Option<serde_json::Value>, DataError> {
@@ -188,10 +236,10 @@ fn return_mean(path: &Path, v: &serde_json::Value) -> Result<f64, DataError> {
 /// Every seed's `return_mean` of `<env>/<mix>/<ratio>/[seed-<k>/]<file>` under `results`.
 pub fn read_grid(results: &Path, file: &str) -> Result<Grid, DataError> {
     let mut g = Grid::default();
-    for (e, (env, _)) in ENVS.iter().enumerate() {
+    for (e, env) in ENVS.iter().enumerate() {
         for (m, (mix, _)) in MIXES.iter().enumerate() {
             for (r, ratio) in RATIOS.iter().enumerate() {
-                let dir = results.join(env).join(mix).join(ratio);
+                let dir = results.join(env.dir).join(mix).join(ratio);
                 for (k, path, v) in read_seeds(&dir, file)? {
                     g[e][m][r].push((k, return_mean(&path, &v)?));
                 }
@@ -237,14 +285,15 @@ pub fn cell(ours: Option<&MeanCi>, paper: Option<f64>) -> String {
     }
 }
 
-/// One table of env `e`: a row per mix, a column per ratio, and Δ 1.0 → 0.4.
+/// One table of env `e` (of [`ENVS`]): a row per mix, a column per ratio, and Δ 1.0 → 0.4.
 pub fn table(out: &mut String, title: &str, g: &Grid, paper: Option<&PaperGrid>, e: usize) {
+    let p_env = ENVS[e].paper;
     let _ = writeln!(out, "**{title}**\n");
     let _ = writeln!(out, "| filter ratio | 1.0 | 0.8 | 0.6 | 0.4 | Δ 1.0→0.4 |");
     let _ = writeln!(out, "|---|---|---|---|---|---|");
     for (m, (_, mix)) in MIXES.iter().enumerate() {
         let cells: Vec<String> = (0..4)
-            .map(|r| cell(summary(&g[e][m][r]).as_ref(), paper.map(|p| p[e][m][r])))
+            .map(|r| cell(summary(&g[e][m][r]).as_ref(), paper.map(|p| p[p_env][m][r])))
             .collect();
         let delta = delta(&g[e][m]).map_or("–".to_string(), |d| mean_pm(&d, 1, true));
         let _ = writeln!(out, "| {mix} | {} | {delta} |", cells.join(" | "));
@@ -321,43 +370,124 @@ fn shown(x: f64) -> f64 {
     format!("{x:.1}").parse().unwrap_or(x)
 }
 
-/// The "Against the paper" section: our means and intervals against the paper's
-/// numbers over its 72 cells.
-fn against_the_paper(out: &mut String, bc: &Grid, vdn: &Grid) {
-    let (mut with, mut multi, mut matched, mut above, mut below) = (0, 0, 0, 0, 0);
-    let mut misses = Vec::new();
-    for (e, (env, _)) in ENVS.iter().enumerate() {
+/// Which envs a report shows and which of them count against the paper.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct EnvSets {
+    shown: [bool; ENVS.len()],
+    /// The tag that counts: [`TAG_PAPER`] or [`TAG`].
+    tag: usize,
+}
+
+impl EnvSets {
+    /// tag-paper counts when it has results, tag otherwise. An env that counts is
+    /// shown without results too (the paper's numbers are there before ours); any
+    /// other only with results.
+    fn new(has_results: [bool; ENVS.len()]) -> Self {
+        let tag = if has_results[TAG_PAPER] {
+            TAG_PAPER
+        } else {
+            TAG
+        };
+        let mut sets = EnvSets {
+            shown: has_results,
+            tag,
+        };
+        sets.shown = std::array::from_fn(|e| has_results[e] || sets.counts(e));
+        sets
+    }
+
+    /// Whether env `e`'s cells are among the paper's 72 (counted against the paper).
+    fn counts(&self, e: usize) -> bool {
+        ENVS[e].paper != ENVS[TAG].paper || e == self.tag
+    }
+
+    /// The shown envs, in table order.
+    fn iter(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..ENVS.len()).filter(|&e| self.shown[e])
+    }
+
+    /// The title of env `e`: tag alone is the paper's Simple Tag, as reports said
+    /// before tag-paper.
+    fn title(&self, e: usize) -> &'static str {
+        if e == TAG && self.tag == TAG {
+            "Simple Tag"
+        } else {
+            ENVS[e].name
+        }
+    }
+}
+
+/// Our BC and VDN cells with results in the envs `envs` against the paper's.
+#[derive(Default)]
+struct Comparison {
+    /// Cells with results.
+    with: usize,
+    /// Cells with two or more seeds (an interval).
+    multi: usize,
+    /// Cells whose mean matches or beats the paper's.
+    matched: usize,
+    /// Cells whose interval is above the paper's number.
+    above: usize,
+    /// Cells whose interval is below it.
+    below: usize,
+    /// A line for every cell whose mean is below the paper's.
+    misses: Vec<String>,
+}
+
+fn compare(bc: &Grid, vdn: &Grid, envs: impl Fn(usize) -> bool) -> Comparison {
+    let mut c = Comparison::default();
+    for (e, env) in ENVS.iter().enumerate().filter(|(e, _)| envs(*e)) {
         for (m, (mix, _)) in MIXES.iter().enumerate() {
             for (r, ratio) in RATIOS.iter().enumerate() {
                 for (agent, g, paper) in [("bc", bc, &PAPER_IL), ("vdn", vdn, &PAPER_VDN)] {
                     let Some(ci) = summary(&g[e][m][r]) else {
                         continue;
                     };
-                    let p = paper[e][m][r];
-                    with += 1;
+                    let p = paper[env.paper][m][r];
+                    c.with += 1;
                     if shown(ci.mean) >= p {
-                        matched += 1;
+                        c.matched += 1;
                     } else {
-                        misses.push(format!(
-                            "- {env} / {mix} / {ratio} / {agent}: {} vs {p:.1}",
+                        c.misses.push(format!(
+                            "- {} / {mix} / {ratio} / {agent}: {} vs {p:.1}",
+                            env.dir,
                             mean_pm(&ci, 1, false)
                         ));
                     }
                     if let (Some(lo), Some(hi)) = (ci.low(), ci.high()) {
-                        multi += 1;
-                        above += usize::from(lo > p);
-                        below += usize::from(hi < p);
+                        c.multi += 1;
+                        c.above += usize::from(lo > p);
+                        c.below += usize::from(hi < p);
                     }
                 }
             }
         }
     }
+    c
+}
+
+/// The "Against the paper" section: our means and intervals against the paper's
+/// numbers over its 72 cells, and a line for each shown env that does not count.
+fn against_the_paper(out: &mut String, bc: &Grid, vdn: &Grid, envs: &EnvSets) {
+    let Comparison {
+        with,
+        multi,
+        matched,
+        above,
+        below,
+        misses,
+    } = compare(bc, vdn, |e| envs.counts(e));
+    let tag = if envs.tag == TAG_PAPER {
+        "; tag is tag-paper, against the paper's prey"
+    } else {
+        ""
+    };
     let _ = writeln!(out, "## Against the paper\n");
     let _ = writeln!(
         out,
         "The paper's 72 cells (3 envs × 3 mixes × 4 ratios × BC and VDN; higher is better \
-         in every env, tag included): {with} have results of ours, {multi} of them with two \
-         or more seeds (an interval).\n"
+         in every env, tag included{tag}): {with} have results of ours, {multi} of them with \
+         two or more seeds (an interval).\n"
     );
     let _ = writeln!(
         out,
@@ -382,6 +512,23 @@ fn against_the_paper(out: &mut String, bc: &Grid, vdn: &Grid) {
             let _ = writeln!(out, "{line}");
         }
         out.push('\n');
+    }
+    for e in envs.iter().filter(|&e| !envs.counts(e)) {
+        let c = compare(bc, vdn, |x| x == e);
+        let _ = writeln!(
+            out,
+            "{}, `{}`, is a second set, not counted against the paper (neither above nor \
+             in the aggregate's all-envs rows): our mean matches or beats the paper's in {} of its \
+             {} cells with results; the interval is above the paper's in {} and below it in {} \
+             of {}.\n",
+            envs.title(e),
+            ENVS[e].dir,
+            c.matched,
+            c.with,
+            c.above,
+            c.below,
+            c.multi
+        );
     }
 }
 
@@ -421,12 +568,14 @@ fn mean_of_means(strata: &[Vec<f64>]) -> f64 {
     means.iter().sum::<f64>() / means.len() as f64
 }
 
-/// The rliable-style aggregate over the paper's 72 cells: its section of tables.md
-/// and the rows of aggregate.csv (none when it is skipped, the section says why).
+/// The rliable-style aggregate over the paper's 72 cells (the envs that count), with
+/// an IQM row for every env with results: its section of tables.md and the rows of
+/// aggregate.csv (none when it is skipped, the section says why).
 fn aggregate(
     bc: &Grid,
     vdn: &Grid,
-    anchors: &[(Option<f64>, Option<f64>); 3],
+    anchors: &[(Option<f64>, Option<f64>); ENVS.len()],
+    envs: &EnvSets,
 ) -> (String, Vec<AggregateRow>) {
     let mut out = String::from("## Aggregate (rliable)\n\n");
     let has_results = |e: usize| {
@@ -436,8 +585,8 @@ fn aggregate(
     };
     let mut missing = Vec::new();
     let mut flat = Vec::new();
-    let mut norm: [Option<Anchors>; 3] = [None; 3];
-    for (e, (env, _)) in ENVS.iter().enumerate() {
+    let mut norm: [Option<Anchors>; ENVS.len()] = [None; ENVS.len()];
+    for (e, Env { dir: env, .. }) in ENVS.iter().enumerate() {
         if !has_results(e) {
             continue;
         }
@@ -455,7 +604,8 @@ fn aggregate(
             }
         }
     }
-    if !missing.is_empty() || !flat.is_empty() || norm.iter().all(Option::is_none) {
+    let counted = |e: usize| envs.counts(e) && norm[e].is_some();
+    if !missing.is_empty() || !flat.is_empty() || !(0..ENVS.len()).any(counted) {
         let why = if !missing.is_empty() {
             format!(
                 "no anchors file {} (`mpeds eval --json` of the uniform-random policy and of \
@@ -489,8 +639,8 @@ fn aggregate(
                         env: e,
                         scores: raw.iter().map(|&x| score(x)).collect(),
                         raw,
-                        paper: paper[e][m][r],
-                        paper_score: score(paper[e][m][r]),
+                        paper: paper[ENVS[e].paper][m][r],
+                        paper_score: score(paper[ENVS[e].paper][m][r]),
                     });
                 }
             }
@@ -516,26 +666,28 @@ fn aggregate(
     );
     let _ = writeln!(out, "|---|---|---|---|---|---|");
     let mut rows = Vec::new();
-    // Each statistic its own stream: adding one leaves the others' bytes alone.
-    let scopes = std::iter::once((None, "all"))
-        .chain(ENVS.iter().enumerate().map(|(e, (env, _))| (Some(e), *env)));
-    for (stream, (scope, env)) in scopes.enumerate() {
+    let scopes = std::iter::once((None, "all", 0)).chain(
+        ENVS.iter()
+            .enumerate()
+            .map(|(e, env)| (Some(e), env.dir, env.stream)),
+    );
+    for (scope, env, stream) in scopes {
         let these: Vec<&ScoredCell> = cells
             .iter()
-            .filter(|c| scope.is_none_or(|e| c.env == e))
+            .filter(|c| scope.map_or(envs.counts(c.env), |e| c.env == e))
             .collect();
         if these.is_empty() {
             continue;
         }
         let strata: Vec<Vec<f64>> = these.iter().map(|c| c.scores.clone()).collect();
-        let mut rng = Rng::stream(BOOTSTRAP_SEED, stream as u64);
+        let mut rng = Rng::stream(BOOTSTRAP_SEED, stream);
         let ours = pooled_iqm(&strata);
         let ci = stratified_bootstrap_ci(&strata, BOOTSTRAP_RESAMPLES, &mut rng, pooled_iqm);
         let paper: Vec<f64> = these.iter().map(|c| c.paper_score).collect();
         let paper = iqm(&paper);
         let (label, random, expert) = match (scope, scope.and_then(|e| norm[e])) {
             (Some(e), Some(a)) => (
-                ENVS[e].1,
+                envs.title(e),
                 format!("{:.1}", a.random),
                 format!("{:.1}", a.expert),
             ),
@@ -567,6 +719,7 @@ fn aggregate(
     // of our seeds above the paper's value (ties half), averaged over cells.
     let wins: Vec<Vec<f64>> = cells
         .iter()
+        .filter(|c| envs.counts(c.env))
         .map(|c| {
             c.raw
                 .iter()
@@ -578,7 +731,7 @@ fn aggregate(
                 .collect()
         })
         .collect();
-    let mut rng = Rng::stream(BOOTSTRAP_SEED, 4);
+    let mut rng = Rng::stream(BOOTSTRAP_SEED, PROB_IMPROVEMENT_STREAM);
     let value = mean_of_means(&wins);
     let ci = stratified_bootstrap_ci(&wins, BOOTSTRAP_RESAMPLES, &mut rng, mean_of_means);
     let _ = writeln!(
@@ -596,7 +749,8 @@ fn aggregate(
         cells: wins.len(),
     });
     // The filtering effect in expert-random units (the random offset cancels).
-    let deltas: Vec<Vec<f64>> = (0..3)
+    let deltas: Vec<Vec<f64>> = (0..ENVS.len())
+        .filter(|&e| envs.counts(e))
         .flat_map(|e| (0..3).map(move |m| (e, m)))
         .filter_map(|(e, m)| {
             let a = norm[e]?;
@@ -605,7 +759,7 @@ fn aggregate(
         })
         .collect();
     if !deltas.is_empty() {
-        let mut rng = Rng::stream(BOOTSTRAP_SEED, 5);
+        let mut rng = Rng::stream(BOOTSTRAP_SEED, BC_DELTA_STREAM);
         let value = mean_of_means(&deltas);
         let (lo, hi) =
             stratified_bootstrap_ci(&deltas, BOOTSTRAP_RESAMPLES, &mut rng, mean_of_means);
@@ -645,7 +799,7 @@ fn aggregate_csv(rows: &[AggregateRow]) -> String {
 /// cells.csv's text: a row per (env, mix, ratio, agent) with at least one seed.
 fn cells_csv(grids: &[&Grid; 3]) -> String {
     let mut csv = format!("{CELLS_HEADER}\n");
-    for (e, (env, _)) in ENVS.iter().enumerate() {
+    for (e, env) in ENVS.iter().enumerate() {
         for (m, (mix, _)) in MIXES.iter().enumerate() {
             for (r, ratio) in RATIOS.iter().enumerate() {
                 for (agent, g) in AGENTS.iter().zip(grids) {
@@ -655,12 +809,13 @@ fn cells_csv(grids: &[&Grid; 3]) -> String {
                     let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
                     let _ = writeln!(
                         csv,
-                        "{env},{mix},{ratio},{agent},{},{},{},{},{}",
+                        "{},{mix},{ratio},{agent},{},{},{},{},{}",
+                        env.dir,
                         ci.mean,
                         opt(ci.low()),
                         opt(ci.high()),
                         ci.n,
-                        opt(paper_of(agent).map(|p| p[e][m][r]))
+                        opt(paper_of(agent).map(|p| p[env.paper][m][r]))
                     );
                 }
             }
@@ -670,15 +825,15 @@ fn cells_csv(grids: &[&Grid; 3]) -> String {
 }
 
 /// Return against the filter ratio for each mix in one colour: ours solid with its
-/// interval band, the paper's dashed: `results/<env>-<title>.svg`.
+/// interval band, the paper's dashed: `results/<env>-<title>.svg`, env `e` of [`ENVS`].
 fn plot(
     results: &Path,
-    env: &str,
     title: &str,
     g: &Grid,
     paper: &PaperGrid,
     e: usize,
 ) -> Result<PathBuf, DataError> {
+    let env = ENVS[e].dir;
     let ratios: Vec<f64> = RATIOS
         .iter()
         .map(|r| r.parse().unwrap_or(f64::NAN))
@@ -707,7 +862,9 @@ fn plot(
         });
         lines.push(Line {
             name: format!("{mix} (paper)"),
-            points: (0..4).map(|r| (ratios[r], paper[e][m][r])).collect(),
+            points: (0..4)
+                .map(|r| (ratios[r], paper[ENVS[e].paper][m][r]))
+                .collect(),
             colour: m,
             dashed: true,
             markers: false,
@@ -748,14 +905,20 @@ pub fn write(results: &Path, note: Option<&str>) -> Result<Written, DataError> {
     let bc_sample = read_grid(results, "bc-sample.json")?;
     let vdn = read_grid(results, "vdn.json")?;
     let mut rm_rows = Vec::new();
-    let mut anchors = [(None, None); 3];
-    for (e, (env, _)) in ENVS.iter().enumerate() {
-        rm_rows.push(reward_model_rows(results, env)?);
+    let mut anchors = [(None, None); ENVS.len()];
+    for (e, env) in ENVS.iter().enumerate() {
+        rm_rows.push(reward_model_rows(results, env.dir)?);
         anchors[e] = (
-            read_anchor(results, env, "random")?,
-            read_anchor(results, env, "expert")?,
+            read_anchor(results, env.dir, "random")?,
+            read_anchor(results, env.dir, "expert")?,
         );
     }
+    let envs = EnvSets::new(std::array::from_fn(|e| {
+        !rm_rows[e].is_empty()
+            || [&bc, &bc_sample, &vdn]
+                .iter()
+                .any(|g| g[e].iter().flatten().any(|s| !s.is_empty()))
+    }));
     let mut out = String::from("# Results: the paper's Tables 2–7, reproduced\n\n");
     if let Some(note) = note {
         let _ = writeln!(out, "{note}\n");
@@ -774,18 +937,19 @@ pub fn write(results: &Path, note: Option<&str>) -> Result<Written, DataError> {
         seeds_phrase(&[&bc, &bc_sample, &vdn])
     );
     let mut plots = Vec::new();
-    for (e, (env, name)) in ENVS.iter().enumerate() {
-        let _ = writeln!(out, "## {name}\n");
+    for e in envs.iter() {
+        let (env, p) = (ENVS[e].dir, ENVS[e].paper);
+        let _ = writeln!(out, "## {}\n", envs.title(e));
         table(
             &mut out,
-            &format!("Table {}: IL agents (BC, greedy)", e + 2),
+            &format!("Table {}: IL agents (BC, greedy)", p + 2),
             &bc,
             Some(&PAPER_IL),
             e,
         );
         table(
             &mut out,
-            &format!("Table {}: VDN agents with IL as reference", e + 5),
+            &format!("Table {}: VDN agents with IL as reference", p + 5),
             &vdn,
             Some(&PAPER_VDN),
             e,
@@ -805,7 +969,7 @@ pub fn write(results: &Path, note: Option<&str>) -> Result<Written, DataError> {
             out.push('\n');
         }
         for (g, paper, title) in [(&bc, &PAPER_IL, "BC"), (&vdn, &PAPER_VDN, "VDN")] {
-            let path = plot(results, env, title, g, paper, e)?;
+            let path = plot(results, title, g, paper, e)?;
             let name = path
                 .file_name()
                 .unwrap_or_default()
@@ -816,8 +980,8 @@ pub fn write(results: &Path, note: Option<&str>) -> Result<Written, DataError> {
         }
         out.push('\n');
     }
-    against_the_paper(&mut out, &bc, &vdn);
-    let (section, rows) = aggregate(&bc, &vdn, &anchors);
+    against_the_paper(&mut out, &bc, &vdn, &envs);
+    let (section, rows) = aggregate(&bc, &vdn, &anchors, &envs);
     out.push_str(&section);
     atomic_write(
         &results.join("cells.csv"),
@@ -859,7 +1023,7 @@ pub struct ActiveRow {
 /// `mpeds eval --json`), sorted by env (table order), strategy, labels.
 pub fn read_active(results: &Path) -> Result<Vec<ActiveRow>, DataError> {
     let mut rows = Vec::new();
-    for (env, _) in ENVS {
+    for env in ENVS.map(|e| e.dir) {
         for strategy in ACTIVE_STRATEGIES {
             let dir = results.join(env).join(strategy);
             let Ok(entries) = std::fs::read_dir(&dir) else {
@@ -956,7 +1120,11 @@ pub fn write_active(results: &Path, note: Option<&str>) -> Result<Written, DataE
     );
     let mut plots = Vec::new();
     let mut spearman_series = Vec::new();
-    for (env, name) in ENVS {
+    let sets = EnvSets::new(std::array::from_fn(|e| {
+        rows.iter().any(|r| r.env == ENVS[e].dir)
+    }));
+    for (e, env) in ENVS.iter().enumerate() {
+        let (env, name) = (env.dir, sets.title(e));
         let env_rows: Vec<&ActiveRow> = rows.iter().filter(|r| r.env == env).collect();
         if env_rows.is_empty() {
             continue;
@@ -1139,7 +1307,7 @@ mod tests {
         let dir = tmp.path().join("tag/mix-expert/0.8");
         put(&dir.join("bc.json"), r#"{"return_mean": 31.25}"#);
         let g = read_grid(tmp.path(), "bc.json").unwrap();
-        assert_eq!(g[2][1][1], vec![(0, 31.25)], "one seed, the old layout");
+        assert_eq!(g[TAG][1][1], vec![(0, 31.25)], "one seed, the old layout");
         let filled = g
             .iter()
             .flatten()
@@ -1201,7 +1369,7 @@ mod tests {
         let vdn = Grid::default();
         bc[0][0][0] = seeds(&[-20.0, -21.0, -22.0]);
         sample[0][0][0] = seeds(&[-20.5]);
-        bc[2][2][3] = seeds(&[36.0, 37.0]);
+        bc[TAG][2][3] = seeds(&[36.0, 37.0]);
         let csv = cells_csv(&[&bc, &sample, &vdn]);
         let h = crate::stats::t_975(2) / 3f64.sqrt();
         let h2 = crate::stats::t_975(1) * 0.5;
@@ -1227,9 +1395,10 @@ mod tests {
         // anchors -30 and -10: scores 0.5, 0.45, 0.4 and 1.0, 0.9, 0.8, 0.7, 0.6
         bc[0][0][0] = seeds(&[-20.0, -21.0, -22.0]);
         bc[0][0][3] = seeds(&[-10.0, -12.0, -14.0, -16.0, -18.0]);
-        let mut anchors = [(None, None); 3];
+        let mut anchors = [(None, None); ENVS.len()];
         anchors[0] = (Some(-30.0), Some(-10.0));
-        let (md, rows) = aggregate(&bc, &vdn, &anchors);
+        let tag_counts = EnvSets::new([false; ENVS.len()]);
+        let (md, rows) = aggregate(&bc, &vdn, &anchors, &tag_counts);
         let find = |what: &str, env: &str| {
             rows.iter()
                 .find(|r| r.what == what && r.env == env)
@@ -1263,14 +1432,14 @@ mod tests {
             "{md}"
         );
         // the same bytes every time
-        let again = aggregate(&bc, &vdn, &anchors);
+        let again = aggregate(&bc, &vdn, &anchors, &tag_counts);
         assert_eq!(aggregate_csv(&rows), aggregate_csv(&again.1));
         assert_eq!(md, again.0);
 
         // results of tag, no anchors of tag: skipped, the files named
         let mut with_tag = bc.clone();
-        with_tag[2][1][1] = seeds(&[30.0]);
-        let (md, rows) = aggregate(&with_tag, &vdn, &anchors);
+        with_tag[TAG][1][1] = seeds(&[30.0]);
+        let (md, rows) = aggregate(&with_tag, &vdn, &anchors, &tag_counts);
         assert!(rows.is_empty());
         assert!(
             md.contains(
@@ -1278,8 +1447,8 @@ mod tests {
             ),
             "{md}"
         );
-        anchors[2] = (Some(5.0), Some(5.0));
-        let (md, rows) = aggregate(&with_tag, &vdn, &anchors);
+        anchors[TAG] = (Some(5.0), Some(5.0));
+        let (md, rows) = aggregate(&with_tag, &vdn, &anchors, &tag_counts);
         assert!(
             rows.is_empty() && md.contains("`tag/anchors/expert.json`"),
             "{md}"
@@ -1297,5 +1466,161 @@ mod tests {
         assert_eq!(seeds_phrase(&[&g]), "1–3 seeds");
         g[0][0][0] = seeds(&[1.0, 2.0, 3.0]);
         assert_eq!(seeds_phrase(&[&g, &Grid::default()]), "3 seeds");
+    }
+
+    #[test]
+    fn tag_paper_is_the_tag_that_counts_once_it_has_results() {
+        assert_eq!((ENVS[TAG_PAPER].dir, ENVS[TAG].dir), ("tag-paper", "tag"));
+        assert_eq!((ENVS[TAG_PAPER].paper, ENVS[TAG].paper), (2, 2));
+        // the IQM streams: apart from each other and from all (0), prob_improvement and bc_delta
+        let mut streams: Vec<u64> = ENVS.iter().map(|e| e.stream).collect();
+        streams.extend([0, PROB_IMPROVEMENT_STREAM, BC_DELTA_STREAM]);
+        streams.sort_unstable();
+        streams.dedup();
+        assert_eq!(streams.len(), ENVS.len() + 3);
+
+        let before = EnvSets::new([false; ENVS.len()]);
+        assert_eq!(before.tag, TAG);
+        assert_eq!(before.iter().collect::<Vec<_>>(), [0, 1, TAG]);
+        assert_eq!(before.title(TAG), "Simple Tag", "as before tag-paper");
+        assert!((0..ENVS.len()).all(|e| before.counts(e) == (e != TAG_PAPER)));
+
+        let both = EnvSets::new([false, false, true, true]);
+        assert_eq!(both.tag, TAG_PAPER);
+        assert_eq!(both.iter().count(), 4);
+        assert!(!both.counts(TAG) && both.counts(TAG_PAPER) && both.counts(0));
+        assert_eq!(both.title(TAG), "Simple Tag (scripted evader)");
+        assert_eq!(both.title(TAG_PAPER), "Simple Tag (the paper's prey)");
+        assert_eq!(both.title(0), "Simple Spread");
+
+        // tag without results is not shown once tag-paper counts
+        let alone = EnvSets::new([false, false, true, false]);
+        assert_eq!(alone.iter().collect::<Vec<_>>(), [0, 1, TAG_PAPER]);
+    }
+
+    #[test]
+    fn against_the_paper_counts_tag_paper_and_names_tag_a_second_set() {
+        let mut bc = Grid::default();
+        let vdn = Grid::default();
+        bc[0][0][0] = seeds(&[-21.0, -21.1, -21.2]); // clearly below the paper's -19.5
+        bc[TAG_PAPER][0][0] = seeds(&[30.0, 31.0, 32.0]); // above its 26.6
+        bc[TAG][0][0] = seeds(&[20.0, 20.2]); // clearly below it
+        bc[TAG][1][0] = seeds(&[40.0]); // above its 30.5, no interval
+        let mut md = String::new();
+        against_the_paper(&mut md, &bc, &vdn, &EnvSets::new([true, false, true, true]));
+        assert!(
+            md.contains("tag is tag-paper, against the paper's prey): 2 have results"),
+            "{md}"
+        );
+        assert!(md.contains("matches or beats the paper's (both to one decimal): 1 of 2"));
+        assert!(md.contains("(clearly better): 1 of 2") && md.contains("(clearly worse): 1 of 2"));
+        assert!(!md.contains("- tag"), "tag's misses are not listed: {md}");
+        assert!(
+            md.contains(
+                "Simple Tag (scripted evader), `tag`, is a second set, not counted against the \
+                 paper (neither above nor in the aggregate's all-envs rows): our mean matches or \
+                 beats the paper's in 1 of its 2 cells with results; the interval is above the \
+                 paper's in 0 and below it in 1 of 1.\n"
+            ),
+            "{md}"
+        );
+
+        // without tag-paper's results tag counts, and the section reads as before it
+        bc[TAG_PAPER] = Default::default();
+        let mut md = String::new();
+        against_the_paper(
+            &mut md,
+            &bc,
+            &vdn,
+            &EnvSets::new([true, false, false, true]),
+        );
+        assert!(
+            md.contains("higher is better in every env, tag included): 3 have results"),
+            "{md}"
+        );
+        assert!(
+            md.contains("- tag / diversified / 1.0 / bc: 20.1 ± 1.3 vs 26.6"),
+            "{md}"
+        );
+        assert!(
+            !md.contains("second set") && !md.contains("tag-paper"),
+            "{md}"
+        );
+    }
+
+    #[test]
+    fn the_aggregate_over_all_envs_leaves_tag_out_once_tag_paper_counts() {
+        let mut bc = Grid::default();
+        let vdn = Grid::default();
+        bc[0][0][0] = seeds(&[-20.0, -21.0, -22.0]);
+        bc[0][0][3] = seeds(&[-10.0, -12.0, -14.0, -16.0, -18.0]);
+        bc[TAG_PAPER][0][0] = seeds(&[30.0, 32.0]);
+        let mut anchors = [(None, None); ENVS.len()];
+        anchors[0] = (Some(-30.0), Some(-10.0));
+        anchors[TAG_PAPER] = (Some(0.0), Some(40.0));
+        anchors[TAG] = (Some(0.0), Some(40.0));
+        let both = EnvSets::new([true, false, true, true]);
+        let (_, without_tag) = aggregate(&bc, &vdn, &anchors, &both);
+        let mut with_tag = bc.clone();
+        with_tag[TAG][0][0] = seeds(&[10.0, 12.0]);
+        with_tag[TAG][0][3] = seeds(&[20.0, 22.0]);
+        let (md, rows) = aggregate(&with_tag, &vdn, &anchors, &both);
+        let of = |rows: &[AggregateRow], env: &str| -> Vec<AggregateRow> {
+            rows.iter().filter(|r| r.env == env).cloned().collect()
+        };
+        // tag's cells change nothing over all envs: the same cells, numbers and intervals
+        assert_eq!(of(&rows, "all"), of(&without_tag, "all"));
+        let cells = |what: &str| rows.iter().find(|r| r.what == what).unwrap().cells;
+        assert_eq!(
+            (
+                cells("iqm_ours"),
+                cells("prob_improvement"),
+                cells("bc_delta")
+            ),
+            (3, 3, 1)
+        );
+        // and it has its own row, beside tag-paper's
+        let tag = of(&rows, "tag");
+        assert_eq!((tag.len(), tag[0].cells), (2, 2), "{tag:?}");
+        assert_eq!(of(&rows, "tag-paper")[0].cells, 1);
+        assert!(
+            md.contains("| Simple Tag (scripted evader) | 2 | 0.0 | 40.0 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| Simple Tag (the paper's prey) | 1 | 0.0 | 40.0 |"),
+            "{md}"
+        );
+
+        // without tag-paper's results tag counts
+        with_tag[TAG_PAPER] = Default::default();
+        let tag_counts = EnvSets::new([true, false, false, true]);
+        let (md, rows) = aggregate(&with_tag, &vdn, &anchors, &tag_counts);
+        let cells = |what: &str| rows.iter().find(|r| r.what == what).unwrap().cells;
+        assert_eq!(
+            (
+                cells("iqm_ours"),
+                cells("prob_improvement"),
+                cells("bc_delta")
+            ),
+            (4, 4, 2)
+        );
+        assert!(md.contains("| Simple Tag | 2 | 0.0 | 40.0 |"), "{md}");
+    }
+
+    #[test]
+    fn cells_csv_gives_tag_paper_the_papers_tag() {
+        let mut bc = Grid::default();
+        bc[TAG_PAPER][1][2] = seeds(&[36.0]);
+        bc[TAG][1][2] = seeds(&[35.0]);
+        let empty = Grid::default();
+        assert_eq!(
+            cells_csv(&[&bc, &empty, &empty]),
+            format!(
+                "{CELLS_HEADER}\n\
+                 tag-paper,mix-expert,0.6,bc,36,,,1,37\n\
+                 tag,mix-expert,0.6,bc,35,,,1,37\n"
+            )
+        );
     }
 }

@@ -377,6 +377,183 @@ fn without_anchors_the_aggregate_is_skipped() {
     assert_eq!(agg, "what,env,value,ci_low,ci_high,cells\n");
 }
 
+/// A tag env's Diversified cells: BC with three seeds at every ratio and VDN with three
+/// seeds at 1.0, all `value + k` for seed k, and its anchors (random 0, expert 40).
+fn tag_fixture(res: &std::path::Path, env: &str, value: f64) {
+    let div = res.join(env).join("diversified");
+    for ratio in ["1.0", "0.8", "0.6", "0.4"] {
+        for k in 0..3 {
+            let v = value + k as f64;
+            eval_json(&div.join(format!("{ratio}/seed-{k}/bc.json")), v);
+            if ratio == "1.0" {
+                eval_json(&div.join(format!("{ratio}/seed-{k}/vdn.json")), v);
+            }
+        }
+    }
+    eval_json(&res.join(env).join("anchors/random.json"), 0.0);
+    eval_json(&res.join(env).join("anchors/expert.json"), 40.0);
+}
+
+const OUTPUTS: [&str; 3] = ["tables.md", "cells.csv", "aggregate.csv"];
+
+#[test]
+fn tag_paper_counts_against_the_paper_and_tag_is_a_second_set() {
+    let tmp = tempfile::tempdir().unwrap();
+    let res = tmp.path();
+    three_seed_fixture(res);
+    // above every paper number of tag's Diversified row (at most 37.5), and below all
+    tag_fixture(res, "tag-paper", 40.0);
+    tag_fixture(res, "tag", 20.0);
+    mpeds().arg("report").arg(res).assert().success();
+    let md = std::fs::read_to_string(res.join("tables.md")).unwrap();
+
+    // spread's 6 cells (3 match, 1 clearly better, 1 clearly worse of 5 with intervals)
+    // and tag-paper's 5, all clearly better
+    assert!(
+        md.contains(
+            "tag is tag-paper, against the paper's prey): 11 have results of ours, 10 of them"
+        ),
+        "{md}"
+    );
+    assert!(md.contains("matches or beats the paper's (both to one decimal): 8 of 11"));
+    assert!(md.contains("lower bound is above the paper's (clearly better): 6 of 10"));
+    assert!(md.contains("upper bound is below the paper's (clearly worse): 1 of 10"));
+    assert!(!md.contains("\n- tag"), "{md}");
+    assert!(
+        md.contains(
+            "Simple Tag (scripted evader), `tag`, is a second set, not counted against the paper \
+             (neither above nor in the aggregate's all-envs rows): our mean matches or beats the \
+             paper's in 0 of its 5 cells with results; the interval is above the paper's in 0 \
+             and below it in 5 of 5."
+        ),
+        "{md}"
+    );
+
+    // both tags' tables, tag-paper first, against the paper's Tables 4 and 7
+    let paper_prey = md.find("## Simple Tag (the paper's prey)\n").expect(&md);
+    let evader = md.find("## Simple Tag (scripted evader)\n").expect(&md);
+    assert!(paper_prey < evader && evader < md.find("## Against the paper").unwrap());
+    assert_eq!(md.matches("**Table 4: IL agents (BC, greedy)**").count(), 2);
+    assert!(
+        md.contains("| Diversified | 41.0 ± 2.5 (26.6) | 41.0 ± 2.5 (30.4) |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| Diversified | 21.0 ± 2.5 (26.6) | 21.0 ± 2.5 (30.4) |"),
+        "{md}"
+    );
+    for env in ["tag-paper", "tag"] {
+        for kind in ["bc", "vdn"] {
+            let svg = std::fs::read_to_string(res.join(format!("{env}-{kind}.svg"))).unwrap();
+            assert!(svg.contains(&format!("{env}: ")), "{env}-{kind}");
+            assert!(md.contains(&format!("({env}-{kind}.svg)")));
+        }
+    }
+
+    // every cell in cells.csv, both tags with the paper's tag number
+    let csv = std::fs::read_to_string(res.join("cells.csv")).unwrap();
+    for env in ["tag-paper", "tag"] {
+        assert_eq!(csv.matches(&format!("\n{env},")).count(), 5, "{csv}");
+        let v = if env == "tag" { 21 } else { 41 };
+        assert!(
+            csv.contains(&format!("\n{env},diversified,1.0,vdn,{v},")),
+            "{csv}"
+        );
+        assert!(csv.contains(",3,30.1\n"), "{csv}");
+    }
+    let tag_paper_first = csv.find("\ntag-paper,").unwrap() < csv.find("\ntag,").unwrap();
+    assert!(tag_paper_first, "{csv}");
+
+    // the aggregate over spread and tag-paper; an IQM of its own for every env
+    let agg = std::fs::read_to_string(res.join("aggregate.csv")).unwrap();
+    for line in ["iqm_ours,all,", "prob_improvement,all,"] {
+        let row = agg.lines().find(|l| l.starts_with(line)).expect(&agg);
+        assert!(row.ends_with(",11"), "{row}");
+    }
+    assert!(
+        agg.lines()
+            .any(|l| l.starts_with("bc_delta,all,") && l.ends_with(",2")),
+        "{agg}"
+    );
+    for env in ["spread", "tag-paper", "tag"] {
+        assert!(agg.contains(&format!("\niqm_ours,{env},")), "{env}: {agg}");
+    }
+    assert!(md.contains("| all envs | 11 |"), "{md}");
+    assert!(
+        md.contains("| Simple Tag (scripted evader) | 5 | 0.0 | 40.0 |"),
+        "{md}"
+    );
+
+    // tag's results change nothing that counts against the paper
+    let counted = |res: &std::path::Path| -> Vec<String> {
+        let agg = std::fs::read_to_string(res.join("aggregate.csv")).unwrap();
+        agg.lines()
+            .filter(|l| !l.contains(",tag,"))
+            .map(String::from)
+            .collect()
+    };
+    let with_tag = counted(res);
+    std::fs::remove_dir_all(res.join("tag")).unwrap();
+    mpeds().arg("report").arg(res).assert().success();
+    assert_eq!(counted(res), with_tag);
+    let md = std::fs::read_to_string(res.join("tables.md")).unwrap();
+    assert!(md.contains("matches or beats the paper's (both to one decimal): 8 of 11"));
+    assert!(md.contains("upper bound is below the paper's (clearly worse): 1 of 10"));
+    assert!(!md.contains("second set"), "{md}");
+    assert!(
+        !md.contains("## Simple Tag (scripted evader)"),
+        "no results, no tables: {md}"
+    );
+}
+
+#[test]
+fn without_tag_paper_tag_counts_as_before() {
+    let tmp = tempfile::tempdir().unwrap();
+    let res = tmp.path();
+    three_seed_fixture(res);
+    tag_fixture(res, "tag", 20.0);
+    mpeds().arg("report").arg(res).assert().success();
+    let md = std::fs::read_to_string(res.join("tables.md")).unwrap();
+    assert!(
+        md.contains("tag included): 11 have results of ours, 10 of them"),
+        "{md}"
+    );
+    assert!(md.contains("matches or beats the paper's (both to one decimal): 3 of 11"));
+    assert!(md.contains("upper bound is below the paper's (clearly worse): 6 of 10"));
+    assert!(
+        md.contains("\n- tag / diversified / 1.0 / vdn: 21.0 ± 2.5 vs 30.1\n"),
+        "{md}"
+    );
+    assert!(md.contains("\n## Simple Tag\n") && md.contains("| Simple Tag | 5 | 0.0 | 40.0 |"));
+    assert!(!md.contains("second set"), "{md}");
+    let agg = std::fs::read_to_string(res.join("aggregate.csv")).unwrap();
+    let all = agg
+        .lines()
+        .find(|l| l.starts_with("iqm_ours,all,"))
+        .unwrap();
+    assert!(all.ends_with(",11"), "{all}");
+    for f in OUTPUTS {
+        let text = std::fs::read_to_string(res.join(f)).unwrap();
+        assert!(!text.contains("tag-paper"), "{f}: {text}");
+    }
+    assert!(!res.join("tag-paper-bc.svg").exists());
+
+    // tag-paper's anchors alone are no results: the same bytes
+    let read = || -> Vec<Vec<u8>> {
+        mpeds().arg("report").arg(res).assert().success();
+        OUTPUTS
+            .iter()
+            .chain(&["tag-bc.svg", "tag-vdn.svg"])
+            .map(|f| std::fs::read(res.join(f)).unwrap())
+            .collect()
+    };
+    let before = read();
+    eval_json(&res.join("tag-paper/anchors/random.json"), 0.0);
+    eval_json(&res.join("tag-paper/anchors/expert.json"), 40.0);
+    assert_eq!(read(), before);
+    assert!(!res.join("tag-paper-bc.svg").exists());
+}
+
 #[test]
 fn the_csv_columns_are_documented() {
     let doc = std::fs::read_to_string(

@@ -12,10 +12,12 @@ use clap::Args as ClapArgs;
 /// `mpeds eval --json`), RESULTS/<env>/<mix>/seed-<k>/rm.json (a reward model's
 /// card.json) and RESULTS/<env>/anchors/{random,expert}.json (`mpeds eval --json` of
 /// the uniform-random policy and of the shipped expert), for env in spread,
-/// reference, tag; mix in diversified, mix-expert, pure-expert; ratio in 1.0, 0.8,
-/// 0.6, 0.4; k any non-negative integer. A directory without seed-* directories holds
-/// one seed's files directly (<ratio>/bc.json, <mix>/rm.json). Missing cells are
-/// shown as "–".
+/// reference, tag-paper, tag; mix in diversified, mix-expert, pure-expert; ratio in
+/// 1.0, 0.8, 0.6, 0.4; k any non-negative integer. A directory without seed-*
+/// directories holds one seed's files directly (<ratio>/bc.json, <mix>/rm.json).
+/// Missing cells are shown as "–". Both tags are compared with the paper's tag
+/// tables; tag-paper (against the paper's prey) is the one counted against the paper
+/// when it has results, tag (scripted evader) is then a second set beside it.
 ///
 /// Writes RESULTS/tables.md — the paper's Tables 2–7 layout, our mean over seeds
 /// ± the half-width of its 95 % Student-t interval with the paper's number beside
