@@ -75,38 +75,39 @@ impl Tag {
         }
     }
 
-    /// The paper's cooperative form: 3 adversaries against the scripted evader.
+    /// Cooperative tag: 3 adversaries against the scripted evader.
     pub fn cooperative() -> Tag {
-        Tag {
-            spec: EnvSpec {
-                name: "tag",
-                jaxmarl_id: "MPE_simple_tag_v3",
-                agents: vec!["adversary_0", "adversary_1", "adversary_2"],
-                obs_dims: vec![16; ADVERSARIES],
-                num_actions: 5,
-                team: TeamReturn::MeanOverAgents,
-                summary: "cooperative tag: 3 adversaries chase a scripted evader (+10 per hit)",
-            },
-            world: Self::world(),
-            prey: Prey::Scripted,
-        }
+        Self::controlling_adversaries(
+            "tag",
+            "cooperative tag: 3 adversaries chase a scripted evader (+10 per hit)",
+            Prey::Scripted,
+        )
     }
 
     /// The paper's cooperative form: 3 adversaries against its learned prey (`None`:
     /// not imported yet; such an env describes itself but cannot step).
     pub fn paper(prey: Option<Arc<PreyNet>>) -> Tag {
+        Self::controlling_adversaries(
+            "tag-paper",
+            "cooperative tag: 3 adversaries chase the paper's learned prey (+10 per hit; needs `mpeds prey import`)",
+            Prey::Learned(prey),
+        )
+    }
+
+    /// A form in which only the adversaries are controlled.
+    fn controlling_adversaries(name: &'static str, summary: &'static str, prey: Prey) -> Tag {
         Tag {
             spec: EnvSpec {
-                name: "tag-paper",
+                name,
                 jaxmarl_id: "MPE_simple_tag_v3",
                 agents: vec!["adversary_0", "adversary_1", "adversary_2"],
                 obs_dims: vec![16; ADVERSARIES],
                 num_actions: 5,
                 team: TeamReturn::MeanOverAgents,
-                summary: "cooperative tag: 3 adversaries chase the paper's learned prey (+10 per hit; needs `mpeds prey import`)",
+                summary,
             },
             world: Self::world(),
-            prey: Prey::Learned(prey),
+            prey,
         }
     }
 }
