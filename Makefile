@@ -55,7 +55,12 @@ endif
 SOURCE_EPISODES := $(shell echo $$(($(EPISODES) / 4)))
 
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
-MPEDS := $(TARGET_DIR)/release/mpeds
+MPEDS_BIN := $(TARGET_DIR)/release/mpeds
+# RUN: a command that runs each step elsewhere and waits, e.g. RUN=tools/ray_run.py sends
+# every step to a Ray cluster as a task over a shared filesystem (README: "The
+# experiment on Ray"). Empty: the steps run here.
+RUN ?=
+MPEDS := $(strip $(RUN) $(MPEDS_BIN))
 RUNS := runs/$(PROFILE)
 RES := results/$(PROFILE)
 POL := datasets/policies
@@ -84,7 +89,7 @@ paper:
 
 bin:
 	$(BUILD)
-$(MPEDS):
+$(MPEDS_BIN):
 	$(BUILD)
 
 # `mpeds` on the PATH without a second build: the binary `bin` makes, copied to
@@ -93,7 +98,7 @@ $(MPEDS):
 PREFIX ?= $(HOME)/.local
 install: bin
 	install -d $(PREFIX)/bin
-	install -m 755 $(MPEDS) $(PREFIX)/bin/mpeds
+	install -m 755 $(MPEDS_BIN) $(PREFIX)/bin/mpeds
 	@echo "installed $(PREFIX)/bin/mpeds; add $(PREFIX)/bin to PATH if it is not there"
 
 # ---- per env: sources, mixes, labels, reward models --------------------------------
@@ -104,16 +109,16 @@ install: bin
 # the paper's tables come from that data, while the paper's text describes trivial as
 # uniform random actions, which is `--policy random`).
 define ENV_RULES
-$(RUNS)/$(1)/src/expert/manifest.json: $(POL)/$(1)/expert/card.json | $(MPEDS)
+$(RUNS)/$(1)/src/expert/manifest.json: $(POL)/$(1)/expert/card.json | $(MPEDS_BIN)
 	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --source expert \
 	  --episodes $(EPISODES) --seed 11 -o $$(@D) --force
-$(RUNS)/$(1)/src/unilateral/manifest.json: $(POL)/$(1)/expert/card.json $(POL)/$(1)/rookie1/card.json | $(MPEDS)
+$(RUNS)/$(1)/src/unilateral/manifest.json: $(POL)/$(1)/expert/card.json $(POL)/$(1)/rookie1/card.json | $(MPEDS_BIN)
 	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --deviate 0=$(POL)/$(1)/rookie1 \
 	  --episodes $(SOURCE_EPISODES) --seed 12 -o $$(@D) --force
-$(RUNS)/$(1)/src/rookie/manifest.json: $(POL)/$(1)/rookie2/card.json | $(MPEDS)
+$(RUNS)/$(1)/src/rookie/manifest.json: $(POL)/$(1)/rookie2/card.json | $(MPEDS_BIN)
 	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/rookie2 --epsilon 0.05 --source rookie \
 	  --episodes $(SOURCE_EPISODES) --seed 13 -o $$(@D) --force
-$(RUNS)/$(1)/src/trivial/manifest.json: $(POL)/$(1)/trivial/card.json | $(MPEDS)
+$(RUNS)/$(1)/src/trivial/manifest.json: $(POL)/$(1)/trivial/card.json | $(MPEDS_BIN)
 	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/trivial --epsilon 0.05 --source trivial \
 	  --episodes $(SOURCE_EPISODES) --seed 14 -o $$(@D) --force
 
@@ -180,10 +185,10 @@ endef
 
 # The uniform-random policy and the shipped expert (greedy), on seed 0's test episodes.
 define ANCHOR_RULES
-$(RES)/$(1)/anchors/random.json: | $(MPEDS)
+$(RES)/$(1)/anchors/random.json: | $(MPEDS_BIN)
 	@mkdir -p $$(@D)
 	$(MPEDS) eval --env $(1) random --episodes $(EVAL_EPISODES) --json > $$@
-$(RES)/$(1)/anchors/expert.json: $(POL)/$(1)/expert/card.json | $(MPEDS)
+$(RES)/$(1)/anchors/expert.json: $(POL)/$(1)/expert/card.json | $(MPEDS_BIN)
 	@mkdir -p $$(@D)
 	$(MPEDS) eval --env $(1) $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
 endef
