@@ -233,11 +233,7 @@ pub fn concat(out: &Path, cfg: &ConcatConfig) -> Result<ConcatSummary> {
     manifest.composition = composition;
     // The inputs' own lineage stays in their manifests, which the parents' hashes name.
     manifest.lineage = vec![LineageStep::new("concat", &cfg.args, None, parents)];
-    manifest.schema_version = col::SCHEMA_VERSION;
-    manifest.annotators.clear();
-    manifest.tables.clear();
-    manifest.record_table(&dir.tmp, EPISODES_FILE, n_eps)?;
-    manifest.record_table(&dir.tmp, STEPS_FILE, n_steps)?;
+    manifest.record_new_tables(&dir.tmp, n_eps, n_steps)?;
     manifest.write(&dir.file(MANIFEST_FILE))?;
     let path = dir.commit()?;
     Ok(ConcatSummary {

@@ -237,6 +237,17 @@ impl Manifest {
         }
     }
 
+    /// Records freshly written episodes and steps tables (a verb that builds a new
+    /// dataset from others): every table is new, of this schema version, and without
+    /// the inputs' labellers.
+    pub fn record_new_tables(&mut self, dir: &Path, episodes: u64, steps: u64) -> Result<()> {
+        self.schema_version = SCHEMA_VERSION;
+        self.annotators.clear();
+        self.tables.clear();
+        self.record_table(dir, super::EPISODES_FILE, episodes)?;
+        self.record_table(dir, super::STEPS_FILE, steps)
+    }
+
     /// Record a table's row count, size and hash (after it is written). Writing
     /// pairs.parquet, the one table whose columns changed type in version 2, makes
     /// the dataset current; the other tables only gained nullable columns.

@@ -319,12 +319,7 @@ pub fn mix(out: &Path, cfg: &MixConfig) -> Result<MixSummary> {
         .map(|((n, _, _), &k)| (n.clone(), k))
         .collect();
     manifest.lineage = vec![LineageStep::new("mix", &cfg.args, Some(cfg.seed), parents)];
-    // Every table is new: of this version, and without the sources' labellers.
-    manifest.schema_version = super::schema::SCHEMA_VERSION;
-    manifest.annotators.clear();
-    manifest.tables.clear();
-    manifest.record_table(&dir.tmp, EPISODES_FILE, n_eps)?;
-    manifest.record_table(&dir.tmp, STEPS_FILE, n_steps)?;
+    manifest.record_new_tables(&dir.tmp, n_eps, n_steps)?;
     manifest.write(&dir.file(MANIFEST_FILE))?;
     let path = dir.commit()?;
     Ok(MixSummary {
