@@ -213,9 +213,12 @@ multiversion! {
 }
 
 /// Index i with probability softmax(logits)_i: inverse CDF of one uniform draw, in f64.
-pub fn sample_categorical(logits: &[f32], rng: &mut Rng) -> u8 {
+/// (BC's sampler in policy/bc.rs is the f32 twin; the env cannot call up into policy,
+/// and moving either to the other's arithmetic would change committed results.)
+pub fn sample_categorical(logits: &[f32; PREY_ACTIONS], rng: &mut Rng) -> u8 {
     let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let weights: Vec<f64> = logits.iter().map(|&l| ((l - max) as f64).exp()).collect();
+    // Runs once per env step: a stack array, no allocation.
+    let weights = logits.map(|l| ((l - max) as f64).exp());
     let total: f64 = weights.iter().sum();
     let mut u = rng.unit_f64() * total;
     for (i, w) in weights.iter().enumerate() {

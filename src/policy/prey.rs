@@ -84,12 +84,9 @@ pub fn save(dir: &Path, net: &PreyNet, card: &serde_json::Value) -> Result<(), S
     nn::save(dir, &PreyTensors(net.clone()), card).map_err(|e| e.to_string())
 }
 
+/// A network of the right shapes for [`load`] to fill (it overwrites every value).
 fn zeros() -> PreyNet {
-    let mut net = PreyNet::random(&mut crate::rng::Rng::new(0), 0.0);
-    for t in net.tensors_mut() {
-        t.fill(0.0);
-    }
-    net
+    PreyNet::random(&mut crate::rng::Rng::new(0), 0.0)
 }
 
 /// The prey's tensors under their checkpoint names (biases stored as `[1, n]`).
