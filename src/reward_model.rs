@@ -19,8 +19,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::data::manifest::{file_parent, LineageStep};
-use crate::data::score::{write_scores, ScoreSummary};
-use crate::data::tensor::{load_steps, StepTensors};
+pub use crate::data::score::Scores;
+use crate::data::score::{write_scores, ScoreSummary, SCORE_BLOCK};
+use crate::data::tensor::StepTensors;
 use crate::data::{DataError, Dataset};
 use crate::env::EPISODE_LEN;
 use crate::nn::{
@@ -246,6 +247,8 @@ pub(crate) fn episode_major_to_time_major(src: &[f32], episodes: usize, k: usize
 
 /// Episodes per inference chunk: fixed, so predictions never depend on the thread count.
 const INFER_CHUNK: usize = 256;
+// `score` works block by block: whole chunks per block keep its scores those of one pass.
+const _: () = assert!(SCORE_BLOCK % INFER_CHUNK == 0);
 
 /// No-grad rewards `[episode, t, k]` of `episodes`, in chunks on the rayon pool.
 pub fn predict(net: &RewardNet, layout: &Layout, data: &StepTensors, episodes: &[u32]) -> Vec<f32> {
@@ -369,21 +372,6 @@ pub struct RewardModel {
     pub card: CardHeader,
     /// The networks, member 0 first (one for a single model).
     pub members: Vec<RewardNet>,
-}
-
-/// A model's predictions for a dataset: the members' mean and, for an ensemble, their
-/// spread. Per-step values are `[episode, t]`, summed over a per-agent model's agents.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Scores {
-    /// Mean over members of the per-step reward (a single model's own rewards).
-    pub per_step: Vec<f32>,
-    /// Σ_t `per_step`, per episode (the one summation order of [`episode_returns`]).
-    pub returns: Vec<f32>,
-    /// Standard deviation over members (divisor K) of the per-step reward; `None` for
-    /// a single model.
-    pub per_step_std: Option<Vec<f32>>,
-    /// Standard deviation over members of the predicted return; `None` for one model.
-    pub returns_std: Option<Vec<f32>>,
 }
 
 /// Each member's rewards `[episode, t, k]` for `episodes`.
@@ -604,25 +592,13 @@ impl RewardModel {
     /// model) and records a `score` step whose parent is the model's weights.
     pub fn score_dataset(&self, ds: &Dataset, args: &[String]) -> Result<ScoreSummary> {
         self.check_fits(ds)?;
-        let data = load_steps(ds, false)?;
-        let scores = self
-            .scores(&data)
-            .map_err(|e| DataError::new(ds.path(crate::data::STEPS_FILE), e))?;
         let step = LineageStep::new(
             "score",
             args,
             None,
             vec![file_parent(Some("model"), &self.dir, WEIGHTS_FILE)?],
         );
-        Ok(write_scores(
-            ds,
-            &data.ids,
-            &scores.per_step,
-            &scores.returns,
-            scores.per_step_std.as_deref(),
-            scores.returns_std.as_deref(),
-            step,
-        )?)
+        Ok(write_scores(ds, |block| self.scores(block), step)?)
     }
 }
 

@@ -479,6 +479,60 @@ fn score_fills_pred_columns_and_the_lineage_then_filter_works() {
     assert!(kept_returns.iter().all(|r| r.unwrap() >= sorted[71]));
 }
 
+/// `score` works through the steps a block of episodes at a time (its memory does not
+/// grow with the dataset); the columns it writes are the bits of scoring the whole
+/// table in one pass, an ensemble's spread included.
+#[test]
+fn score_block_by_block_gives_the_scores_of_one_pass() {
+    let tmp = tempfile::tempdir().unwrap();
+    let labelled = labelled_spread(tmp.path(), 120);
+    let model = tmp.path().join("rm");
+    let mut args = QUICK.to_vec();
+    args.extend(["--ensemble", "2"]);
+    train(&labelled, &model, &args);
+    let episodes = (mpeds::data::score::SCORE_BLOCK + 404) as u32;
+    let ds = generate(tmp.path(), "big", "spread", "random", episodes, 5);
+    mpeds()
+        .arg("score")
+        .arg("--model")
+        .arg(&model)
+        .arg(&ds)
+        .assert()
+        .success();
+    let d = Dataset::open(&ds).unwrap();
+    let one_pass = mpeds::reward_model::RewardModel::load(&model)
+        .unwrap()
+        .scores(&mpeds::data::tensor::load_steps(&d, false).unwrap())
+        .unwrap();
+    let steps = d.read_all(STEPS_FILE).unwrap();
+    let column = |batches: &[RecordBatch], name| -> Vec<f32> {
+        f32_column(batches, name)
+            .into_iter()
+            .map(Option::unwrap)
+            .collect()
+    };
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(one_pass.per_step.len(), episodes as usize * EPISODE_LEN);
+    assert_eq!(
+        bits(&column(&steps, col::PRED_REWARD)),
+        bits(&one_pass.per_step)
+    );
+    assert_eq!(
+        bits(&column(&steps, col::PRED_REWARD_STD)),
+        bits(one_pass.per_step_std.as_deref().unwrap())
+    );
+    let eps = d.read_all(EPISODES_FILE).unwrap();
+    assert_eq!(
+        bits(&column(&eps, col::PRED_RETURN)),
+        bits(&one_pass.returns)
+    );
+    assert_eq!(
+        bits(&column(&eps, col::PRED_RETURN_STD)),
+        bits(one_pass.returns_std.as_deref().unwrap())
+    );
+    mpeds().arg("verify").arg(&ds).assert().success();
+}
+
 // ---------------------------------------------------------------- bad input
 
 #[test]

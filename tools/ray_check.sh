@@ -7,6 +7,8 @@
 # on 2 cores (3,701 s measured; the steps themselves are the local run's ~25 min,
 # the rest is Ray's ~6 s per task to connect and start a worker).
 #     tools/ray_check.sh            # ENVS=spread by default; WORK=dir for the clone
+# MPEDS_BIN=path runs a copy of the binary, so rebuilding this checkout meanwhile
+# does not swap it under the running steps.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 REPO=$PWD
@@ -25,7 +27,7 @@ git clone -q --local "$REPO" "$WORK"
 trap '"$RAY" stop --force >/dev/null 2>&1 || true' EXIT
 export RAY_ADDRESS=127.0.0.1:6379
 start=$(date +%s)
-( cd "$WORK" && rm -rf results/quick/$ENVS && make quick ENVS="$ENVS" RUN="$PY $REPO/tools/ray_run.py" )
+( cd "$WORK" && rm -rf results/quick/$ENVS && make quick ENVS="$ENVS" RUN="$PY $REPO/tools/ray_run.py" ${MPEDS_BIN:+MPEDS_BIN=$MPEDS_BIN} )
 echo "make quick ENVS=$ENVS through Ray: $(( $(date +%s) - start )) s wall"
 for e in $ENVS; do
   diff -r "$REPO/results/quick/$e" "$WORK/results/quick/$e"

@@ -6,7 +6,7 @@
 //! written last, so a dataset is never left with a table its manifest does not
 //! describe unless the process dies between two renames (which `verify` reports).
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -15,6 +15,7 @@ use arrow::datatypes::{UInt16Type, UInt32Type};
 
 use super::manifest::LineageStep;
 use super::schema::{self as col};
+use super::tensor::StepTensors;
 use super::{
     DataError, Dataset, Result, TableWriter, EPISODES_FILE, EPISODES_ROW_GROUP, MANIFEST_FILE,
     STEPS_FILE, STEPS_ROW_GROUP,
@@ -62,88 +63,155 @@ fn with_column(
     RecordBatch::try_new(schema.clone(), columns).map_err(|e| e.to_string())
 }
 
-/// Fill `pred_reward` (one value per step row, `[episode, t]` in table order, episodes
-/// in the order of `ids`) and `pred_return` (one per episode, same order), with
-/// `pred_reward_std` and `pred_return_std` from an ensemble's spread (null without
-/// one), and record `step` in the lineage.
+/// A model's predictions for some episodes: the members' mean and, for an ensemble,
+/// their spread. Per-step values are `[episode, t]`, summed over a per-agent model's
+/// agents.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scores {
+    /// Mean over members of the per-step reward (a single model's own rewards).
+    pub per_step: Vec<f32>,
+    /// Σ_t `per_step`, per episode.
+    pub returns: Vec<f32>,
+    /// Standard deviation over members (divisor K) of the per-step reward; `None` for
+    /// a single model.
+    pub per_step_std: Option<Vec<f32>>,
+    /// Standard deviation over members of the predicted return; `None` for one model.
+    pub returns_std: Option<Vec<f32>>,
+}
+
+/// Episodes scored at a time, so `score`'s memory does not grow with the dataset. A
+/// multiple of the reward model's inference chunk: the scores are the bits scoring the
+/// whole table at once gives.
+pub const SCORE_BLOCK: usize = 4096;
+
+/// Per-step scores computed but not yet written, and the per-episode ones (small: kept
+/// for the episodes table).
+#[derive(Default)]
+struct Scored {
+    rewards: Vec<f32>,
+    reward_std: Option<Vec<f32>>,
+    ids: Vec<u32>,
+    returns: Vec<f32>,
+    returns_std: Option<Vec<f32>>,
+}
+
+impl Scored {
+    fn push(&mut self, block: StepTensors, s: Scores) -> std::result::Result<(), String> {
+        if s.per_step.len() != block.episodes * EPISODE_LEN || s.returns.len() != block.episodes {
+            return Err("the model gave the wrong number of scores".into());
+        }
+        self.rewards.extend_from_slice(&s.per_step);
+        if let Some(std) = s.per_step_std {
+            self.reward_std.get_or_insert_with(Vec::new).extend(std);
+        }
+        self.ids.extend_from_slice(&block.ids);
+        self.returns.extend_from_slice(&s.returns);
+        if let Some(std) = s.returns_std {
+            self.returns_std.get_or_insert_with(Vec::new).extend(std);
+        }
+        Ok(())
+    }
+}
+
+/// Fill `pred_reward` and `pred_return` with `score`'s values (with `pred_reward_std`
+/// and `pred_return_std` from an ensemble's spread, null without one) and record
+/// `step` in the lineage. The steps are read, scored [`SCORE_BLOCK`] episodes at a
+/// time, and written back in one pass, each batch as it was read.
 pub fn write_scores(
     ds: &Dataset,
-    ids: &[u32],
-    pred_reward: &[f32],
-    pred_return: &[f32],
-    pred_reward_std: Option<&[f32]>,
-    pred_return_std: Option<&[f32]>,
+    mut score: impl FnMut(&StepTensors) -> std::result::Result<Scores, String>,
     step: LineageStep,
 ) -> Result<ScoreSummary> {
     let dims = ds.dims();
-    let episodes = ids.len();
-    assert_eq!(
-        pred_reward.len(),
-        episodes * EPISODE_LEN,
-        "one reward per step"
-    );
-    assert_eq!(pred_return.len(), episodes, "one return per episode");
+    let episodes = ds.manifest.counts.episodes as usize;
     let steps_path = ds.path(STEPS_FILE);
     let episodes_path = ds.path(EPISODES_FILE);
     let temps = TempFiles(vec![temp_path(&steps_path), temp_path(&episodes_path)]);
+    let at_steps = |e: String| DataError::new(&steps_path, e);
 
-    // steps: stream row groups, check each row is the step the scores were computed for.
     let schema = col::arrow_schema(col::STEPS, dims);
     let mut writer = TableWriter::create(&temps.0[0], schema.clone(), STEPS_ROW_GROUP)?;
+    let mut pending = StepTensors::empty(dims.agents, dims.obs_dim, false);
+    let mut unwritten: VecDeque<RecordBatch> = VecDeque::new();
+    let mut scored = Scored::default();
     let mut row = 0usize;
-    for batch in ds.batches(STEPS_FILE, None)? {
-        let batch = batch?;
-        let e = batch
-            .column_by_name(col::EPISODE)
-            .expect("checked schema")
-            .as_primitive::<UInt32Type>();
-        let t = batch
-            .column_by_name(col::T)
-            .expect("checked schema")
-            .as_primitive::<UInt16Type>();
-        let n = batch.num_rows();
-        if row + n > pred_reward.len() {
-            return Err(DataError::new(
-                &steps_path,
-                "more step rows than scored steps; run `mpeds verify`",
-            ));
-        }
-        for i in 0..n {
-            let r = row + i;
-            if e.value(i) != ids[r / EPISODE_LEN] || t.value(i) as usize != r % EPISODE_LEN {
-                return Err(DataError::new(
-                    &steps_path,
-                    format!(
-                        "step row {r} is (episode {}, t {}), expected (episode {}, t {}); run `mpeds verify`",
-                        e.value(i),
-                        t.value(i),
-                        ids[r / EPISODE_LEN],
+    let mut episode = 0u32;
+    let mut batches = ds.batches(STEPS_FILE, None)?;
+    loop {
+        let batch = batches.next().transpose()?;
+        if let Some(batch) = &batch {
+            let e = batch
+                .column_by_name(col::EPISODE)
+                .expect("checked schema")
+                .as_primitive::<UInt32Type>();
+            let t = batch
+                .column_by_name(col::T)
+                .expect("checked schema")
+                .as_primitive::<UInt16Type>();
+            for i in 0..batch.num_rows() {
+                let r = row + i;
+                let (e, t) = (e.value(i), t.value(i) as usize);
+                if t == 0 {
+                    episode = e;
+                }
+                if t != r % EPISODE_LEN || e != episode {
+                    return Err(at_steps(format!(
+                        "step row {r} is (episode {e}, t {t}), expected (episode {episode}, t {}); run `mpeds verify`",
                         r % EPISODE_LEN
-                    ),
-                ));
+                    )));
+                }
             }
+            row += batch.num_rows();
+            pending.append(batch).map_err(at_steps)?;
         }
-        let values: ArrayRef = Arc::new(Float32Array::from(pred_reward[row..row + n].to_vec()));
-        let std: ArrayRef = Arc::new(match pred_reward_std {
-            Some(s) => Float32Array::from(s[row..row + n].to_vec()),
-            None => Float32Array::new_null(n),
-        });
-        let scored = with_column(&batch, &schema, col::PRED_REWARD, values)
-            .and_then(|b| with_column(&b, &schema, col::PRED_REWARD_STD, std))
-            .map_err(|e| DataError::new(&steps_path, e))?;
-        writer.write(&scored)?;
-        row += n;
+        let last = batch.is_none();
+        if last && row % EPISODE_LEN != 0 {
+            return Err(at_steps(format!(
+                "the last episode has {} of its {EPISODE_LEN} steps; run `mpeds verify`",
+                row % EPISODE_LEN
+            )));
+        }
+        while pending.episodes >= SCORE_BLOCK || (last && pending.episodes > 0) {
+            let block = pending.take_front(pending.episodes.min(SCORE_BLOCK));
+            let s = score(&block).map_err(at_steps)?;
+            scored.push(block, s).map_err(at_steps)?;
+        }
+        unwritten.extend(batch);
+        while unwritten
+            .front()
+            .is_some_and(|b| b.num_rows() <= scored.rewards.len())
+        {
+            let batch = unwritten.pop_front().expect("checked");
+            let n = batch.num_rows();
+            let values: ArrayRef =
+                Arc::new(Float32Array::from_iter_values(scored.rewards.drain(..n)));
+            let std: ArrayRef = Arc::new(match scored.reward_std.as_mut() {
+                Some(s) => Float32Array::from_iter_values(s.drain(..n)),
+                None => Float32Array::new_null(n),
+            });
+            let batch = with_column(&batch, &schema, col::PRED_REWARD, values)
+                .and_then(|b| with_column(&b, &schema, col::PRED_REWARD_STD, std))
+                .map_err(at_steps)?;
+            writer.write(&batch)?;
+        }
+        if last {
+            break;
+        }
     }
-    if row != pred_reward.len() {
-        return Err(DataError::new(
-            &steps_path,
-            format!(
-                "{row} step rows, expected {}; run `mpeds verify`",
-                pred_reward.len()
-            ),
-        ));
+    if row != episodes * EPISODE_LEN {
+        return Err(at_steps(format!(
+            "{row} step rows, expected {} of {episodes} episodes; run `mpeds verify`",
+            episodes * EPISODE_LEN
+        )));
     }
     let n_steps = writer.finish()?;
+    let Scored {
+        ids,
+        returns: pred_return,
+        returns_std: pred_return_std,
+        ..
+    } = scored;
+    let pred_return_std = pred_return_std.as_deref();
 
     // episodes: small; looked up by id so the table order does not matter here.
     let position: HashMap<u32, usize> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();

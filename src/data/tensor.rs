@@ -4,7 +4,7 @@
 //! ground-truth columns are never even decoded on this path, so no trainer can
 //! see them.
 
-use arrow::array::{Array, AsArray, FixedSizeListArray};
+use arrow::array::{Array, AsArray, FixedSizeListArray, RecordBatch};
 use arrow::datatypes::{Float32Type, UInt32Type, UInt8Type};
 
 use super::schema as col;
@@ -27,20 +27,61 @@ pub struct StepTensors {
 
 pub fn load_steps(ds: &Dataset, with_pred_reward: bool) -> Result<StepTensors> {
     let dims = ds.dims();
-    let (n, d) = (dims.agents, dims.obs_dim);
     let episodes = ds.manifest.counts.episodes as usize;
     let rows = episodes * EPISODE_LEN;
-    let mut obs = Vec::with_capacity(rows * n * d);
-    let mut actions = Vec::with_capacity(rows * n);
-    let mut ids = Vec::with_capacity(episodes);
-    let mut pred = with_pred_reward.then(|| Vec::with_capacity(rows));
+    let mut data = StepTensors::empty(dims.agents, dims.obs_dim, with_pred_reward);
+    data.reserve(episodes);
     let mut columns = vec![col::EPISODE, col::T, col::OBS, col::ACTION];
     if with_pred_reward {
         columns.push(col::PRED_REWARD);
     }
     let path = ds.path(STEPS_FILE);
     for batch in ds.batches(STEPS_FILE, Some(&columns))? {
-        let batch = batch?;
+        data.append(&batch?).map_err(|e| DataError::new(&path, e))?;
+    }
+    if data.rows() != rows || data.ids.len() != episodes {
+        return Err(DataError::new(
+            &path,
+            format!("expected {rows} step rows of {episodes} episodes; run `mpeds verify`"),
+        ));
+    }
+    data.episodes = episodes;
+    Ok(data)
+}
+
+impl StepTensors {
+    /// No steps yet; [`StepTensors::append`] fills it batch by batch.
+    pub fn empty(agents: usize, obs_dim: usize, with_pred_reward: bool) -> Self {
+        StepTensors {
+            episodes: 0,
+            agents,
+            obs_dim,
+            ids: Vec::new(),
+            obs: Vec::new(),
+            actions: Vec::new(),
+            pred_reward: with_pred_reward.then(Vec::new),
+        }
+    }
+
+    fn reserve(&mut self, episodes: usize) {
+        let rows = episodes * EPISODE_LEN;
+        self.ids.reserve(episodes);
+        self.obs.reserve(rows * self.agents * self.obs_dim);
+        self.actions.reserve(rows * self.agents);
+        if let Some(p) = self.pred_reward.as_mut() {
+            p.reserve(rows);
+        }
+    }
+
+    /// Step rows held, whole episodes or not.
+    pub fn rows(&self) -> usize {
+        self.actions.len() / self.agents
+    }
+
+    /// Appends a batch of step rows (`episode`, `t`, `obs`, `action`, and
+    /// `pred_reward` when asked for) in table order. `episodes` counts whole episodes
+    /// only: those the rows held so far complete.
+    pub fn append(&mut self, batch: &RecordBatch) -> std::result::Result<(), String> {
         let e = batch
             .column_by_name(col::EPISODE)
             .unwrap()
@@ -51,43 +92,48 @@ pub fn load_steps(ds: &Dataset, with_pred_reward: bool) -> Result<StepTensors> {
             .as_primitive::<arrow::datatypes::UInt16Type>();
         for i in 0..batch.num_rows() {
             if t.value(i) == 0 {
-                ids.push(e.value(i));
+                self.ids.push(e.value(i));
             }
         }
         let o: &FixedSizeListArray = batch.column_by_name(col::OBS).unwrap().as_fixed_size_list();
-        obs.extend_from_slice(o.values().as_primitive::<Float32Type>().values());
+        self.obs
+            .extend_from_slice(o.values().as_primitive::<Float32Type>().values());
         let a: &FixedSizeListArray = batch
             .column_by_name(col::ACTION)
             .unwrap()
             .as_fixed_size_list();
-        actions.extend_from_slice(a.values().as_primitive::<UInt8Type>().values());
-        if let Some(p) = pred.as_mut() {
+        self.actions
+            .extend_from_slice(a.values().as_primitive::<UInt8Type>().values());
+        if let Some(p) = self.pred_reward.as_mut() {
             let r = batch
                 .column_by_name(col::PRED_REWARD)
                 .unwrap()
                 .as_primitive::<Float32Type>();
             if r.null_count() > 0 {
-                return Err(DataError::new(
-                    &path,
-                    "pred_reward is missing: run `mpeds score` first",
-                ));
+                return Err("pred_reward is missing: run `mpeds score` first".into());
             }
             p.extend_from_slice(r.values());
         }
+        self.episodes = self.rows() / EPISODE_LEN;
+        Ok(())
     }
-    if obs.len() != rows * n * d || ids.len() != episodes {
-        return Err(DataError::new(
-            &path,
-            format!("expected {rows} step rows of {episodes} episodes; run `mpeds verify`"),
-        ));
+
+    /// Moves the first `episodes` whole episodes out into tensors of their own, so a
+    /// table can be worked through block by block.
+    pub fn take_front(&mut self, episodes: usize) -> StepTensors {
+        assert!(episodes <= self.episodes, "only whole episodes are taken");
+        let rows = episodes * EPISODE_LEN;
+        let per_row = self.agents * self.obs_dim;
+        let front = StepTensors {
+            episodes,
+            agents: self.agents,
+            obs_dim: self.obs_dim,
+            ids: self.ids.drain(..episodes).collect(),
+            obs: self.obs.drain(..rows * per_row).collect(),
+            actions: self.actions.drain(..rows * self.agents).collect(),
+            pred_reward: self.pred_reward.as_mut().map(|p| p.drain(..rows).collect()),
+        };
+        self.episodes -= episodes;
+        front
     }
-    Ok(StepTensors {
-        episodes,
-        agents: n,
-        obs_dim: d,
-        ids,
-        obs,
-        actions,
-        pred_reward: pred,
-    })
 }
