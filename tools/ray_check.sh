@@ -4,7 +4,7 @@
 # paths as a local run: runs/quick, results/quick) with every step sent to Ray as a
 # task, stops Ray, and compares the clone's results/quick/<env> with this checkout's
 # committed ones byte for byte. Not part of `cargo test`: about an hour for spread
-# on 2 cores (3,701 s measured; the steps themselves are the local run's ~25 min,
+# on 2 cores (3,974 s measured in the clone; the steps themselves are the local run's ~25 min,
 # the rest is Ray's ~6 s per task to connect and start a worker).
 #     tools/ray_check.sh            # ENVS=spread by default; WORK=dir for the clone
 # MPEDS_BIN=path runs a copy of the binary, so rebuilding this checkout meanwhile
