@@ -109,6 +109,16 @@ fn train(ds: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&output.stdout).unwrap()
 }
 
+fn score(model: &Path, ds: &Path) {
+    mpeds()
+        .arg("score")
+        .arg("--model")
+        .arg(model)
+        .arg(ds)
+        .assert()
+        .success();
+}
+
 fn card(model: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(model.join("card.json")).unwrap()).unwrap()
 }
@@ -344,13 +354,7 @@ fn linear_baseline_fits_with_linfa_and_scores_like_any_model() {
         std::fs::read(model.join("model.safetensors")).unwrap(),
         std::fs::read(again.join("model.safetensors")).unwrap()
     );
-    mpeds()
-        .arg("score")
-        .arg("--model")
-        .arg(&model)
-        .arg(&ds)
-        .assert()
-        .success();
+    score(&model, &ds);
     mpeds()
         .args(["filter", "--ratio", "0.5"])
         .arg(&ds)
@@ -418,13 +422,7 @@ fn score_fills_pred_columns_and_the_lineage_then_filter_works() {
     let ds = labelled_spread(tmp.path(), 120);
     let model = tmp.path().join("rm");
     train(&ds, &model, QUICK);
-    mpeds()
-        .arg("score")
-        .arg("--model")
-        .arg(&model)
-        .arg(&ds)
-        .assert()
-        .success();
+    score(&model, &ds);
     mpeds().arg("verify").arg(&ds).assert().success();
     let d = Dataset::open(&ds).unwrap();
     let steps = d.read_all(STEPS_FILE).unwrap();
@@ -492,13 +490,7 @@ fn score_block_by_block_gives_the_scores_of_one_pass() {
     train(&labelled, &model, &args);
     let episodes = (mpeds::data::score::SCORE_BLOCK + 404) as u32;
     let ds = generate(tmp.path(), "big", "spread", "random", episodes, 5);
-    mpeds()
-        .arg("score")
-        .arg("--model")
-        .arg(&model)
-        .arg(&ds)
-        .assert()
-        .success();
+    score(&model, &ds);
     let d = Dataset::open(&ds).unwrap();
     let one_pass = mpeds::reward_model::RewardModel::load(&model)
         .unwrap()
