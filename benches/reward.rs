@@ -7,15 +7,16 @@
 //! agents, 2,560 pairs among them, per-agent MLP 23-128-128-1, Bradley–Terry +
 //! α/Var(r̂) smoothness, AdamW, clip 0.5, 2 fixed batch shards on the global rayon pool.
 //! `rm_step_…_joint` is the same update with the trainer's default joint input.
-//! `rm_epoch_*` is one whole training epoch (pair terms, minibatches, cache updates) on a
-//! small generated and labelled spread dataset. Medians are what to quote.
+//! `rm_epoch_*` is `Trainer::fit` with one epoch as its update budget (pair terms,
+//! minibatches, cache updates, and the held-out evaluations before and after) on a small
+//! generated and labelled spread dataset. Medians are what to quote.
 
 use std::hint::black_box;
 use std::time::Duration;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use mpeds::data::generate::{generate, GenerateConfig};
-use mpeds::data::label::{label, LabelConfig};
+use mpeds::data::label::{label, LabelConfig, Teacher};
 use mpeds::data::pairs::load_pairs;
 use mpeds::data::tensor::{load_steps, StepTensors};
 use mpeds::data::Dataset;
@@ -114,6 +115,9 @@ fn rm_epoch(c: &mut Criterion) {
             per_agent: false,
             args: vec![],
             force: false,
+            queries: None,
+            teacher: Teacher::default(),
+            append: false,
         },
     )
     .unwrap();
@@ -127,10 +131,22 @@ fn rm_epoch(c: &mut Criterion) {
     for input in ["per-agent", "joint"] {
         let mut cfg = Config::for_env(EnvKind::Spread);
         cfg.input = input.parse().unwrap();
-        let mut trainer = Trainer::new(cfg, &data, &pairs, ACTIONS).unwrap();
-        trainer.evaluate(); // fills the partner cache, as `fit` does before epoch 1
+        // One epoch's worth of updates as the whole budget: `fit` evaluates before the
+        // first update (filling the partner cache) and after the last.
+        let per_epoch = Trainer::new(cfg.clone(), &data, &pairs, ACTIONS)
+            .unwrap()
+            .updates_per_epoch();
+        cfg.updates = per_epoch;
+        cfg.eval_every = per_epoch;
+        cfg.epochs = None;
         let name = format!("rm_epoch_spread_2048_episodes_20480_pairs_{input}");
-        group.bench_function(name, |b| b.iter(|| black_box(trainer.epoch(&mut |_| {}))));
+        group.bench_function(name, |b| {
+            b.iter_batched(
+                || Trainer::new(cfg.clone(), &data, &pairs, ACTIONS).unwrap(),
+                |trainer| black_box(trainer.fit(&mut |_| {}).updates),
+                BatchSize::LargeInput,
+            )
+        });
     }
     group.finish();
 }
