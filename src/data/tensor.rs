@@ -45,7 +45,6 @@ pub fn load_steps(ds: &Dataset, with_pred_reward: bool) -> Result<StepTensors> {
             format!("expected {rows} step rows of {episodes} episodes; run `mpeds verify`"),
         ));
     }
-    data.episodes = episodes;
     Ok(data)
 }
 
