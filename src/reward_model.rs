@@ -23,7 +23,7 @@ pub use crate::data::score::Scores;
 use crate::data::score::{write_scores, ScoreSummary, SCORE_BLOCK};
 use crate::data::tensor::StepTensors;
 use crate::data::{DataError, Dataset};
-use crate::env::EPISODE_LEN;
+use crate::env::{RelativePositions, EPISODE_LEN};
 use crate::nn::{
     GruNet, Mlp, MlpWorkspace, NnError, Params, Tensor, TensorMut, CARD_FILE, WEIGHTS_FILE,
 };
@@ -74,6 +74,11 @@ pub struct Layout {
     /// written before it existed).
     #[serde(default = "yes", skip_serializing_if = "is_true")]
     pub actions: bool,
+    /// The lengths of these relative positions, input after each agent's observation
+    /// (`reward train --distances`); left out of the card when absent, as in cards
+    /// written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distances: Option<RelativePositions>,
 }
 
 /// Serde helpers of fields that default to true (left out of a file when true).
@@ -93,12 +98,27 @@ impl Layout {
             num_actions,
             input,
             actions: true,
+            distances: None,
         }
     }
 
-    /// Width of one agent's block: its observation, then its action one-hot (if input).
+    /// Width of one agent's block: its observation, its distances and its action
+    /// one-hot (each if input).
     pub fn block_width(&self) -> usize {
-        self.obs_dim + if self.actions { self.num_actions } else { 0 }
+        self.obs_dim
+            + self.distances.map_or(0, |p| p.count)
+            + if self.actions { self.num_actions } else { 0 }
+    }
+
+    /// Why the layout cannot read its own observations: distances outside them.
+    pub fn check(&self) -> Result<(), String> {
+        match self.distances {
+            Some(p) if p.from + 2 * p.count > self.obs_dim => Err(format!(
+                "distances of {} positions from slot {} reach past obs_dim {}",
+                p.count, p.from, self.obs_dim
+            )),
+            _ => Ok(()),
+        }
     }
 
     /// Rewards the network predicts per step: one per agent, or one (joint).
@@ -119,17 +139,26 @@ impl Layout {
         EPISODE_LEN * self.outputs_per_step()
     }
 
-    /// One agent's block: its observation, then its action one-hot.
-    fn write_agent(&self, data: &StepTensors, e: usize, t: usize, dst: &mut [f32]) {
+    /// Every agent's block of step `t` of episode `e`: its observation, the lengths of
+    /// its relative positions, its action one-hot.
+    pub(crate) fn write_step(&self, data: &StepTensors, e: usize, t: usize, dst: &mut [f32]) {
         let (n, d, f) = (self.agents, self.obs_dim, self.block_width());
         let step = e * EPISODE_LEN + t;
         let obs = &data.obs[step * n * d..(step + 1) * n * d];
         let actions = &data.actions[step * n..(step + 1) * n];
         for (i, block) in dst.chunks_exact_mut(f).enumerate() {
-            block[..d].copy_from_slice(&obs[i * d..(i + 1) * d]);
+            let o = &obs[i * d..(i + 1) * d];
+            block[..d].copy_from_slice(o);
+            let mut at = d;
+            if let Some(p) = self.distances {
+                for xy in o[p.from..p.from + 2 * p.count].chunks_exact(2) {
+                    block[at] = (xy[0] * xy[0] + xy[1] * xy[1]).sqrt();
+                    at += 1;
+                }
+            }
             if self.actions {
-                block[d..].fill(0.0);
-                block[d + actions[i] as usize] = 1.0;
+                block[at..].fill(0.0);
+                block[at + actions[i] as usize] = 1.0;
             }
         }
     }
@@ -146,7 +175,7 @@ impl Layout {
         for (k, &e) in episodes.iter().enumerate() {
             for t in 0..EPISODE_LEN {
                 let at = (k * EPISODE_LEN + t) * per_step;
-                self.write_agent(data, e as usize, t, &mut out[at..at + per_step]);
+                self.write_step(data, e as usize, t, &mut out[at..at + per_step]);
             }
         }
     }
@@ -164,7 +193,7 @@ impl Layout {
         for t in 0..EPISODE_LEN {
             for (k, &e) in episodes.iter().enumerate() {
                 let at = (t * batch + k) * per_step;
-                self.write_agent(data, e as usize, t, &mut out[at..at + per_step]);
+                self.write_step(data, e as usize, t, &mut out[at..at + per_step]);
             }
         }
     }
@@ -463,6 +492,9 @@ impl RewardModel {
         if card.ensemble == 0 {
             return Err(DataError::new(&card_path, "ensemble must be at least 1").into());
         }
+        card.layout
+            .check()
+            .map_err(|e| DataError::new(&card_path, format!("malformed reward-model card: {e}")))?;
         let new = || RewardNet::new(card.model, &card.layout, card.hidden, &mut Rng::new(0));
         let weights = dir.join(WEIGHTS_FILE);
         let members = if card.ensemble == 1 {
@@ -614,6 +646,7 @@ mod tests {
             num_actions: 5,
             input: InputKind::Joint,
             actions: true,
+            distances: None,
         };
         let nets: Vec<RewardNet> = (0..3)
             .map(|k| RewardNet::new(ModelKind::Mlp, &layout, 4, &mut Rng::new(k)))
@@ -636,6 +669,45 @@ mod tests {
         // A single network cannot read an ensemble's file.
         let mut single = RewardNet::new(ModelKind::Mlp, &layout, 4, &mut Rng::new(9));
         assert!(crate::nn::load_weights(&path, &mut single).is_err());
+    }
+
+    #[test]
+    fn distances_follow_the_observation_and_precede_the_action() {
+        // One episode, two agents, obs [vx, x, y, z]: the position (x, y) at slot 1.
+        let obs_of = |i: usize| [9.0, 3.0 * (i + 1) as f32, 4.0 * (i + 1) as f32, -1.0];
+        let data = StepTensors {
+            episodes: 1,
+            agents: 2,
+            obs_dim: 4,
+            ids: vec![0],
+            obs: (0..EPISODE_LEN)
+                .flat_map(|_| [obs_of(0), obs_of(1)])
+                .flatten()
+                .collect(),
+            actions: vec![2; EPISODE_LEN * 2],
+            pred_reward: None,
+        };
+        let layout = Layout {
+            distances: Some(RelativePositions { from: 1, count: 1 }),
+            ..Layout::new(&data, 3, InputKind::Joint)
+        };
+        assert_eq!(layout.block_width(), 4 + 1 + 3);
+        let mut row = Vec::new();
+        layout.encode_batch_major(&data, &[0], &mut row);
+        let first_step = &row[..2 * layout.block_width()];
+        #[rustfmt::skip]
+        let expect = [
+            9.0, 3.0, 4.0, -1.0, 5.0, 0.0, 0.0, 1.0,
+            9.0, 6.0, 8.0, -1.0, 10.0, 0.0, 0.0, 1.0,
+        ];
+        assert_eq!(first_step, expect);
+        // Positions past the observation: the layout refuses itself.
+        let past = Layout {
+            distances: Some(RelativePositions { from: 1, count: 2 }),
+            ..layout
+        };
+        assert!(past.check().unwrap_err().contains("past obs_dim 4"));
+        assert!(layout.check().is_ok());
     }
 
     #[test]

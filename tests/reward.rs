@@ -365,6 +365,39 @@ fn linear_baseline_fits_with_linfa_and_scores_like_any_model() {
 }
 
 #[test]
+fn distances_are_input_beside_the_observations_and_scoring_reads_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = labelled_spread(tmp.path(), 400);
+    let (plain, with) = (tmp.path().join("plain"), tmp.path().join("distances"));
+    train(&ds, &plain, &["--model", "linear"]);
+    train(&ds, &with, &["--model", "linear", "--distances"]);
+    // Spread's relative positions: 3 landmarks and the 2 other agents, from slot 4.
+    assert_eq!(
+        card(&with)["layout"]["distances"],
+        serde_json::json!({"from": 4, "count": 5})
+    );
+    assert!(card(&plain)["layout"].get("distances").is_none());
+    assert!(card(&plain)["config"].get("distances").is_none());
+    // Spread's reward is a sum of distances: given their lengths, even a linear model
+    // ranks held-out episodes markedly better than on the raw coordinates.
+    let spearman = |m: &Path| card(m)["metrics"]["val_spearman"].as_f64().unwrap();
+    let (a, b) = (spearman(&plain), spearman(&with));
+    assert!(b > a + 0.05, "Spearman {a:.3} raw, {b:.3} with distances");
+    score(&with, &ds);
+    // Normalised coordinates would make the trainer's distances differ from score's.
+    fails(
+        mpeds()
+            .args(["reward", "train"])
+            .arg(&ds)
+            .arg("-o")
+            .arg(tmp.path().join("refused"))
+            .args(["--distances", "--normalize-input"]),
+        &["--distances and --normalize-input cannot be combined"],
+    );
+    assert!(!tmp.path().join("refused").exists());
+}
+
+#[test]
 fn same_seed_gives_identical_weights_whatever_the_thread_count() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = labelled_spread(tmp.path(), 120);

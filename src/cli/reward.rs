@@ -112,6 +112,13 @@ pub struct TrainArgs {
     /// Input the actions beside the observations.
     #[arg(long)]
     with_actions: bool,
+    /// Input the lengths of the observation's relative positions (agent to landmark,
+    /// agent to agent) beside it.
+    #[arg(long, conflicts_with = "no_distances")]
+    distances: bool,
+    /// Input the observations without their distances.
+    #[arg(long)]
+    no_distances: bool,
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
@@ -168,6 +175,11 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     }
     if args.no_actions || args.with_actions {
         cfg.actions = args.with_actions;
+    }
+    if args.distances || args.no_distances {
+        cfg.distances = args
+            .distances
+            .then(|| ds.env().scenario().spec().relative_positions);
     }
 
     let bar = super::progress_bar(0, "updates");

@@ -31,7 +31,19 @@ pub struct EnvSpec {
     pub num_actions: usize,
     /// How the per-agent returns become the one episode return the paper reports.
     pub team: TeamReturn,
+    /// Where every agent's observation holds positions relative to that agent.
+    pub relative_positions: RelativePositions,
     pub summary: &'static str,
+}
+
+/// `count` 2-D positions relative to the observing agent, in slots `from..from + 2·count`
+/// of every controlled agent's observation (landmarks, then the other agents). MPE's
+/// rewards are functions of these distances (coverage, collisions, contact), so the
+/// reward model can take their lengths as input (`reward train --distances`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct RelativePositions {
+    pub from: usize,
+    pub count: usize,
 }
 
 /// Refuses recorded actions outside `0..num_actions` (damaged or foreign data: the

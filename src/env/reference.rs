@@ -3,7 +3,7 @@
 
 use super::scene::{hot, Entity, EntityKind, Scene, AGENT_COLOUR};
 use super::world::{dist, State, World};
-use super::{EnvSpec, Scenario, TeamReturn};
+use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
 use crate::rng::Rng;
 
 const AGENTS: usize = 2;
@@ -35,6 +35,7 @@ impl Reference {
                 obs_dims: vec![21; AGENTS],
                 num_actions: 50,
                 team: TeamReturn::MeanOverAgents,
+                relative_positions: RelativePositions { from: 2, count: 3 },
                 summary:
                     "2 agents reach goals only the other knows; 50 actions = 5 moves x 10 words",
             },

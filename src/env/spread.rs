@@ -2,7 +2,7 @@
 
 use super::scene::{Entity, EntityKind, Scene, AGENT_COLOUR, OBS_COLOUR};
 use super::world::{dist, State, World};
-use super::{EnvSpec, Scenario, TeamReturn};
+use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
 
 const AGENTS: usize = 3;
 const LANDMARKS: usize = 3;
@@ -31,6 +31,7 @@ impl Spread {
                 obs_dims: vec![18; AGENTS],
                 num_actions: 5,
                 team: TeamReturn::MeanOverAgents,
+                relative_positions: RelativePositions { from: 4, count: 5 },
                 summary: "3 agents cover 3 landmarks; shared distance reward, collision penalty",
             },
             world: world.finish(),

@@ -12,7 +12,7 @@
 use super::prey::{PreyNet, PREY_INPUT};
 use super::scene::{Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR, OBS_COLOUR};
 use super::world::{dist, move_direction, State, World};
-use super::{EnvSpec, Scenario, TeamReturn};
+use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
 use std::sync::Arc;
 
 const ADVERSARIES: usize = 3;
@@ -68,6 +68,7 @@ impl Tag {
                 obs_dims: vec![16, 16, 16, 14],
                 num_actions: 5,
                 team: TeamReturn::MeanOverFirst(ADVERSARIES),
+                relative_positions: RelativePositions { from: 4, count: 5 },
                 summary: "JaxMARL's 4-agent tag: 3 adversaries and the prey, all controlled",
             },
             world: Self::world(),
@@ -104,6 +105,7 @@ impl Tag {
                 obs_dims: vec![16; ADVERSARIES],
                 num_actions: 5,
                 team: TeamReturn::MeanOverAgents,
+                relative_positions: RelativePositions { from: 4, count: 5 },
                 summary,
             },
             world: Self::world(),

@@ -35,7 +35,7 @@ use crate::data::manifest::{dataset_parent, LineageStep, Parent};
 use crate::data::pairs::{load_pairs, Pairs};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset, OutputDir, PAIRS_FILE};
-use crate::env::{check_actions, EnvKind, EPISODE_LEN};
+use crate::env::{check_actions, EnvKind, RelativePositions, EPISODE_LEN};
 use crate::nn::{bradley_terry, step_smoothness, variance};
 use crate::reward_model::{
     episode_returns, member_mean, predict, predict_members, CardHeader, Members, CARD_FORMAT,
@@ -124,6 +124,13 @@ pub struct Config {
         skip_serializing_if = "crate::reward_model::is_true"
     )]
     pub actions: bool,
+    /// Input the lengths of the env's relative positions (agent to landmark, agent to
+    /// agent) after each observation (`--distances`). MPE's rewards are functions of
+    /// these distances; from a few thousand labelled episodes the networks do not find
+    /// them in the raw coordinates (results/README.md has the measurements). Left out of
+    /// the card when off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distances: Option<RelativePositions>,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -168,6 +175,7 @@ impl Config {
             ensemble: 1,
             normalize_input: false,
             actions: true,
+            distances: None,
         }
     }
 
@@ -187,6 +195,12 @@ impl Config {
         require(self.eval_every > 0, "--eval-every must be at least 1")?;
         require(self.epochs != Some(0), "--epochs must be at least 1")?;
         require(self.ensemble > 0, "--ensemble must be at least 1")?;
+        // The distances are lengths of raw positions; normalising the coordinates first
+        // would make training and scoring disagree.
+        require(
+            !(self.normalize_input && self.distances.is_some()),
+            "--distances and --normalize-input cannot be combined",
+        )?;
         require(
             (0.0..1.0).contains(&self.val_fraction),
             "--val-fraction must be in [0, 1)",
@@ -417,8 +431,10 @@ impl<'d> Trainer<'d> {
         check_actions(&data.actions, num_actions)?;
         let layout = Layout {
             actions: cfg.actions,
+            distances: cfg.distances,
             ..Layout::new(data, num_actions, cfg.input)
         };
+        layout.check()?;
         if split.train_pairs.is_empty() {
             return Err(format!(
                 "no training pairs left after holding out {} of {} episodes (lower --val-fraction or label more pairs)",

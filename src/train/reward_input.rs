@@ -84,11 +84,7 @@ impl InputNorm {
             RewardNet::Mlp(mlp) => &mut mlp.layers[0],
             RewardNet::Gru(gru) => &mut gru.encoder,
         };
-        let (n, d, block) = (
-            layout.agents,
-            layout.obs_dim,
-            layout.obs_dim + layout.num_actions,
-        );
+        let (n, d, block) = (layout.agents, layout.obs_dim, layout.block_width());
         let agents_in_row = n / layout.outputs_per_step();
         for a in 0..agents_in_row {
             for j in 0..d {

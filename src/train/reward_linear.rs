@@ -45,22 +45,14 @@ impl Default for Config {
 /// a per-agent layout).
 pub fn episode_features(layout: &Layout, data: &StepTensors) -> Array2<f64> {
     let width = layout.input_width();
-    let (n, d, f) = (layout.agents, layout.obs_dim, layout.block_width());
-    let per_agent = layout.outputs_per_step() > 1;
+    let mut step = vec![0.0f32; layout.agents * layout.block_width()];
     let mut phi = Array2::<f64>::zeros((data.episodes, width));
     for (e, mut row) in phi.outer_iter_mut().enumerate() {
         for t in 0..EPISODE_LEN {
-            let step = e * EPISODE_LEN + t;
-            let obs = &data.obs[step * n * d..(step + 1) * n * d];
-            let actions = &data.actions[step * n..(step + 1) * n];
-            for i in 0..n {
-                let base = if per_agent { 0 } else { i * f };
-                for (k, &o) in obs[i * d..(i + 1) * d].iter().enumerate() {
-                    row[base + k] += o as f64;
-                }
-                if layout.actions {
-                    row[base + d + actions[i] as usize] += 1.0;
-                }
+            layout.write_step(data, e, t, &mut step);
+            // A per-agent layout's row is one block wide: the agents' blocks add up.
+            for (c, &v) in step.iter().enumerate() {
+                row[c % width] += v as f64;
             }
         }
     }
