@@ -369,8 +369,9 @@ fn distances_are_input_beside_the_observations_and_scoring_reads_them() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = labelled_spread(tmp.path(), 400);
     let (plain, with) = (tmp.path().join("plain"), tmp.path().join("distances"));
-    train(&ds, &plain, &["--model", "linear"]);
-    train(&ds, &with, &["--model", "linear", "--distances"]);
+    train(&ds, &plain, &["--model", "linear", "--no-distances"]);
+    // The default.
+    train(&ds, &with, &["--model", "linear"]);
     // Spread's relative positions: 3 landmarks and the 2 other agents, from slot 4.
     assert_eq!(
         card(&with)["layout"]["distances"],
@@ -395,6 +396,14 @@ fn distances_are_input_beside_the_observations_and_scoring_reads_them() {
         &["--distances and --normalize-input cannot be combined"],
     );
     assert!(!tmp.path().join("refused").exists());
+    // Asked for normalised input alone, the default leaves the distances out.
+    let normalised = tmp.path().join("normalised");
+    train(
+        &ds,
+        &normalised,
+        &["--hidden", "8", "--updates", "2", "--normalize-input"],
+    );
+    assert!(card(&normalised)["layout"].get("distances").is_none());
 }
 
 #[test]

@@ -35,9 +35,11 @@ pub enum RewardCommand {
 /// deviation; `mpeds query --strategy disagreement` asks where they disagree. K = 1 (the
 /// default) is the single model.
 ///
-/// Defaults (paper / reference code): MLP 128 for spread, MLP 64 for reference,
-/// GRU 64 for tag; joint input (see results/README.md); plain alpha = 1 (the paper's
-/// alpha / Var(r) ranked held-out episodes worse on every env measured); AdamW lr 1e-3
+/// Defaults: MLP 128 for spread and MLP 64 for reference on joint input, with plain
+/// alpha = 1 (the paper's alpha / Var(r) ranked held-out episodes worse on every env
+/// measured); for tag a per-agent MLP 64 with alpha = 0 (its contact reward is a sum
+/// over adversaries, on one step and off the next); the distances as input everywhere
+/// (results/README.md has the measurements); AdamW lr 1e-3
 /// (cosine, restarted every 200 updates), weight decay 1e-4, eps 1e-5, clip 0.5; 256
 /// episodes per minibatch; at most 10,000 updates, evaluated every 200, patience 4.
 ///
@@ -52,21 +54,22 @@ pub struct TrainArgs {
     /// Output model directory.
     #[arg(short, long)]
     output: PathBuf,
-    /// mlp, gru or linear (default: mlp for spread and reference, gru for tag). linear is
+    /// mlp, gru or linear (default: mlp). linear is
     /// the Bradley–Terry baseline: logistic regression (linfa) on differences of
     /// episode-summed step features; --hidden, --alpha and the optimiser flags do not
     /// apply to it.
     #[arg(long)]
     model: Option<ModelKind>,
-    /// joint (all agents at once; default) or per-agent (r(o_i, a_i) summed over agents).
+    /// joint (all agents at once; the default for spread and reference) or per-agent
+    /// (r(o_i, a_i) summed over agents; the default for tag).
     #[arg(long)]
     input: Option<InputKind>,
     /// Hidden width (default: 128 for spread, 64 otherwise).
     #[arg(long)]
     hidden: Option<usize>,
-    /// Weight of the temporal smoothness term.
-    #[arg(long, default_value_t = 1.0)]
-    alpha: f32,
+    /// Weight of the temporal smoothness term (default: 1; 0 for tag).
+    #[arg(long)]
+    alpha: Option<f32>,
     /// Use plain alpha, not alpha / Var(r) (the reference code's form; the default).
     #[arg(long, conflicts_with = "var_scale")]
     no_var_scale: bool,
@@ -101,6 +104,7 @@ pub struct TrainArgs {
     ensemble: usize,
     /// Train on observations normalised to zero mean and unit variance over the
     /// training episodes (folded into the first layer: the model reads raw ones).
+    /// Leaves the distances out.
     #[arg(long, conflicts_with = "no_normalize_input")]
     normalize_input: bool,
     /// Train on the raw observations.
@@ -113,7 +117,7 @@ pub struct TrainArgs {
     #[arg(long)]
     with_actions: bool,
     /// Input the lengths of the observation's relative positions (agent to landmark,
-    /// agent to agent) beside it.
+    /// agent to agent) beside it (the default).
     #[arg(long, conflicts_with = "no_distances")]
     distances: bool,
     /// Input the observations without their distances.
@@ -145,7 +149,9 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(h) = args.hidden {
         cfg.hidden = h;
     }
-    cfg.alpha = args.alpha;
+    if let Some(a) = args.alpha {
+        cfg.alpha = a;
+    }
     if args.no_var_scale || args.var_scale {
         cfg.var_scale = args.var_scale;
     }
@@ -180,6 +186,10 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         cfg.distances = args
             .distances
             .then(|| ds.env().scenario().spec().relative_positions);
+    } else if cfg.normalize_input {
+        // The distances are lengths of raw positions: asked for normalised input, the
+        // default leaves them out (asked for both, the config refuses).
+        cfg.distances = None;
     }
 
     let bar = super::progress_bar(0, "updates");

@@ -146,18 +146,25 @@ fn is_one(k: &usize) -> bool {
 }
 
 impl Config {
-    /// The paper's and reference code's settings for `env`.
+    /// The paper's and reference code's settings for `env`, with the distances as
+    /// input everywhere and, on tag, a per-agent MLP without the smoothness term: tag's
+    /// reward is a sum over adversaries of a contact indicator, one step on and the
+    /// next off, which the per-agent decomposition matches and the smoothness term
+    /// fights (quick Diversified, held-out Spearman: joint GRU 0.51, per-agent MLP with
+    /// distances 0.60 at α 1 and 0.82 at α 0; results/README.md has the sweep).
     pub fn for_env(env: EnvKind) -> Config {
-        let (model, hidden) = match env {
-            EnvKind::Spread => (ModelKind::Mlp, 128),
-            EnvKind::Reference => (ModelKind::Mlp, 64),
-            EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper => (ModelKind::Gru, 64),
+        let (model, input, hidden, alpha) = match env {
+            EnvKind::Spread => (ModelKind::Mlp, InputKind::Joint, 128, 1.0),
+            EnvKind::Reference => (ModelKind::Mlp, InputKind::Joint, 64, 1.0),
+            EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper => {
+                (ModelKind::Mlp, InputKind::PerAgent, 64, 0.0)
+            }
         };
         Config {
             model,
-            input: InputKind::Joint,
+            input,
             hidden,
-            alpha: 1.0,
+            alpha,
             var_scale: false,
             lr: 1e-3,
             lr_period: 200,
@@ -175,7 +182,7 @@ impl Config {
             ensemble: 1,
             normalize_input: false,
             actions: true,
-            distances: None,
+            distances: Some(env.scenario().spec().relative_positions),
         }
     }
 
@@ -1123,6 +1130,15 @@ pub fn train_dataset(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Spread's defaults without the distances: the synthetic observations here are a
+    /// few numbers, not positions.
+    fn synthetic() -> Config {
+        Config {
+            distances: None,
+            ..Config::for_env(EnvKind::Spread)
+        }
+    }
     use crate::train::scaffold::assert_refused;
 
     fn tiny(episodes: usize) -> (StepTensors, Pairs) {
@@ -1147,7 +1163,7 @@ mod tests {
     fn a_dataset_too_small_to_split_is_an_error_not_a_panic() {
         for episodes in [0, 1, 2] {
             let (data, pairs) = tiny(episodes);
-            let cfg = Config::for_env(EnvKind::Spread);
+            let cfg = synthetic();
             let err = Trainer::new(cfg, &data, &pairs, 5).err();
             assert!(err.is_some(), "{episodes} episodes");
         }
@@ -1157,7 +1173,7 @@ mod tests {
             val_fraction: 0.0,
             epochs: Some(1),
             hidden: 4,
-            ..Config::for_env(EnvKind::Spread)
+            ..synthetic()
         };
         let fitted = Trainer::new(cfg, &data, &pairs, 5)
             .unwrap()
@@ -1255,7 +1271,7 @@ mod tests {
             val_fraction: 0.2,
             seed: 7,
             ensemble,
-            ..Config::for_env(EnvKind::Spread)
+            ..synthetic()
         }
     }
 
