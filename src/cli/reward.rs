@@ -182,13 +182,9 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     if args.no_actions || args.with_actions {
         cfg.actions = args.with_actions;
     }
-    if args.distances || args.no_distances {
-        cfg.distances = args
-            .distances
-            .then(|| ds.env().scenario().spec().relative_positions);
-    } else if cfg.normalize_input {
-        // The distances are lengths of raw positions: asked for normalised input, the
-        // default leaves them out (asked for both, the config refuses).
+    // The env's defaults have the distances. They are lengths of raw positions: asked
+    // for normalised input alone, they are left out (asked for both, the config refuses).
+    if args.no_distances || (cfg.normalize_input && !args.distances) {
         cfg.distances = None;
     }
 

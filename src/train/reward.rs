@@ -1130,6 +1130,7 @@ pub fn train_dataset(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::train::scaffold::assert_refused;
 
     /// Spread's defaults without the distances: the synthetic observations here are a
     /// few numbers, not positions.
@@ -1139,7 +1140,6 @@ mod tests {
             ..Config::for_env(EnvKind::Spread)
         }
     }
-    use crate::train::scaffold::assert_refused;
 
     fn tiny(episodes: usize) -> (StepTensors, Pairs) {
         let data = StepTensors {
