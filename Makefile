@@ -8,6 +8,10 @@
 #                                   the single run of earlier versions)
 #   make quick JOBS=1               steps one at a time (default 2: side by side; the
 #                                   results are the same bytes either way)
+#   make paper ENVS=tag MIXES=diversified SEEDS="1 2"
+#                                   one part of the grid (a long run split over
+#                                   machines or days); the report reads every result
+#                                   in results/<profile>, from this run or earlier ones
 #   make times PROFILE=quick        wall and CPU time per verb, from the step log
 #   make clean-quick / clean-paper  remove a profile's runs and results
 #   make active     active query selection against uniform labels on the quick
@@ -35,7 +39,7 @@ PROFILE ?= quick
 ENVS ?= spread reference tag
 SEEDS ?= 0 1 2
 JOBS ?= 2
-MIXES := diversified mix-expert pure-expert
+MIXES ?= diversified mix-expert pure-expert
 RATIOS := 1.0 0.8 0.6 0.4
 
 ifeq ($(PROFILE),paper)

@@ -2,7 +2,8 @@
 //! 26 steps × 3 agents of spread (Q MLP 21-64-64-5, double-Q, γ 0.9, Adam, clip 25), and
 //! the rollout's greedy Q inference ([`QPolicy::act`]) for 64 envs × 3 agents. These are
 //! the shapes the JAX and PyTorch comparison scripts used, so the medians compare
-//! directly. The update and the inference are single-threaded.
+//! directly. The update is timed single-threaded (one shard, as the anchors) and in
+//! `vdn train`'s default two shards on the rayon pool; the inference is single-threaded.
 //!
 //!     cargo bench --bench vdn
 
@@ -12,7 +13,7 @@ use mpeds::policy::q::QPolicy;
 use mpeds::policy::rollout::rollout;
 use mpeds::policy::{Policy, RandomPolicy};
 use mpeds::rng::Rng;
-use mpeds::train::vdn::{Config, Learner, Replay};
+use mpeds::train::vdn::{Config, Learner, Replay, UpdateConfig};
 
 fn vdn(c: &mut Criterion) {
     let kind = EnvKind::Spread;
@@ -33,17 +34,24 @@ fn vdn(c: &mut Criterion) {
             &team,
         );
     }
-    let mut learner = Learner::new(&cfg.learner, n, d, spec.num_actions, &mut Rng::new(1));
     let mut rng = Rng::new(2);
     let mut picks = vec![0usize; 32];
-    c.bench_function("vdn/update_32x26x3", |b| {
-        b.iter(|| {
-            for p in picks.iter_mut() {
-                *p = rng.below(512) as usize;
-            }
-            learner.update(&replay, &picks, 0.005)
-        })
-    });
+    for (name, shards) in [("vdn/update_32x26x3", 1), ("vdn/update_32x26x3_2shards", 2)] {
+        let learner_cfg = UpdateConfig {
+            shards,
+            ..cfg.learner.clone()
+        };
+        let mut learner = Learner::new(&learner_cfg, n, d, spec.num_actions, &mut Rng::new(1));
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                for p in picks.iter_mut() {
+                    *p = rng.below(512) as usize;
+                }
+                learner.update(&replay, &picks, 0.005)
+            })
+        });
+    }
+    let learner = Learner::new(&cfg.learner, n, d, spec.num_actions, &mut Rng::new(1));
     let mut policy = QPolicy::new(learner.online.clone(), n, d, "bench");
     let obs = &block.obs[..64 * n * d];
     let mut rngs: Vec<Rng> = (0..64).map(Rng::new).collect();

@@ -284,3 +284,40 @@ fn deep_q_networks_train_and_act() {
         .assert()
         .success();
 }
+
+#[test]
+fn sharded_updates_give_the_same_weights_on_any_thread_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let train = |name: &str, threads: &str, shards: &str| -> (Vec<u8>, serde_json::Value) {
+        let out = tmp.path().join(name);
+        mpeds()
+            .env("RAYON_NUM_THREADS", threads)
+            .args(["vdn", "train", "--env", "spread", "--timesteps", "30000"])
+            .args(["--test-interval", "100", "--shards", shards, "-o"])
+            .arg(&out)
+            .assert()
+            .success();
+        let card = std::fs::read(out.join("last/card.json")).unwrap();
+        (
+            std::fs::read(out.join("last/model.safetensors")).unwrap(),
+            serde_json::from_slice(&card).unwrap(),
+        )
+    };
+    let (two, card) = train("two", "2", "2");
+    let (one_thread, _) = train("one-thread", "1", "2");
+    assert_eq!(
+        two, one_thread,
+        "2 shards: 1 thread and 2 give other weights"
+    );
+    assert_eq!(card["config"]["shards"], 2, "{card}");
+    // One shard is the unsharded update: a card without the field, other weights.
+    let (unsharded, card) = train("unsharded", "2", "1");
+    assert!(card["config"].get("shards").is_none(), "{card}");
+    assert_ne!(unsharded, two);
+    mpeds()
+        .args(["vdn", "train", "--env", "spread", "--shards", "0", "-o"])
+        .arg(tmp.path().join("bad"))
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--shards must be between 1"));
+}

@@ -158,10 +158,18 @@ pub struct TrainArgs {
     /// Share of the iterations the guide collects.
     #[arg(long, default_value_t = 0.5)]
     guide_fraction: f64,
+    /// Fixed parts each update's batch is cut into, run side by side, their gradients
+    /// summed in order: the weights are the same for any thread count, but not across
+    /// shard counts. 1 (the shipped policies' update) by default: 2 measured only ~5 %
+    /// faster on spread (11.4 s against 12.0 s for 1.5e6 env steps), the update being
+    /// too small (0.12 GFLOP) to split well over this machine's two cores.
+    #[arg(long, default_value_t = Config::default().learner.shards)]
+    shards: usize,
     /// Collect each iteration's episodes while the learner takes its updates on the
-    /// replay so far, on two threads (one block of lag; the same weights for any thread
-    /// count). Off by default: on spread it measured slower than collecting, then
-    /// learning (23.6 s against 20.9 s for 1.5e6 env steps).
+    /// replay so far (one block of lag; the same weights for any thread count). Off by
+    /// default: collection is a small share of a run, and on spread the overlap
+    /// measured slower than collecting, then learning (23.6 s against 20.9 s for 1.5e6
+    /// env steps).
     #[arg(long)]
     overlap: bool,
     #[arg(long, default_value_t = 0)]
@@ -189,6 +197,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         num_envs: a.num_envs,
         learner: UpdateConfig {
             hidden: a.hidden.clone(),
+            shards: a.shards,
             ..Config::default().learner
         },
         updates_per_iteration: a.updates_per_iteration,

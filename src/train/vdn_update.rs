@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::scaffold::{non_negative, positive, require, PolicyHeader};
 use crate::env::{EnvKind, EPISODE_LEN};
-use crate::nn::{argmax_rows, Adam, Mlp, MlpTape, MlpWorkspace, Params};
+use crate::nn::{argmax_rows, shard_ranges, Adam, Mlp, MlpTape, MlpWorkspace, Params, Shards};
 use crate::policy::q::{masked_argmax, CARD_KIND};
 use crate::rng::Rng;
 
@@ -34,11 +34,25 @@ pub struct UpdateConfig {
     /// never took.
     #[serde(default)]
     pub cql_alpha: f32,
+    /// Fixed ranges the batch's episodes are cut into, run side by side with their
+    /// gradients summed in shard order: the parallelism of an update, with the same
+    /// bits for any thread count (but not across shard counts: a sum's order changes).
+    /// 1 where it is absent: cards written before it existed mean the unsharded update.
+    #[serde(default = "one_shard", skip_serializing_if = "is_one_shard")]
+    pub shards: usize,
+}
+
+fn one_shard() -> usize {
+    1
+}
+
+fn is_one_shard(shards: &usize) -> bool {
+    *shards == 1
 }
 
 impl Default for UpdateConfig {
     /// JaxMARL's VDN for MPE: 32 episodes per update, widths 64, 64, Adam ε 1e-3, γ 0.9,
-    /// clip 25; no conservative penalty.
+    /// clip 25; no conservative penalty; one shard.
     fn default() -> Self {
         UpdateConfig {
             batch_episodes: 32,
@@ -47,6 +61,7 @@ impl Default for UpdateConfig {
             gamma: 0.9,
             max_grad_norm: 25.0,
             cql_alpha: 0.0,
+            shards: 1,
         }
     }
 }
@@ -72,6 +87,10 @@ impl UpdateConfig {
         require(
             non_negative(self.cql_alpha),
             "--cql must be a non-negative number",
+        )?;
+        require(
+            (1..=self.batch_episodes).contains(&self.shards),
+            "--shards must be between 1 and the episodes per update (batch_episodes)",
         )
     }
 }
@@ -145,7 +164,20 @@ impl Replay {
     }
 }
 
-/// The learner: online and target networks, optimiser and reusable buffers.
+/// One shard's buffers: its episodes' input rows, tapes, TD gradient and parameter
+/// gradients. Kept across updates, so an update allocates nothing.
+struct ShardState {
+    input: Array2<f32>,
+    tape: MlpTape,
+    target_ws: MlpWorkspace,
+    d_q: Array2<f32>,
+    greedy: Vec<usize>,
+    actions: Array3<u8>,
+    rewards: Array2<f32>,
+    grads: Mlp,
+}
+
+/// The learner: online and target networks, optimiser and per-shard buffers.
 pub struct Learner {
     pub online: Mlp,
     pub target: Mlp,
@@ -154,13 +186,7 @@ pub struct Learner {
     cfg: UpdateConfig,
     agents: usize,
     obs_dim: usize,
-    input: Array2<f32>,
-    tape: MlpTape,
-    target_ws: MlpWorkspace,
-    d_q: Array2<f32>,
-    greedy: Vec<usize>,
-    batch_actions: Array3<u8>,
-    batch_rewards: Array2<f32>,
+    shards: Shards<ShardState>,
 }
 
 impl Learner {
@@ -176,9 +202,23 @@ impl Learner {
         sizes.push(num_actions);
         let online = Mlp::new(&sizes, rng);
         let target = online.clone();
-        // Rows t = 0..25 only: the final observation follows the terminal transition,
-        // which never bootstraps, so no network ever needs to see it.
-        let rows = cfg.batch_episodes * EPISODE_LEN * agents;
+        let ranges = shard_ranges(cfg.batch_episodes, cfg.shards);
+        let shards = Shards::new(cfg.shards, |i| {
+            let episodes = ranges[i].len();
+            // Rows t = 0..25 only: the final observation follows the terminal
+            // transition, which never bootstraps, so no network ever needs to see it.
+            let rows = episodes * EPISODE_LEN * agents;
+            ShardState {
+                input: Array2::zeros((rows, obs_dim + agents)),
+                tape: MlpTape::default(),
+                target_ws: MlpWorkspace::default(),
+                d_q: Array2::zeros((rows, num_actions)),
+                greedy: vec![0; rows],
+                actions: Array3::zeros((episodes, EPISODE_LEN, agents)),
+                rewards: Array2::zeros((episodes, EPISODE_LEN)),
+                grads: online.zeros_like(),
+            }
+        });
         Learner {
             grads: online.zeros_like(),
             online,
@@ -187,19 +227,60 @@ impl Learner {
             cfg: cfg.clone(),
             agents,
             obs_dim,
-            input: Array2::zeros((rows, obs_dim + agents)),
-            tape: MlpTape::default(),
-            target_ws: MlpWorkspace::default(),
-            d_q: Array2::zeros((rows, num_actions)),
-            greedy: vec![0; rows],
-            batch_actions: Array3::zeros((cfg.batch_episodes, EPISODE_LEN, agents)),
-            batch_rewards: Array2::zeros((cfg.batch_episodes, EPISODE_LEN)),
+            shards,
         }
     }
 
-    /// One double-Q TD update on the replay episodes `picks`; returns the loss.
+    /// One double-Q TD update on the replay episodes `picks` (a batch of
+    /// `batch_episodes`); returns the loss. The batch's episodes are cut into
+    /// `cfg.shards` fixed ranges that run side by side, their gradients summed in shard
+    /// order: the same bits for any thread count.
     pub fn update(&mut self, replay: &Replay, picks: &[usize], lr: f32) -> f32 {
-        let (n, d) = (self.agents, self.obs_dim);
+        assert_eq!(
+            picks.len(),
+            self.cfg.batch_episodes,
+            "one batch of episodes"
+        );
+        let ranges = shard_ranges(picks.len(), self.cfg.shards);
+        let inv = 1.0 / (picks.len() * EPISODE_LEN) as f32;
+        let (online, target) = (&self.online, &self.target);
+        let (cfg, n, d) = (&self.cfg, self.agents, self.obs_dim);
+        let losses = self.shards.run(|i, shard| {
+            shard.td_gradient(
+                online,
+                target,
+                cfg,
+                replay,
+                &picks[ranges[i].clone()],
+                n,
+                d,
+                inv,
+            )
+        });
+        let loss: f64 = losses.iter().sum();
+        self.shards.sum_into(&mut self.grads, |shard| &shard.grads);
+        self.grads.clip_global_norm(self.cfg.max_grad_norm);
+        self.adam.step(&mut self.online, &self.grads, lr);
+        (loss * inv as f64) as f32
+    }
+}
+
+impl ShardState {
+    /// Fills `grads` with this shard's share of the batch gradient (TD errors scaled by
+    /// the whole batch's `inv` = 1 / (batch·26)); returns its summed squared TD error
+    /// (plus the conservative penalty).
+    #[allow(clippy::too_many_arguments)]
+    fn td_gradient(
+        &mut self,
+        online: &Mlp,
+        target: &Mlp,
+        cfg: &UpdateConfig,
+        replay: &Replay,
+        picks: &[usize],
+        n: usize,
+        d: usize,
+        inv: f32,
+    ) -> f64 {
         let steps = EPISODE_LEN;
         // input rows (episode, t, agent): observation then one-hot agent id
         {
@@ -208,12 +289,12 @@ impl Learner {
                 let src = &replay.obs[k * replay.ep_obs..(k + 1) * replay.ep_obs];
                 let rows = b * steps * n * (d + n)..(b + 1) * steps * n * (d + n);
                 crate::policy::with_agent_ids(src, d, n, &mut input[rows]);
-                self.batch_actions
+                self.actions
                     .slice_mut(s![b, .., ..])
                     .as_slice_mut()
                     .expect("contiguous")
                     .copy_from_slice(&replay.actions[k * replay.ep_act..(k + 1) * replay.ep_act]);
-                self.batch_rewards
+                self.rewards
                     .slice_mut(s![b, ..])
                     .as_slice_mut()
                     .expect("contiguous")
@@ -221,7 +302,7 @@ impl Learner {
             }
         }
         // One online forward covers Q(o_t) and, for double Q, argmax Q(o_{t+1}).
-        self.online.forward_train(self.input.view(), &mut self.tape);
+        online.forward_train(self.input.view(), &mut self.tape);
         let q = self.tape.output();
         if replay.support.is_empty() {
             argmax_rows(q, &mut self.greedy);
@@ -234,17 +315,15 @@ impl Learner {
                 }
             }
         }
-        let q_target = self.target.infer(self.input.view(), &mut self.target_ws);
+        let q_target = target.infer(self.input.view(), &mut self.target_ws);
         self.d_q.fill(0.0);
-        let batch = picks.len();
-        let inv = 1.0 / (batch * EPISODE_LEN) as f32;
         let mut loss = 0.0f64;
-        for b in 0..batch {
+        for b in 0..picks.len() {
             for t in 0..EPISODE_LEN {
                 let row = |t: usize, i: usize| (b * steps + t) * n + i;
                 let (mut q_taken, mut q_next) = (0.0f32, 0.0f32);
                 for i in 0..n {
-                    q_taken += q[[row(t, i), self.batch_actions[[b, t, i]] as usize]];
+                    q_taken += q[[row(t, i), self.actions[[b, t, i]] as usize]];
                 }
                 // The 26th transition ends the episode: no bootstrap (JaxMARL's done).
                 if t + 1 < EPISODE_LEN {
@@ -252,40 +331,32 @@ impl Learner {
                         q_next += q_target[[row(t + 1, i), self.greedy[row(t + 1, i)]]];
                     }
                 }
-                let td_target = self.batch_rewards[[b, t]] + self.cfg.gamma * q_next;
+                let td_target = self.rewards[[b, t]] + cfg.gamma * q_next;
                 let err = q_taken - td_target;
                 loss += (err * err) as f64;
                 for i in 0..n {
-                    self.d_q[[row(t, i), self.batch_actions[[b, t, i]] as usize]] = 2.0 * err * inv;
+                    self.d_q[[row(t, i), self.actions[[b, t, i]] as usize]] = 2.0 * err * inv;
                 }
             }
         }
-        if self.cfg.cql_alpha > 0.0 {
-            loss += self.conservative_penalty(batch) as f64;
+        if cfg.cql_alpha > 0.0 {
+            loss += self.conservative_penalty(cfg.cql_alpha, picks.len(), n, inv) as f64;
         }
         self.grads.set_zero();
-        self.online
-            .backward(&mut self.tape, self.d_q.view(), &mut self.grads);
-        self.grads.clip_global_norm(self.cfg.max_grad_norm);
-        self.adam.step(&mut self.online, &self.grads, lr);
-        (loss * inv as f64) as f32
+        online.backward(&mut self.tape, self.d_q.view(), &mut self.grads);
+        loss
     }
-}
 
-impl Learner {
     /// Adds α·(logsumexp Q − Q(a_data)) per agent row, averaged like the TD error, to
     /// `d_q`; returns its value scaled as the TD loss is (sum, then × batch·26 later).
-    fn conservative_penalty(&mut self, batch: usize) -> f32 {
-        let alpha = self.cfg.cql_alpha;
-        let n = self.agents;
+    fn conservative_penalty(&mut self, alpha: f32, episodes: usize, n: usize, inv: f32) -> f32 {
         let q = self.tape.output();
-        let inv = 1.0 / (batch * EPISODE_LEN) as f32;
         let mut total = 0.0f32;
-        for b in 0..batch {
+        for b in 0..episodes {
             for t in 0..EPISODE_LEN {
                 for i in 0..n {
                     let r = (b * EPISODE_LEN + t) * n + i;
-                    let a = self.batch_actions[[b, t, i]] as usize;
+                    let a = self.actions[[b, t, i]] as usize;
                     let row = q.row(r);
                     let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
                     let z: f32 = row.iter().map(|&v| (v - max).exp()).sum();
@@ -309,4 +380,94 @@ const ARCHITECTURE: &str =
 /// and the offline trainer.
 pub fn q_header(kind: EnvKind, net: &Mlp, trainer: &'static str) -> PolicyHeader {
     PolicyHeader::new(CARD_KIND, ARCHITECTURE, net.sizes(), kind, trainer)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A replay of `episodes` random episodes (spread's shapes: 3 agents, 18 values).
+    fn random_replay(episodes: usize, rng: &mut Rng) -> Replay {
+        let (n, d) = (3, 18);
+        let mut replay = Replay::new(episodes, n, d);
+        for _ in 0..episodes {
+            let obs: Vec<f32> = (0..EPISODE_LEN * n * d)
+                .map(|_| rng.uniform_f32(-1.0, 1.0))
+                .collect();
+            let actions: Vec<u8> = (0..EPISODE_LEN * n).map(|_| rng.below(5) as u8).collect();
+            let rewards: Vec<f32> = (0..EPISODE_LEN)
+                .map(|_| rng.uniform_f32(-2.0, 0.0))
+                .collect();
+            replay.push(&obs, &actions, &rewards);
+        }
+        replay
+    }
+
+    /// Ten updates with `shards` shards on a pool of `threads`: the weights and losses.
+    fn train(shards: usize, threads: usize, cql_alpha: f32) -> (Mlp, Vec<f32>) {
+        let mut rng = Rng::new(5);
+        let replay = random_replay(40, &mut rng);
+        let cfg = UpdateConfig {
+            batch_episodes: 7,
+            shards,
+            cql_alpha,
+            ..UpdateConfig::default()
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut learner = Learner::new(&cfg, 3, 18, 5, &mut Rng::new(9));
+            let losses = (0..10)
+                .map(|u| {
+                    let picks: Vec<usize> = (0..7).map(|j| (u * 7 + j * 3) % 40).collect();
+                    learner.update(&replay, &picks, 1e-3)
+                })
+                .collect();
+            (learner.online, losses)
+        })
+    }
+
+    #[test]
+    fn sharded_updates_match_the_whole_batch_and_ignore_the_thread_count() {
+        for cql in [0.0, 3.0] {
+            let (whole, whole_losses) = train(1, 1, cql);
+            let (sharded, losses) = train(3, 2, cql);
+            // The same shards on one thread: the same bits.
+            let (again, again_losses) = train(3, 1, cql);
+            assert_eq!(losses, again_losses);
+            assert_eq!(sharded, again);
+            // Against the unsharded update only the order of a sum differs.
+            for (a, b) in whole_losses.iter().zip(&losses) {
+                assert!((a - b).abs() <= 1e-5 * a.abs(), "loss {a} vs {b}");
+            }
+            let mut diff = sharded.clone();
+            diff.scale(-1.0);
+            diff.add_assign(&whole);
+            assert!(
+                diff.global_norm() < 1e-4 * whole.global_norm(),
+                "weights differ by {}",
+                diff.global_norm()
+            );
+        }
+    }
+
+    #[test]
+    fn one_shard_is_what_older_cards_mean_and_is_not_written() {
+        let one = serde_json::to_value(UpdateConfig::default()).unwrap();
+        assert!(one.get("shards").is_none(), "{one}");
+        let old: UpdateConfig = serde_json::from_value(one).unwrap();
+        assert_eq!(old.shards, 1);
+        let two = UpdateConfig {
+            shards: 2,
+            ..UpdateConfig::default()
+        };
+        assert_eq!(serde_json::to_value(&two).unwrap()["shards"], 2);
+        let too_many = UpdateConfig {
+            shards: 33,
+            ..UpdateConfig::default()
+        };
+        assert!(too_many.validate().unwrap_err().contains("--shards"));
+    }
 }
