@@ -7,11 +7,12 @@
 //! h' = (1 − z) ⊙ n + z ⊙ h
 //! ```
 //!
-//! Sequences are time-major `[T, B, in]` and start from h = 0 (episodes start fresh). The
-//! input projections of all T steps are one matrix product; each step then costs one
-//! `[B, H]·[H, 3H]` product and one fused loop over (B, H) for the gates. Backward (BPTT)
-//! mirrors it: a fused loop per step, one product per step for ∂h, and the weight
-//! gradients as three large products after the loop.
+//! Sequences are time-major `[T, B, in]` and start from h = 0 (episodes start fresh).
+//! Everything runs one step (B rows) at a time so that each product's block stays in L2:
+//! a step costs the input projection `[B, in]·[in, 3H]`, one `[B, H]·[H, 3H]` product
+//! and one fused loop over (B, H) for the gates. Backward (BPTT) mirrors it in reverse:
+//! a fused loop per step, the step's weight-gradient products (accumulated in step
+//! order) and one product each for ∂h_{t−1} and, when asked, ∂x_t.
 
 use ndarray::{s, Array1, Array2, ArrayView2, ArrayView3, ArrayViewMut2};
 
