@@ -20,6 +20,20 @@ const REL_TOL: f64 = 0.005;
 const ABS_TOL: f64 = 1e-5;
 const SMALL: f64 = 1e-3;
 
+/// Asserts `‖a − b‖ < rel·‖a‖` over all parameters: two computations of the same
+/// gradients or weights that differ only in the order of their sums.
+pub fn assert_params_close<M: Params + Clone>(a: &M, b: &M, rel: f32) {
+    let mut diff = b.clone();
+    diff.scale(-1.0);
+    diff.add_assign(a);
+    assert!(
+        diff.global_norm() < rel * a.global_norm(),
+        "parameters differ by {} (norm {})",
+        diff.global_norm(),
+        a.global_norm()
+    );
+}
+
 pub fn random_array<Sh: ndarray::ShapeBuilder>(shape: Sh, rng: &mut Rng) -> Array<f32, Sh::Dim> {
     Array::from_shape_simple_fn(shape, || rng.uniform_f32(-1.0, 1.0))
 }

@@ -409,8 +409,8 @@ pub fn argmax_rows(values: ArrayView2<f32>, out: &mut [usize]) {
 mod tests {
     use super::*;
     use crate::nn::gradcheck::{
-        assert_grads_match, assert_input_grad_matches, params_f64, random_array, reference_mlp,
-        to_f64,
+        assert_grads_match, assert_input_grad_matches, assert_params_close, params_f64,
+        random_array, reference_mlp, to_f64,
     };
     use crate::nn::kernels::paths::{on_both, Path};
     use ndarray::s;
@@ -472,14 +472,7 @@ mod tests {
                 mlp.forward_train(x.slice(rows), &mut tape);
                 mlp.backward(&mut tape, d.slice(rows), &mut halves);
             }
-            let mut diff = whole.clone();
-            diff.scale(-1.0);
-            diff.add_assign(&halves);
-            assert!(
-                diff.global_norm() < 1e-5 * whole.global_norm(),
-                "{}",
-                diff.global_norm()
-            );
+            assert_params_close(&whole, &halves, 1e-5);
         });
     }
 

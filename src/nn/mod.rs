@@ -69,7 +69,7 @@ mod optim;
 mod shard;
 
 #[cfg(test)]
-mod gradcheck;
+pub(crate) mod gradcheck;
 
 pub use gru::{Gru, GruState, GruTape};
 pub use gru_net::{GruNet, GruNetState, GruNetTape};

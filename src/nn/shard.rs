@@ -79,6 +79,7 @@ impl<S: Send> Shards<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::gradcheck::assert_params_close;
     use crate::nn::{softmax_cross_entropy, Mlp, MlpTape};
     use crate::rng::Rng;
     use ndarray::{s, Array2};
@@ -132,14 +133,7 @@ mod tests {
         let (loss_sharded, sharded) = run(3, 1);
         assert_eq!(run(3, 2), (loss_sharded, sharded.clone()));
         assert!((loss_whole - loss_sharded).abs() < 1e-6 * loss_whole.abs());
-        let mut diff = whole.clone();
-        diff.scale(-1.0);
-        diff.add_assign(&sharded);
-        assert!(
-            diff.global_norm() < 1e-5 * whole.global_norm(),
-            "{}",
-            diff.global_norm()
-        );
+        assert_params_close(&whole, &sharded, 1e-5);
     }
 
     #[test]

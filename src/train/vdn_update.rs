@@ -385,6 +385,7 @@ pub fn q_header(kind: EnvKind, net: &Mlp, trainer: &'static str) -> PolicyHeader
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::gradcheck::assert_params_close;
 
     /// A replay of `episodes` random episodes (spread's shapes: 3 agents, 18 values).
     fn random_replay(episodes: usize, rng: &mut Rng) -> Replay {
@@ -442,14 +443,7 @@ mod tests {
             for (a, b) in whole_losses.iter().zip(&losses) {
                 assert!((a - b).abs() <= 1e-5 * a.abs(), "loss {a} vs {b}");
             }
-            let mut diff = sharded.clone();
-            diff.scale(-1.0);
-            diff.add_assign(&whole);
-            assert!(
-                diff.global_norm() < 1e-4 * whole.global_norm(),
-                "weights differ by {}",
-                diff.global_norm()
-            );
+            assert_params_close(&whole, &sharded, 1e-4);
         }
     }
 
