@@ -2,8 +2,9 @@
 //! 26 steps × 3 agents of spread (Q MLP 21-64-64-5, double-Q, γ 0.9, Adam, clip 25), and
 //! the rollout's greedy Q inference ([`QPolicy::act`]) for 64 envs × 3 agents. These are
 //! the shapes the JAX and PyTorch comparison scripts used, so the medians compare
-//! directly. The update is timed single-threaded (one shard, as the anchors) and in
-//! `vdn train`'s default two shards on the rayon pool; the inference is single-threaded.
+//! directly. The update is timed in one shard (the default, single-threaded as the
+//! anchors) and in two shards on the rayon pool (`--shards 2`); the inference is
+//! single-threaded.
 //!
 //!     cargo bench --bench vdn
 

@@ -5,6 +5,8 @@
 //! one-step double-Q targets (JaxMARL's `vdn_ff`). Also the `vdn-q` checkpoint header
 //! both write.
 
+use std::ops::Range;
+
 use ndarray::{s, Array2, Array3};
 use serde::{Deserialize, Serialize};
 
@@ -165,7 +167,7 @@ impl Replay {
 }
 
 /// One shard's buffers: its episodes' input rows, tapes, TD gradient and parameter
-/// gradients. Kept across updates, so an update allocates nothing.
+/// gradients, kept across updates.
 struct ShardState {
     input: Array2<f32>,
     tape: MlpTape,
@@ -186,6 +188,9 @@ pub struct Learner {
     cfg: UpdateConfig,
     agents: usize,
     obs_dim: usize,
+    /// Each shard's range of the batch's episodes (fixed: every batch has
+    /// `batch_episodes`).
+    ranges: Vec<Range<usize>>,
     shards: Shards<ShardState>,
 }
 
@@ -227,6 +232,7 @@ impl Learner {
             cfg: cfg.clone(),
             agents,
             obs_dim,
+            ranges,
             shards,
         }
     }
@@ -241,9 +247,8 @@ impl Learner {
             self.cfg.batch_episodes,
             "one batch of episodes"
         );
-        let ranges = shard_ranges(picks.len(), self.cfg.shards);
         let inv = 1.0 / (picks.len() * EPISODE_LEN) as f32;
-        let (online, target) = (&self.online, &self.target);
+        let (online, target, ranges) = (&self.online, &self.target, &self.ranges);
         let (cfg, n, d) = (&self.cfg, self.agents, self.obs_dim);
         let losses = self.shards.run(|i, shard| {
             shard.td_gradient(
