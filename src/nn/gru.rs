@@ -579,12 +579,12 @@ mod tests {
         assert_grads_match, assert_input_grad_matches, params_f64, random_array, reference_gru,
         to_f64,
     };
-    use crate::nn::kernels::paths::on_both;
+    use crate::nn::kernels::paths::on_each;
     use ndarray::Array3;
 
     #[test]
     fn forward_matches_torch_equations() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(21);
             let gru = Gru::new(3, 5, &mut rng);
             let x = random_array((4, 2, 3), &mut rng) * 2.0;
@@ -600,7 +600,7 @@ mod tests {
 
     #[test]
     fn bptt_gradients_match_finite_differences() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(22);
             let gru = Gru::new(3, 4, &mut rng);
             let (steps, batch) = (5, 3);
@@ -644,7 +644,7 @@ mod tests {
 
     #[test]
     fn single_steps_reproduce_the_sequence_and_reset_rows() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(23);
             let gru = Gru::new(3, 4, &mut rng);
             let x = random_array((6, 2, 3), &mut rng);

@@ -233,13 +233,13 @@ mod tests {
         assert_grads_match, params_f64, random_array, reference_cross_entropy, reference_gru,
         reference_linear, reference_mlp, to_f64,
     };
-    use crate::nn::kernels::paths::on_both;
+    use crate::nn::kernels::paths::on_each;
     use crate::nn::softmax_cross_entropy;
     use ndarray::{s, Array3};
 
     #[test]
     fn gru_net_gradients_match_finite_differences() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(31);
             let net = GruNet::new(4, 5, 4, &[6, 3], &mut rng);
             let (steps, batch) = (4, 2);
@@ -284,7 +284,7 @@ mod tests {
 
     #[test]
     fn stepping_matches_the_sequence_forward() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(32);
             let net = GruNet::new(21, 16, 16, &[5], &mut rng);
             let x: Array3<f32> = random_array((5, 3, 21), &mut rng);

@@ -1,14 +1,17 @@
 //! Matrix products for the shapes of these networks: many rows times a small weight
 //! matrix (K, N ≤ a few hundred), and weight gradients that reduce over many rows.
 //!
-//! On AVX-512 CPUs they run hand-blocked kernels: a tile of up to 12 rows × 64 columns
-//! lives in 24 zmm registers while the K loop streams one row of the small matrix, so the
-//! large operand is read once, unpacked (a general GEMM such as matrixmultiply copies it
-//! into panels first, an extra pass over it on every product), and the bias, ReLU and
-//! ReLU-mask passes are folded into the tile's load and store. Elsewhere the same
-//! functions fall back to ndarray/matrixmultiply plus plain loops ([`have_avx512`] picks
-//! the path). The result of a call depends only on the shapes and the CPU, never on
-//! threads.
+//! On x86-64 CPUs with AVX-512 or AVX2+FMA they run hand-blocked kernels: a tile of rows
+//! × columns lives in registers while the K loop streams one row of the small matrix, so
+//! the large operand is read once, unpacked (a general GEMM such as matrixmultiply copies
+//! it into panels first, an extra pass over it on every product), and the bias, ReLU and
+//! ReLU-mask passes are folded into the tile's load and store. Both kernel sets compute
+//! every output element the same way — start from 0, the bias or the old value, then one
+//! fused multiply-add per k in increasing k — so they give the same bits, and a dataset or
+//! model made on an AVX-512 machine is made again byte for byte on an AVX2 one. Elsewhere
+//! (no AVX2+FMA, other architectures, or `MPEDS_NN_PORTABLE=1`) the same functions fall
+//! back to ndarray/matrixmultiply plus plain loops, whose rounding differs ([`kernels`]
+//! picks the path). The result of a call never depends on threads.
 
 use std::cell::RefCell;
 
@@ -37,98 +40,129 @@ pub(crate) enum Epilogue<'a> {
     ReluMask(ArrayView2<'a, f32>),
 }
 
-/// Whether the AVX-512 kernels run (else matrixmultiply, which also allocates a packing
-/// buffer per product, so only this path keeps inference allocation-free). Decided once
-/// per process: AVX-512F present and `MPEDS_NN_PORTABLE=1` not set (that variable forces
-/// the portable path, so the fallback used on other CPUs can be run on this one).
+/// The matrix-product kernels a process runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Kernels {
+    /// Hand-blocked AVX-512 tiles (16 lanes).
+    Avx512,
+    /// Hand-blocked AVX2+FMA tiles (8 lanes), the same bits as [`Kernels::Avx512`].
+    Avx2,
+    /// ndarray/matrixmultiply plus separate passes (other rounding).
+    Portable,
+}
+
+/// Which kernels run (the two hand-blocked sets also keep inference allocation-free;
+/// matrixmultiply allocates a packing buffer per product). Decided once per process: the
+/// widest of AVX-512F and AVX2+FMA the CPU has, unless `MPEDS_NN_PORTABLE=1` forces the
+/// portable path (so the fallback of other CPUs can be run on this one).
 ///
-/// In the crate's unit tests, `paths` can also force the portable path on one thread.
-pub(crate) fn have_avx512() -> bool {
+/// In the crate's unit tests, `paths` can also force a narrower path on one thread.
+pub(crate) fn kernels() -> Kernels {
     #[cfg(test)]
-    if paths::portable_forced() {
-        return false;
+    if let Some(forced) = paths::forced() {
+        return forced;
     }
-    static USE_AVX512: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *USE_AVX512.get_or_init(|| avx512_unavailable().is_none())
+    static KERNELS: std::sync::OnceLock<Kernels> = std::sync::OnceLock::new();
+    *KERNELS.get_or_init(|| {
+        if portable_requested() {
+            Kernels::Portable
+        } else {
+            widest_kernels()
+        }
+    })
 }
 
-/// Why this process does not run the AVX-512 kernels, or `None` if it does.
-fn avx512_unavailable() -> Option<&'static str> {
-    let forced_off = std::env::var_os("MPEDS_NN_PORTABLE").is_some_and(|v| v == "1");
+fn portable_requested() -> bool {
+    std::env::var_os("MPEDS_NN_PORTABLE").is_some_and(|v| v == "1")
+}
+
+/// The widest kernels this CPU can run, whatever `MPEDS_NN_PORTABLE` says.
+fn widest_kernels() -> Kernels {
     #[cfg(target_arch = "x86_64")]
-    let present = std::is_x86_feature_detected!("avx512f");
-    #[cfg(not(target_arch = "x86_64"))]
-    let present = false;
-    if !present {
-        Some("this CPU has no AVX-512F")
-    } else if forced_off {
-        Some("MPEDS_NN_PORTABLE=1 forces the portable path")
-    } else {
-        None
+    {
+        if std::is_x86_feature_detected!("avx512f") {
+            return Kernels::Avx512;
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            return Kernels::Avx2;
+        }
     }
+    Kernels::Portable
 }
 
-/// Test support: run a test on both matrix-product paths inside one `cargo test`.
+/// Whether weights are packed into panels (both hand-blocked kernel sets read them so).
+fn packs() -> bool {
+    kernels() != Kernels::Portable
+}
+
+/// Test support: run a test on every matrix-product path this CPU has.
 ///
-/// The portable path (matrixmultiply) is what every CPU without AVX-512 runs, so the layer
-/// tests must pass on it too, not only on the path of the machine that runs them. Forcing
-/// is per thread: it does not reach rayon's worker threads.
+/// Each path is what some CPU runs, so the layer tests must pass on all of them, not only
+/// on the widest one of the machine that runs them. Forcing is per thread: it does not
+/// reach rayon's worker threads.
 #[cfg(test)]
 pub(crate) mod paths {
     use std::cell::Cell;
     use std::io::Write;
 
+    use super::Kernels;
+
     thread_local! {
-        static PORTABLE: Cell<bool> = const { Cell::new(false) };
+        static FORCED: Cell<Option<Kernels>> = const { Cell::new(None) };
     }
 
-    /// One of the two ways [`super::matmul`] and [`super::matmul_at_b`] can run.
-    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-    pub(crate) enum Path {
-        /// The hand-blocked AVX-512 kernels (packed weights, fused epilogues).
-        Avx512,
-        /// ndarray/matrixmultiply plus separate passes: the path of other CPUs.
-        Portable,
+    pub(super) fn forced() -> Option<Kernels> {
+        FORCED.with(Cell::get)
     }
 
-    pub(super) fn portable_forced() -> bool {
-        PORTABLE.with(Cell::get)
-    }
-
-    /// Runs `f` with the portable path forced on the current thread; the previous setting
-    /// comes back afterwards, also when `f` panics.
-    pub(crate) fn with_portable<R>(f: impl FnOnce() -> R) -> R {
-        struct Restore(bool);
+    /// Runs `f` with `kernels` forced on the current thread (it must be one this CPU can
+    /// run); the previous setting comes back afterwards, also when `f` panics.
+    pub(crate) fn with_kernels<R>(kernels: Kernels, f: impl FnOnce() -> R) -> R {
+        struct Restore(Option<Kernels>);
         impl Drop for Restore {
             fn drop(&mut self) {
-                PORTABLE.with(|p| p.set(self.0));
+                FORCED.with(|p| p.set(self.0));
             }
         }
-        let _restore = Restore(PORTABLE.with(|p| p.replace(true)));
+        assert!(
+            available().contains(&kernels),
+            "{kernels:?} cannot run here"
+        );
+        let _restore = Restore(FORCED.with(|p| p.replace(Some(kernels))));
         f()
     }
 
-    /// Runs `test(path)` on the AVX-512 path when this process uses it, and then on the
-    /// portable path, forced on this thread. When the AVX-512 half cannot run, says so
-    /// and why on the test process's standard error instead of passing silently.
-    pub(crate) fn on_both(mut test: impl FnMut(Path)) {
-        assert!(
-            !portable_forced(),
-            "on_both inside a forced portable section"
-        );
-        if super::have_avx512() {
-            // Captured by libtest, so shown only when the pass fails: which one it was.
-            eprintln!("on the AVX-512 path");
-            test(Path::Avx512);
-        } else {
-            let reason = super::avx512_unavailable().unwrap_or("it is switched off");
-            skipped("AVX-512 pass", reason);
+    /// The paths this CPU can run, widest first; the portable one always.
+    pub(crate) fn available() -> Vec<Kernels> {
+        match super::widest_kernels() {
+            Kernels::Avx512 => vec![Kernels::Avx512, Kernels::Avx2, Kernels::Portable],
+            Kernels::Avx2 => vec![Kernels::Avx2, Kernels::Portable],
+            Kernels::Portable => vec![Kernels::Portable],
         }
-        with_portable(|| {
-            assert!(!super::have_avx512(), "portable path not forced");
-            eprintln!("on the portable path");
-            test(Path::Portable)
-        });
+    }
+
+    /// Runs `test(path)` on each path of [`available`], forced on this thread. The paths
+    /// this CPU lacks are named on the test process's standard error, so that a machine
+    /// without AVX-512 says what it did not check instead of passing silently.
+    pub(crate) fn on_each(mut test: impl FnMut(Kernels)) {
+        assert!(forced().is_none(), "on_each inside a forced section");
+        let here = available();
+        for missing in [Kernels::Avx512, Kernels::Avx2] {
+            if !here.contains(&missing) {
+                skipped(
+                    &format!("{missing:?} pass"),
+                    "this CPU lacks its instructions",
+                );
+            }
+        }
+        for kernels in here {
+            with_kernels(kernels, || {
+                assert_eq!(super::kernels(), kernels, "path not forced");
+                // Captured by libtest, so shown only when the pass fails: which one it was.
+                eprintln!("on the {kernels:?} path");
+                test(kernels)
+            });
+        }
     }
 
     /// Reports a skipped part of the current test on the process's standard error.
@@ -145,8 +179,8 @@ fn rows_contiguous(a: &ArrayView2<f32>) -> bool {
     a.ncols() <= 1 || a.strides()[1] == 1
 }
 
-/// The small operand of [`matmul`], `[K, N]`: a view of it for the portable path and, on
-/// AVX-512, a copy packed into column panels of at most 64, each `[K, width]` contiguous
+/// The small operand of [`matmul`], `[K, N]`: a view of it for the portable path and, for
+/// the hand-blocked kernels, a copy packed into column panels of at most 64, each `[K, width]` contiguous
 /// with the width rounded up to 16 (zero-filled). Contiguous panels keep the K loop on
 /// consecutive cache lines; a weight row stride of 512 B would map a 128-wide operand onto
 /// half of L1's sets.
@@ -264,7 +298,7 @@ pub(crate) fn with_packed<R>(
     } else {
         w
     };
-    if !have_avx512() {
+    if !packs() {
         return f(&Packed { view, panels: None });
     }
     let mut buffer = take_buffer();
@@ -298,7 +332,7 @@ impl<'w> PackedSet<'w> {
         weights: impl IntoIterator<Item = ArrayView2<'w, f32>>,
         layout: Layout,
     ) -> Self {
-        let packed = have_avx512();
+        let packed = packs();
         let mut set = PackedSet {
             views: [None; INLINE_PACKED],
             buffers: Default::default(),
@@ -410,20 +444,15 @@ pub(crate) fn matmul(
             a.strides()[0].max(0) as usize,
             c.strides()[0].max(0) as usize,
         );
-        // SAFETY: `with_packed` packed only if AVX-512F is present; the pointers, strides and
-        // sizes describe the views checked above, which outlive the call.
+        let (a, c) = (a.as_ptr(), c.as_mut_ptr());
+        // SAFETY: panels exist only when `kernels()` chose a hand-blocked set, whose CPU
+        // features were detected; the pointers, strides and sizes describe the views
+        // checked above, which outlive the call.
         unsafe {
-            avx512::matmul(
-                m,
-                k,
-                n,
-                a.as_ptr(),
-                lda,
-                panels.as_ptr(),
-                c.as_mut_ptr(),
-                ldc,
-                mode,
-            );
+            match kernels() {
+                Kernels::Avx512 => avx512::matmul(m, k, n, a, lda, panels.as_ptr(), c, ldc, mode),
+                _ => avx2::matmul(m, k, n, a, lda, panels.as_ptr(), c, ldc, mode),
+            }
         }
         return;
     }
@@ -479,8 +508,8 @@ pub(crate) fn matmul_at_b(
     if let Some(sums) = &col_sums {
         assert_eq!(sums.len(), o, "bias gradient length");
     }
-    let fast =
-        have_avx512() && rows_contiguous(&a) && rows_contiguous(&b) && c.is_standard_layout();
+    let fast = packs() && rows_contiguous(&a) && rows_contiguous(&b) && c.is_standard_layout();
+    let avx512 = kernels() == Kernels::Avx512;
     let mut start = 0;
     while start < m {
         let end = (start + REDUCTION_BLOCK).min(m);
@@ -488,19 +517,19 @@ pub(crate) fn matmul_at_b(
         let b_block = b.slice_axis(Axis(0), (start..end).into());
         #[cfg(target_arch = "x86_64")]
         if fast {
-            // SAFETY: AVX-512F detected; pointers and strides describe the checked views.
+            let (lda, ldb) = (
+                a.strides()[0].max(0) as usize,
+                b.strides()[0].max(0) as usize,
+            );
+            let (a, b, c) = (a_block.as_ptr(), b_block.as_ptr(), c.as_mut_ptr());
+            // SAFETY: `fast` only with a hand-blocked set whose CPU features were detected;
+            // pointers and strides describe the checked views.
             unsafe {
-                avx512::matmul_at_b(
-                    end - start,
-                    o,
-                    i,
-                    a_block.as_ptr(),
-                    a.strides()[0].max(0) as usize,
-                    b_block.as_ptr(),
-                    b.strides()[0].max(0) as usize,
-                    c.as_mut_ptr(),
-                    i,
-                );
+                if avx512 {
+                    avx512::matmul_at_b(end - start, o, i, a, lda, b, ldb, c, i);
+                } else {
+                    avx2::matmul_at_b(end - start, o, i, a, lda, b, ldb, c, i);
+                }
             }
         }
         if !fast {
@@ -513,18 +542,20 @@ pub(crate) fn matmul_at_b(
     }
 }
 
+/// Init and epilogue as raw pointers for the hand-blocked kernels; `act` is (pointer, row
+/// stride) of the mask.
+#[derive(Clone, Copy)]
+struct Mode {
+    zero: bool,
+    bias: Option<*const f32>,
+    relu: bool,
+    act: Option<(*const f32, usize)>,
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
+    use super::Mode;
     use std::arch::x86_64::*;
-
-    /// Init and epilogue as raw pointers; `act` is (pointer, row stride) of the mask.
-    #[derive(Clone, Copy)]
-    pub(super) struct Mode {
-        pub zero: bool,
-        pub bias: Option<*const f32>,
-        pub relu: bool,
-        pub act: Option<(*const f32, usize)>,
-    }
 
     /// Column panels of 64 (4 zmm); rows per tile chosen so a tile fills ~24 registers.
     /// `b` holds the packed panels (see `with_packed`), zero-padded to whole registers.
@@ -805,12 +836,260 @@ mod avx512 {
         }
     }
 }
+/// The AVX2+FMA kernels: the AVX-512 ones' arithmetic at half the width. A tile is up to
+/// 6 rows × 16 columns (12 accumulators, 2 for the row of `b`, 1 broadcast: 15 of the 16
+/// ymm registers); a 64-wide panel is four such column blocks, run while the tile's rows
+/// of `a` are in L1. Each output element still gets its init, then one FMA per k in
+/// increasing k, so the bits match the AVX-512 kernels'.
 #[cfg(target_arch = "x86_64")]
-use avx512::Mode;
+mod avx2 {
+    use super::Mode;
+    use std::arch::x86_64::*;
 
+    const ROWS: usize = 6;
+
+    /// `c = epilogue(init + a·b)` over the packed panels of `b` (see `with_packed`).
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn matmul(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        c: *mut f32,
+        ldc: usize,
+        mode: Mode,
+    ) {
+        let mut n0 = 0;
+        let mut panel = b;
+        while n0 < n {
+            let width = (n - n0).min(64);
+            let ldb = width.div_ceil(16) * 16;
+            let chunk = Mode {
+                bias: mode.bias.map(|p| p.add(n0)),
+                act: mode.act.map(|(p, ld)| (p.add(n0), ld)),
+                ..mode
+            };
+            let c = c.add(n0);
+            let mut m0 = 0;
+            while m0 < m {
+                let rows = (m - m0).min(ROWS);
+                let at = Mode {
+                    act: chunk.act.map(|(p, ld)| (p.add(m0 * ld), ld)),
+                    ..chunk
+                };
+                let (a, c) = (a.add(m0 * lda), c.add(m0 * ldc));
+                by_rows(rows, width, k, a, lda, 1, panel, ldb, c, ldc, at);
+                m0 += ROWS;
+            }
+            panel = panel.add(k * ldb);
+            n0 += 64;
+        }
+    }
+
+    /// `c[O, I] += Σ_m a[m, o]·b[m, i]`: the same tiles with the roles of the strides
+    /// swapped (tile rows walk a's columns, the K loop walks its rows).
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn matmul_at_b(
+        m: usize,
+        o: usize,
+        i: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+    ) {
+        let accumulate = Mode {
+            zero: false,
+            bias: None,
+            relu: false,
+            act: None,
+        };
+        let mut o0 = 0;
+        while o0 < o {
+            let rows = (o - o0).min(ROWS);
+            by_rows(
+                rows,
+                i,
+                m,
+                a.add(o0),
+                1,
+                lda,
+                b,
+                ldb,
+                c.add(o0 * ldc),
+                ldc,
+                accumulate,
+            );
+            o0 += ROWS;
+        }
+    }
+
+    /// `rows` (≤ 6) rows of output across `width` columns, in column blocks of 16.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn by_rows(
+        rows: usize,
+        width: usize,
+        k: usize,
+        a: *const f32,
+        a_row: usize,
+        a_k: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        mode: Mode,
+    ) {
+        macro_rules! columns {
+            ($($r:literal)*) => {
+                match rows {
+                    $($r => columns::<$r>(width, k, a, a_row, a_k, b, ldb, c, ldc, mode),)*
+                    _ => unreachable!("tiles are at most {ROWS} rows"),
+                }
+            };
+        }
+        columns!(1 2 3 4 5 6)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn columns<const R: usize>(
+        width: usize,
+        k: usize,
+        a: *const f32,
+        a_row: usize,
+        a_k: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        mode: Mode,
+    ) {
+        let mut j = 0;
+        while j < width {
+            let columns = (width - j).min(16);
+            let block = Mode {
+                bias: mode.bias.map(|p| p.add(j)),
+                act: mode.act.map(|(p, ld)| (p.add(j), ld)),
+                ..mode
+            };
+            let (b, c) = (b.add(j), c.add(j));
+            if columns > 8 {
+                tile::<2, R>(
+                    k,
+                    a,
+                    a_row,
+                    a_k,
+                    b,
+                    ldb,
+                    c,
+                    ldc,
+                    lane_mask(columns - 8),
+                    block,
+                );
+            } else {
+                tile::<1, R>(k, a, a_row, a_k, b, ldb, c, ldc, lane_mask(columns), block);
+            }
+            j += 16;
+        }
+    }
+
+    /// The first `lanes` (1..=8) lanes on, for masked loads and stores.
+    #[inline(always)]
+    unsafe fn lane_mask(lanes: usize) -> __m256i {
+        let index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(lanes as i32), index)
+    }
+
+    #[inline(always)]
+    unsafe fn load(p: *const f32, is_last: bool, last: __m256i) -> __m256 {
+        if is_last {
+            _mm256_maskload_ps(p, last)
+        } else {
+            _mm256_loadu_ps(p)
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn store(p: *mut f32, v: __m256, is_last: bool, last: __m256i) {
+        if is_last {
+            _mm256_maskstore_ps(p, last, v)
+        } else {
+            _mm256_storeu_ps(p, v)
+        }
+    }
+
+    /// One R × (8·Z) tile of `c = epilogue(init + Σ_k a(r, k)·b[k, :])`, where
+    /// a(r, k) = `a[r·a_row + k·a_k]`. The last register column is masked to `last`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn tile<const Z: usize, const R: usize>(
+        k: usize,
+        a: *const f32,
+        a_row: usize,
+        a_k: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        last: __m256i,
+        mode: Mode,
+    ) {
+        let mut acc = [[_mm256_setzero_ps(); Z]; R];
+        if let Some(bias) = mode.bias {
+            for z in 0..Z {
+                let v = load(bias.add(8 * z), z + 1 == Z, last);
+                for row in acc.iter_mut() {
+                    row[z] = v;
+                }
+            }
+        } else if !mode.zero {
+            for (r, row) in acc.iter_mut().enumerate() {
+                for (z, v) in row.iter_mut().enumerate() {
+                    *v = load(c.add(r * ldc + 8 * z), z + 1 == Z, last);
+                }
+            }
+        }
+        for kk in 0..k {
+            let bp = b.add(kk * ldb);
+            let mut bv = [_mm256_setzero_ps(); Z];
+            for (z, v) in bv.iter_mut().enumerate() {
+                *v = load(bp.add(8 * z), z + 1 == Z, last);
+            }
+            let ap = a.add(kk * a_k);
+            for (r, row) in acc.iter_mut().enumerate() {
+                let av = _mm256_set1_ps(*ap.add(r * a_row));
+                for z in 0..Z {
+                    row[z] = _mm256_fmadd_ps(av, bv[z], row[z]);
+                }
+            }
+        }
+        let zero = _mm256_setzero_ps();
+        for (r, row) in acc.iter_mut().enumerate() {
+            for (z, v) in row.iter_mut().enumerate() {
+                let is_last = z + 1 == Z;
+                if mode.relu {
+                    *v = _mm256_max_ps(*v, zero);
+                }
+                if let Some((act, ld)) = mode.act {
+                    let y = load(act.add(r * ld + 8 * z), is_last, last);
+                    let positive = _mm256_cmp_ps::<_CMP_GT_OQ>(y, zero);
+                    *v = _mm256_and_ps(positive, *v);
+                }
+                store(c.add(r * ldc + 8 * z), *v, is_last, last);
+            }
+        }
+    }
+}
 #[cfg(test)]
 mod tests {
-    use super::paths::{on_both, with_portable, Path};
+    use super::paths::{available, on_each, with_kernels};
     use super::*;
     use crate::rng::Rng;
     use ndarray::Array2;
@@ -819,18 +1098,108 @@ mod tests {
     fn the_test_switch_picks_the_path() {
         let w = Array2::<f32>::zeros((3, 5));
         let mut seen = Vec::new();
-        on_both(|path| {
+        on_each(|path| {
             let packed = with_packed(w.view(), Layout::AsIs, |p| p.panels.is_some());
-            assert_eq!(packed, path == Path::Avx512, "{path:?}");
+            assert_eq!(packed, path != Kernels::Portable, "{path:?}");
             seen.push(path);
         });
-        assert_eq!(seen.last(), Some(&Path::Portable));
-        assert_eq!(seen.len(), 1 + usize::from(have_avx512()));
-        // The switch is restored after the portable section, also after a panic in it.
-        let before = have_avx512();
-        let caught = std::panic::catch_unwind(|| with_portable(|| panic!("inside")));
+        assert_eq!(seen, available());
+        assert_eq!(seen.last(), Some(&Kernels::Portable));
+        // The switch is restored after a forced section, also after a panic in it.
+        let before = kernels();
+        let caught =
+            std::panic::catch_unwind(|| with_kernels(Kernels::Portable, || panic!("inside")));
         assert!(caught.is_err());
-        assert_eq!(have_avx512(), before);
+        assert_eq!(kernels(), before);
+    }
+
+    /// The hand-blocked kernels' contract: every element is its init, then one fused
+    /// multiply-add per k in increasing k, then the epilogue. Computed here one element at
+    /// a time with `f32::mul_add`, it must agree to the bit, which is what makes the
+    /// AVX-512 and AVX2 machines produce the same datasets and models.
+    fn fma_chain(
+        a: &Array2<f32>,
+        b: &Array2<f32>,
+        start: &Array2<f32>,
+        init: Init,
+        epilogue: Epilogue,
+    ) -> Array2<f32> {
+        Array2::from_shape_fn((a.nrows(), b.ncols()), |(r, j)| {
+            let mut v = match init {
+                Init::Zero => 0.0,
+                Init::Bias(bias) => bias[j],
+                Init::Accumulate => start[[r, j]],
+            };
+            for kk in 0..a.ncols() {
+                v = a[[r, kk]].mul_add(b[[kk, j]], v);
+            }
+            match epilogue {
+                Epilogue::None => v,
+                Epilogue::Relu => v.max(0.0),
+                Epilogue::ReluMask(act) => {
+                    if act[[r, j]] > 0.0 {
+                        v
+                    } else {
+                        0.0
+                    }
+                }
+            }
+        })
+    }
+
+    #[test]
+    fn hand_blocked_kernels_give_the_bits_of_an_fma_chain() {
+        on_each(|path| {
+            if path == Kernels::Portable {
+                return;
+            }
+            let mut rng = Rng::new(75);
+            for &(m, k, n) in &[
+                (1, 1, 1),
+                (7, 3, 5),
+                (13, 21, 64),
+                (25, 64, 70),
+                (50, 23, 128),
+                (19, 128, 1),
+                (30, 64, 192),
+                (6, 5, 200),
+                (11, 37, 17),
+            ] {
+                let a = random(m, k, &mut rng);
+                let b = random(k, n, &mut rng);
+                let bias: Vec<f32> = (0..n).map(|_| rng.uniform_f32(-1.0, 1.0)).collect();
+                let start = random(m, n, &mut rng);
+                let act = random(m, n, &mut rng);
+                for (init, epilogue) in [
+                    (Init::Zero, Epilogue::None),
+                    (Init::Bias(&bias), Epilogue::Relu),
+                    (Init::Accumulate, Epilogue::ReluMask(act.view())),
+                ] {
+                    let mut c = start.clone();
+                    with_packed(b.view(), Layout::AsIs, |p| {
+                        matmul(a.view(), p, c.view_mut(), init, epilogue)
+                    });
+                    let expected = fma_chain(&a, &b, &start, init, epilogue);
+                    assert_eq!(c, expected, "{path:?} {m}x{k}x{n}");
+                }
+            }
+            // Weight gradients reduce over rows in row order, across the 512-row blocks.
+            for &(m, o, i) in &[(700, 5, 21), (1030, 13, 23), (33, 192, 64), (3, 1, 128)] {
+                let a = random(m, o, &mut rng);
+                let b = random(m, i, &mut rng);
+                let start = random(o, i, &mut rng);
+                let mut c = start.clone();
+                matmul_at_b(a.view(), b.view(), c.view_mut(), None);
+                let expected = fma_chain(
+                    &a.t().to_owned(),
+                    &b,
+                    &start,
+                    Init::Accumulate,
+                    Epilogue::None,
+                );
+                assert_eq!(c, expected, "{path:?} at_b {m}x{o}x{i}");
+            }
+        });
     }
 
     fn random(rows: usize, cols: usize, rng: &mut Rng) -> Array2<f32> {
@@ -853,7 +1222,7 @@ mod tests {
 
     #[test]
     fn matmul_modes_match_a_naive_product() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(71);
             for &(m, k, n) in &[
                 (1, 1, 1),
@@ -920,7 +1289,7 @@ mod tests {
 
     #[test]
     fn weight_gradient_product_matches_a_naive_one() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(72);
             for &(m, o, i) in &[(700, 5, 21), (1030, 128, 23), (33, 192, 64), (3, 1, 128)] {
                 let a = random(m, o, &mut rng);
@@ -947,7 +1316,7 @@ mod tests {
 
     #[test]
     fn strided_operands_agree_with_contiguous_ones() {
-        on_both(|_path| {
+        on_each(|_path| {
             // A column-major input (e.g. a transposed view) cannot use the row kernels and
             // must give the same result through the fallback.
             let mut rng = Rng::new(74);
@@ -979,7 +1348,7 @@ mod tests {
 
     #[test]
     fn packed_operands_nest() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(73);
             let (w1, w2) = (random(5, 3, &mut rng), random(40, 70, &mut rng));
             let x = random(4, 5, &mut rng);
@@ -1001,7 +1370,7 @@ mod tests {
         // More layers than the inline arrays hold (a 12-layer MLP): every one is packed
         // as with_packed packs it alone, spilled or not, and a second set of the same
         // shapes reuses the returned buffers.
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(74);
             let weights: Vec<Array2<f32>> = (0..INLINE_PACKED + 4)
                 .map(|i| random(3 + i, 20 - i, &mut rng))

@@ -176,11 +176,11 @@ mod tests {
         assert_grads_match, assert_input_grad_matches, compare_param_grads, params_f64,
         random_array, reference_linear, to_f64,
     };
-    use crate::nn::kernels::paths::on_both;
+    use crate::nn::kernels::paths::on_each;
 
     #[test]
     fn linear_gradients_match_finite_differences() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(11);
             let layer = Linear::new(4, 3, &mut rng);
             let x = random_array((5, 4), &mut rng);
@@ -205,7 +205,7 @@ mod tests {
     #[test]
     fn wrong_gradient_is_caught() {
         // The gradient check itself: it passes the true gradient and fails wrong ones.
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(5);
             let layer = Linear::new(3, 2, &mut rng);
             let x: Array2<f32> = random_array((4, 3), &mut rng);

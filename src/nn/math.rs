@@ -4,7 +4,7 @@
 //!
 //! The portable matrix product goes to `matrixmultiply` (through ndarray's
 //! `general_mat_mul`), which has its own AVX-512 / AVX2 kernels; `kernels.rs` uses it where
-//! its hand-blocked AVX-512 kernels do not run. The element-wise loops (gates, ReLU, Adam)
+//! its hand-blocked AVX-512 / AVX2+FMA kernels do not run. The element-wise loops (gates, ReLU, Adam)
 //! are plain Rust that LLVM vectorises; [`multiversion!`] compiles them once per
 //! instruction set and picks one at run time, because the crate is built for baseline
 //! x86-64 (SSE2), where a GRU gate loop would run at a quarter of the width the CPU has.

@@ -412,12 +412,13 @@ mod tests {
         assert_grads_match, assert_input_grad_matches, assert_params_close, params_f64,
         random_array, reference_mlp, to_f64,
     };
-    use crate::nn::kernels::paths::{on_both, Path};
+    use crate::nn::kernels::paths::on_each;
+    use crate::nn::kernels::Kernels;
     use ndarray::s;
 
     #[test]
     fn mlp_gradients_match_finite_differences() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(3);
             let mlp = Mlp::new(&[4, 6, 5, 3], &mut rng);
             let x = random_array((7, 4), &mut rng);
@@ -455,7 +456,7 @@ mod tests {
 
     #[test]
     fn recomputing_the_first_layer_gives_the_same_gradients() {
-        on_both(|_path| {
+        on_each(|_path| {
             // 8 200 rows × 128 crosses the recompute threshold; each half stays below it.
             let mut rng = Rng::new(8);
             let mlp = Mlp::new(&[23, 128, 3], &mut rng);
@@ -481,7 +482,7 @@ mod tests {
         // 11 layers: more than a PackedSet holds inline (`vdn train --hidden` with 10
         // widths used to panic there). Inference equals the training forward, and the
         // gradients match finite differences.
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(8);
             let mut mlp = Mlp::new(&[4, 5, 6, 5, 4, 5, 6, 5, 4, 5, 6, 3], &mut rng);
             // PyTorch's init shrinks the signal layer by layer; scaled up (≈ He init),
@@ -506,7 +507,7 @@ mod tests {
 
     #[test]
     fn inference_paths_agree_with_training_forward() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(4);
             let mlp = Mlp::new(&[21, 64, 64, 5], &mut rng);
             let x = random_array((192, 21), &mut rng);
@@ -582,7 +583,7 @@ mod tests {
         let reward_input = random_array((600, 23), &mut Rng::new(8));
         let mut reward_out = Array2::zeros((600, 1));
         let mut reward_ws = MlpWorkspace::default();
-        on_both(|path| {
+        on_each(|path| {
             let q_calls = allocations_per_call(10, || {
                 argmax_rows(q_net.infer(q_input.view(), &mut q_ws), &mut greedy);
             });
@@ -590,7 +591,7 @@ mod tests {
                 reward_net.infer_into(reward_input.view(), &mut reward_ws, reward_out.view_mut());
             });
             match path {
-                Path::Avx512 => {
+                Kernels::Avx512 | Kernels::Avx2 => {
                     assert!(
                         q_calls.iter().all(|&n| n == 0),
                         "Q inference allocated: {q_calls:?}"
@@ -600,7 +601,7 @@ mod tests {
                         "blocked inference allocated: {reward_calls:?}"
                     );
                 }
-                Path::Portable => {
+                Kernels::Portable => {
                     // matrixmultiply (0.3) allocates one packing buffer in every product,
                     // so what holds here is that those are the only allocations: exactly
                     // one per product (layers × row blocks) on every warm call, none for

@@ -42,9 +42,9 @@
 //!   for every GRU tensor, drawn from [`crate::rng::Rng`] in parameter order.
 //! * No threads inside a layer; [`Shards`] splits a batch into fixed row ranges on rayon
 //!   and sums the gradients in a fixed order, so results do not depend on the thread count.
-//!   Matrix products run single-threaded on hand-blocked AVX-512 kernels (`kernels.rs`),
-//!   or on matrixmultiply where AVX-512 is missing or `MPEDS_NN_PORTABLE=1` is set. The
-//!   unit tests run the layers on both paths.
+//!   Matrix products run single-threaded on hand-blocked AVX-512 or AVX2+FMA kernels
+//!   (`kernels.rs`, the same bits on either), or on matrixmultiply where neither is there
+//!   or `MPEDS_NN_PORTABLE=1` is set. The unit tests run the layers on every path the CPU has.
 //! * A model made of layers implements [`Params`] by concatenating its parts' tensors
 //!   with a prefix, e.g. `self.encoder.params().into_iter().map(|t| t.prefixed("encoder"))`
 //!   (see [`GruNet`]). The trainers (`mpeds::train`) put these pieces together into

@@ -185,14 +185,14 @@ fn cosine(peak: f32, end: f32, done: u64, total: u64) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::kernels::paths::on_both;
+    use crate::nn::kernels::paths::on_each;
     use crate::nn::{mse, Linear, Mlp, MlpTape};
     use crate::rng::Rng;
     use ndarray::Array2;
 
     #[test]
     fn adam_reduces_a_regression_loss() {
-        on_both(|_path| {
+        on_each(|_path| {
             let mut rng = Rng::new(51);
             let mut model = Mlp::new(&[3, 16, 1], &mut rng);
             let x = Array2::from_shape_simple_fn((64, 3), || rng.uniform_f32(-1.0, 1.0));
