@@ -180,10 +180,10 @@ fn rows_contiguous(a: &ArrayView2<f32>) -> bool {
 }
 
 /// The small operand of [`matmul`], `[K, N]`: a view of it for the portable path and, for
-/// the hand-blocked kernels, a copy packed into column panels of at most 64, each `[K, width]` contiguous
-/// with the width rounded up to 16 (zero-filled). Contiguous panels keep the K loop on
-/// consecutive cache lines; a weight row stride of 512 B would map a 128-wide operand onto
-/// half of L1's sets.
+/// the hand-blocked kernels, a copy packed into column panels of at most 64, each
+/// `[K, width]` contiguous with the width rounded up to 16 (zero-filled). Contiguous panels
+/// keep the K loop on consecutive cache lines; a weight row stride of 512 B would map a
+/// 128-wide operand onto half of L1's sets.
 pub(crate) struct Packed<'a> {
     view: ArrayView2<'a, f32>,
     panels: Option<&'a [f32]>,
@@ -508,8 +508,11 @@ pub(crate) fn matmul_at_b(
     if let Some(sums) = &col_sums {
         assert_eq!(sums.len(), o, "bias gradient length");
     }
-    let fast = packs() && rows_contiguous(&a) && rows_contiguous(&b) && c.is_standard_layout();
-    let avx512 = kernels() == Kernels::Avx512;
+    let kernels = kernels();
+    let fast = kernels != Kernels::Portable
+        && rows_contiguous(&a)
+        && rows_contiguous(&b)
+        && c.is_standard_layout();
     let mut start = 0;
     while start < m {
         let end = (start + REDUCTION_BLOCK).min(m);
@@ -525,10 +528,9 @@ pub(crate) fn matmul_at_b(
             // SAFETY: `fast` only with a hand-blocked set whose CPU features were detected;
             // pointers and strides describe the checked views.
             unsafe {
-                if avx512 {
-                    avx512::matmul_at_b(end - start, o, i, a, lda, b, ldb, c, i);
-                } else {
-                    avx2::matmul_at_b(end - start, o, i, a, lda, b, ldb, c, i);
+                match kernels {
+                    Kernels::Avx512 => avx512::matmul_at_b(end - start, o, i, a, lda, b, ldb, c, i),
+                    _ => avx2::matmul_at_b(end - start, o, i, a, lda, b, ldb, c, i),
                 }
             }
         }
