@@ -12,7 +12,7 @@
 #                                   one part of the grid (a long run split over
 #                                   machines or days); the report reads every result
 #                                   in results/<profile>, from this run or earlier ones
-#   make times PROFILE=quick        wall and CPU time per verb, from the step log
+#   make times PROFILE=quick        wall and CPU time per verb and per env, from the step log
 #   make clean-quick / clean-paper  remove a profile's runs and results
 #   make active     active query selection against uniform labels on the quick
 #                   Diversified data of spread and tag → results/active/active.md
@@ -223,14 +223,20 @@ report: $(EVALS)
 	$(MPEDS) report $(RES) --note "Profile \`$(PROFILE)\`: $(EPISODES) episodes per dataset, 10 pairs per episode, steepness 5, BC ≤ $(BC_EPOCHS) epochs, eval $(EVAL_EPISODES) episodes, seeds $(SEEDS)."
 	@echo "see $(RES)/tables.md"
 
-# Summed wall and CPU seconds per verb (and in all) of runs/<profile>/steps.tsv.
+# Summed wall and CPU seconds per verb, then per env (the word after --env, or the
+# env directory of the first runs/<profile>/<env>/ path), of runs/<profile>/steps.tsv.
 times:
 	@test -f $(RUNS)/steps.tsv || { echo "no $(RUNS)/steps.tsv yet (run make $(PROFILE))"; exit 1; }
-	@awk -F'\t' '{ split($$6, w, " "); v = w[2]; if (v == "reward" || v == "bc" || v == "vdn") v = v " " w[3]; \
+	@awk -F'\t' '{ nw = split($$6, w, " "); v = w[2]; if (v == "reward" || v == "bc" || v == "vdn") v = v " " w[3]; \
 	  n[v]++; wall[v] += $$3; cpu[v] += $$4; W += $$3; C += $$4; \
+	  e = "-"; for (i = 1; i <= nw; i++) { if (w[i] == "--env") { e = w[i + 1]; break } \
+	    if (w[i] ~ /^runs\//) { split(w[i], p, "/"); e = p[3]; break } } \
+	  en[e]++; ewall[e] += $$3; ecpu[e] += $$4; \
 	  if (first == "" || $$1 < first) first = $$1; if ($$2 > last) last = $$2 } \
 	  END { for (v in n) printf "%9.1f s wall %9.1f s cpu %5d steps  %s\n", wall[v], cpu[v], n[v], v | "sort -rn"; \
-	  close("sort -rn"); printf "%9.1f s wall %9.1f s cpu %5d steps  all (first start to last end: %.1f s)\n", W, C, NR, last - first }' $(RUNS)/steps.tsv
+	  close("sort -rn"); printf "%9.1f s wall %9.1f s cpu %5d steps  all (first start to last end: %.1f s)\n", W, C, NR, last - first; \
+	  print "by env:"; for (e in en) printf "%9.1f s wall %9.1f s cpu %5d steps  %s\n", ewall[e], ecpu[e], en[e], e | "sort -rn"; \
+	  close("sort -rn") }' $(RUNS)/steps.tsv
 
 clean-quick:
 	rm -rf runs/quick results/quick
