@@ -4,8 +4,8 @@
 #   make paper      the full protocol: 38,400 episodes per dataset, so with the same 10
 #                   pairs per episode 10× the pairs
 #   make quick ENVS=spread          one env only
-#   make quick SEEDS="0 1 2"        the trained steps' seeds (default 0 1 2; SEEDS=0 is
-#                                   the single run of earlier versions)
+#   make quick SEEDS="0 1 2"        the trained steps' seeds (default 0 1 2; SEEDS=0 runs
+#                                   seed 0 alone, on the single-seed protocol's seeds)
 #   make quick JOBS=1               steps one at a time (default 2: side by side; the
 #                                   results are the same bytes either way)
 #   make paper ENVS=tag MIXES=diversified SEEDS="1 2"
@@ -46,13 +46,23 @@ ifeq ($(PROFILE),paper)
   EPISODES := 38400
   # 40 epochs of 540 updates on the full mix: 100 took 7.4 min for one BC here, which
   # would put the 36 BC runs alone past the 3-hour budget.
-  BC_EPOCHS := 40
+  BC_BUDGET := --epochs 40
+  BC_NOTE := BC ≤ 40 epochs of 64 episodes
+  RM_ARGS :=                    # the default, 256 episodes per update
+  RM_NOTE := reward models in batches of 256 episodes
   FT_UPDATES :=                 # the default, 1e4 (the reference code: tag 5e4)
   EVAL_EPISODES := 1000
 else
   EPISODES := 3840
-  BC_EPOCHS := 40
-  FT_UPDATES := --updates 3000
+  # A budget in updates, so the best 40 % trains as long as the whole mix (by epochs it
+  # got 40 % of the updates), in batches of 32 episodes; reward models in batches of 64
+  # (on these sets better than 256 on every card measured, at a third of the time).
+  # Measured to fit `make quick` with 3 seeds in 20 minutes on 2 cores (results/README.md).
+  BC_BUDGET := --updates 1200 --batch-episodes 32
+  BC_NOTE := BC 1200 updates of 32 episodes
+  RM_ARGS := --batch-episodes 64
+  RM_NOTE := reward models in batches of 64 episodes
+  FT_UPDATES := --updates 2000
   EVAL_EPISODES := 500
 endif
 # Sources: enough expert data for Pure-Expert; a quarter for the others (Diversified).
@@ -149,7 +159,7 @@ endef
 # each seed's reward model filters the same episodes differently.
 define SEED_RULES
 $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json: $(RUNS)/$(1)/$(2)/labelled
-	$(MPEDS) reward train $(RUNS)/$(1)/$(2)/data -o $$(@D) --seed $(call sd,41,$(3)) --force
+	$(MPEDS) reward train $(RUNS)/$(1)/$(2)/data -o $$(@D) $(RM_ARGS) --seed $(call sd,41,$(3)) --force
 $(RES)/$(1)/$(2)/seed-$(3)/rm.json: $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
 	@mkdir -p $$(@D)
 	cp $$< $$@
@@ -170,7 +180,7 @@ define RATIO_RULES
 $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json: $(RUNS)/$(1)/$(2)/seed-$(3)/scored
 	$(MPEDS) filter --ratio $(4) $(RUNS)/$(1)/$(2)/seed-$(3)/data -o $$(@D) --force
 $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json
-	$(MPEDS) bc train $$(<D) -o $$(@D) --epochs $(BC_EPOCHS) --seed $(call sd,51,$(3)) --force
+	$(MPEDS) bc train $$(<D) -o $$(@D) $(BC_BUDGET) --seed $(call sd,51,$(3)) --force
 $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
 	$(MPEDS) vdn finetune $(RUNS)/$(1)/$(2)/data --reward-model $(RUNS)/$(1)/$(2)/seed-$(3)/rm \
 	  --reference $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc $(FT_UPDATES) --seed $(call sd,61,$(3)) -o $$(@D) --force
@@ -220,7 +230,7 @@ EVALS := $(foreach e,$(ENVS),$(RES)/$(e)/anchors/random.json $(RES)/$(e)/anchors
 all: $(EVALS)
 
 report: $(EVALS)
-	$(MPEDS) report $(RES) --note "Profile \`$(PROFILE)\`: $(EPISODES) episodes per dataset, 10 pairs per episode, steepness 5, BC ≤ $(BC_EPOCHS) epochs, eval $(EVAL_EPISODES) episodes, seeds $(SEEDS)."
+	$(MPEDS) report $(RES) --note "Profile \`$(PROFILE)\`: $(EPISODES) episodes per dataset, 10 pairs per episode, steepness 5, $(RM_NOTE), $(BC_NOTE), fine-tune $(or $(subst --updates ,,$(FT_UPDATES)),10000) updates, eval $(EVAL_EPISODES) episodes, seeds $(SEEDS)."
 	@echo "see $(RES)/tables.md"
 
 # Summed wall and CPU seconds per verb, then per env (the word after --env, or the

@@ -246,3 +246,55 @@ fn deep_heads_train_and_act() {
         .assert()
         .success();
 }
+
+#[test]
+fn an_update_budget_sets_the_epochs_from_the_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    mpeds()
+        .args(["generate", "--env", "spread", "--episodes", "20", "-o"])
+        .arg(&ds)
+        .assert()
+        .success();
+    // 18 training episodes in batches of 4: 5 updates an epoch, so 12 updates take 3.
+    let o = mpeds()
+        .args(["bc", "train"])
+        .arg(&ds)
+        .arg("-o")
+        .arg(tmp.path().join("bc"))
+        .args(["--updates", "12", "--batch-episodes", "4", "--hidden", "4"])
+        .args(["--patience", "0", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (summary["epochs"].as_u64(), summary["updates"].as_u64()),
+        (Some(3), Some(15))
+    );
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("bc/card.json")).unwrap())
+            .unwrap();
+    assert_eq!(card["config"]["updates"], 12);
+
+    one_line_error(
+        mpeds()
+            .args(["bc", "train"])
+            .arg(&ds)
+            .arg("-o")
+            .arg(tmp.path().join("zero"))
+            .args(["--updates", "0"]),
+        "--updates must be at least 1",
+    );
+    assert!(!tmp.path().join("zero").exists());
+    // A budget in updates and one in epochs exclude each other.
+    mpeds()
+        .args(["bc", "train"])
+        .arg(&ds)
+        .arg("-o")
+        .arg(tmp.path().join("both"))
+        .args(["--updates", "12", "--epochs", "3"])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("cannot be used with"));
+}

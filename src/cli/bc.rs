@@ -21,6 +21,7 @@ pub enum BcCommand {
     ///
     /// Example:
     ///   mpeds bc train ds/spread/expert -o models/spread-bc --epochs 100
+    ///   mpeds bc train ds/spread/best-40 -o models/bc-40 --updates 1200 --batch-episodes 32
     #[command(verbatim_doc_comment)]
     Train(TrainArgs),
 }
@@ -35,6 +36,11 @@ pub struct TrainArgs {
     /// Maximum passes over the training episodes.
     #[arg(long, default_value_t = Config::default().epochs)]
     epochs: usize,
+    /// Train for a budget of about this many updates instead of --epochs (whole
+    /// epochs: ⌈N / updates per epoch⌉), so a small filtered subset trains as long
+    /// as the whole dataset.
+    #[arg(long, conflicts_with = "epochs")]
+    updates: Option<u64>,
     /// Episodes per update (each gives one sequence per agent).
     #[arg(long, default_value_t = Config::default().batch_episodes)]
     batch_episodes: usize,
@@ -44,7 +50,7 @@ pub struct TrainArgs {
     /// Widths of ReLU layers between the GRU and the logits (0: none).
     #[arg(long, value_delimiter = ',', default_value = "128")]
     head: Vec<usize>,
-    /// Initial learning rate (decays linearly to a tenth over --epochs).
+    /// Initial learning rate (decays linearly to a tenth over the training).
     #[arg(long, default_value_t = Config::default().lr)]
     lr: f32,
     /// Share of episodes held out for validation and early stopping.
@@ -72,6 +78,7 @@ pub fn run(cmd: BcCommand) -> anyhow::Result<()> {
 fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     let cfg = Config {
         epochs: a.epochs,
+        updates: a.updates,
         batch_episodes: a.batch_episodes,
         hidden: a.hidden,
         head: a.head.iter().copied().filter(|&w| w > 0).collect(),
@@ -82,10 +89,18 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         seed: a.seed,
         ..Config::default()
     };
-    let bar = super::progress_bar(cfg.epochs as u64, "epochs");
+    // With a budget in updates the bar counts updates (the epochs depend on the data).
+    let bar = match cfg.updates {
+        Some(budget) => super::progress_bar(budget, "updates"),
+        None => super::progress_bar(cfg.epochs as u64, "epochs"),
+    };
     let summary = train_dataset(&a.dataset, &cfg, &a.output, a.force, &mut |p| {
         if let Some(b) = &bar {
-            b.set_position(p.epoch as u64);
+            b.set_position(if cfg.updates.is_some() {
+                p.updates
+            } else {
+                p.epoch as u64
+            });
             b.set_message(format!(
                 "val loss {:.4} acc {:.3}",
                 p.val_loss, p.val_accuracy

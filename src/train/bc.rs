@@ -42,6 +42,12 @@ pub struct Config {
     pub head: Vec<usize>,
     /// Passes over the training episodes (at most; see `patience`).
     pub epochs: usize,
+    /// A budget in updates instead of `epochs`: ⌈updates / updates per epoch⌉ whole
+    /// epochs, so every filtered subset of a mix trains for about as many steps (by
+    /// `epochs`, the best 40 % would get 40 % of the full mix's updates, too few on a
+    /// few-thousand-episode set; results/README.md has the measurements).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub updates: Option<u64>,
     /// Episodes per update; each contributes one sequence per agent. 64 (with lr 5e-3)
     /// rather than 256: four times the updates per epoch, which few-thousand-episode
     /// datasets need.
@@ -67,6 +73,7 @@ impl Default for Config {
         Config {
             hidden: 64,
             epochs: 100,
+            updates: None,
             head: vec![128],
             batch_episodes: 64,
             lr: 5e-3,
@@ -85,6 +92,7 @@ impl Config {
     /// The first invalid setting, as the flag a user would fix.
     pub fn validate(&self) -> Result<(), String> {
         require(self.epochs > 0, "--epochs must be at least 1")?;
+        require(self.updates != Some(0), "--updates must be at least 1")?;
         require(
             self.batch_episodes > 0,
             "--batch-episodes must be at least 1",
@@ -107,6 +115,15 @@ impl Config {
             "adam_eps and max_grad_norm must be positive",
         )?;
         require(self.shards > 0, "shards must be at least 1")
+    }
+
+    /// The epochs to run at `per_epoch` updates each: `epochs`, or the update budget in
+    /// whole epochs.
+    pub fn epochs_for(&self, per_epoch: u64) -> usize {
+        match self.updates {
+            Some(budget) if per_epoch > 0 => budget.div_ceil(per_epoch) as usize,
+            _ => self.epochs,
+        }
     }
 }
 
@@ -328,10 +345,11 @@ pub fn train(
     let mut learner = Learner::new(cfg, n, d, num_actions);
     let batch = cfg.batch_episodes.max(1);
     let per_epoch = train_eps.len().div_ceil(batch) as u64;
+    let epochs = cfg.epochs_for(per_epoch);
     let schedule = LrSchedule::Linear {
         start: cfg.lr,
         end: cfg.lr_end,
-        steps: (per_epoch * cfg.epochs as u64).saturating_sub(1).max(1),
+        steps: (per_epoch * epochs as u64).saturating_sub(1).max(1),
     };
     let mut order_rng = Rng::stream(cfg.seed, 2);
     let mut order = train_eps.clone();
@@ -340,7 +358,7 @@ pub fn train(
     let mut updates = 0u64;
     let mut curve = Vec::new();
     let mut epochs_run = 0;
-    for epoch in 1..=cfg.epochs {
+    for epoch in 1..=epochs {
         epochs_run = epoch;
         // learn
         shuffle(&mut order, &mut order_rng);
@@ -483,6 +501,7 @@ mod tests {
             Config::validate,
             &[
                 (|c| c.epochs = 0, "--epochs"),
+                (|c| c.updates = Some(0), "--updates"),
                 (|c| c.batch_episodes = 0, "--batch-episodes"),
                 (|c| c.hidden = 0, "--hidden"),
                 (|c| c.head = vec![0], "--head"),
@@ -517,5 +536,46 @@ mod tests {
         assert_eq!((curve.len(), summary.best_epoch), (3, 3));
         let err = train(&data, &cfg, 2, &mut |_| {}).unwrap_err().to_string();
         assert!(err.contains("action 2 out of range"), "{err}");
+    }
+
+    #[test]
+    fn an_update_budget_runs_the_whole_epochs_that_cover_it_whatever_the_data_size() {
+        let data = |episodes: usize| StepTensors {
+            episodes,
+            agents: 2,
+            obs_dim: 3,
+            ids: (0..episodes as u32).collect(),
+            obs: (0..episodes * EPISODE_LEN * 2 * 3)
+                .map(|i| (i % 7) as f32 / 7.0)
+                .collect(),
+            actions: (0..episodes * EPISODE_LEN * 2)
+                .map(|i| (i % 5) as u8)
+                .collect(),
+            pred_reward: None,
+        };
+        let cfg = Config {
+            hidden: 4,
+            head: vec![],
+            batch_episodes: 4,
+            val_fraction: 0.0,
+            patience: 0,
+            epochs: 2,
+            updates: Some(10),
+            ..Config::default()
+        };
+        // 12 episodes: 3 updates an epoch, so 4 epochs (12 updates); 40: 1 epoch of 10.
+        for (episodes, epochs, updates) in [(12, 4, 12), (40, 1, 10)] {
+            let (_, summary, curve) = train(&data(episodes), &cfg, 5, &mut |_| {}).unwrap();
+            assert_eq!((summary.epochs, summary.updates), (epochs, updates));
+            assert_eq!(curve.len(), epochs);
+        }
+        assert_eq!(
+            Config {
+                updates: None,
+                ..cfg
+            }
+            .epochs_for(3),
+            2
+        );
     }
 }
