@@ -56,7 +56,8 @@ else
   EPISODES := 3840
   # A budget in updates, so the best 40 % trains as long as the whole mix (by epochs it
   # got 40 % of the updates), in batches of 32 episodes; reward models in batches of 64
-  # (on these sets better than 256 on every card measured, at a third of the time).
+  # (on these sets better than 256 or level on every card measured, at a third of the
+  # time).
   # Measured to fit `make quick` with 3 seeds in 20 minutes on 2 cores (results/README.md).
   BC_BUDGET := --updates 1200 --batch-episodes 32
   BC_NOTE := BC 1200 updates of 32 episodes

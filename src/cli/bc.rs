@@ -36,9 +36,10 @@ pub struct TrainArgs {
     /// Maximum passes over the training episodes.
     #[arg(long, default_value_t = Config::default().epochs)]
     epochs: usize,
-    /// Train for a budget of about this many updates instead of --epochs (whole
-    /// epochs: ⌈N / updates per epoch⌉), so a small filtered subset trains as long
-    /// as the whole dataset.
+    /// Train for a budget of about this many updates instead of --epochs, rounded up
+    /// to whole epochs (⌈N / updates per epoch⌉), so a small filtered subset trains as
+    /// long as the whole dataset. Unlike reward train's --updates, a length, not a cap
+    /// (--patience still stops early).
     #[arg(long, conflicts_with = "epochs")]
     updates: Option<u64>,
     /// Episodes per update (each gives one sequence per agent).
@@ -89,18 +90,22 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         seed: a.seed,
         ..Config::default()
     };
-    // With a budget in updates the bar counts updates (the epochs depend on the data).
+    // With a budget in updates the bar counts updates; its whole-epoch length is known
+    // after the first epoch (whose update count is every epoch's).
     let bar = match cfg.updates {
         Some(budget) => super::progress_bar(budget, "updates"),
         None => super::progress_bar(cfg.epochs as u64, "epochs"),
     };
     let summary = train_dataset(&a.dataset, &cfg, &a.output, a.force, &mut |p| {
         if let Some(b) = &bar {
-            b.set_position(if cfg.updates.is_some() {
-                p.updates
+            if cfg.updates.is_some() {
+                if p.epoch == 1 {
+                    b.set_length(p.updates * cfg.epochs_for(p.updates) as u64);
+                }
+                b.set_position(p.updates);
             } else {
-                p.epoch as u64
-            });
+                b.set_position(p.epoch as u64);
+            }
             b.set_message(format!(
                 "val loss {:.4} acc {:.3}",
                 p.val_loss, p.val_accuracy

@@ -40,7 +40,8 @@ pub struct Config {
     /// reference `ActorRNN` (it imitates markedly better than none; results/README.md
     /// has the numbers).
     pub head: Vec<usize>,
-    /// Passes over the training episodes (at most; see `patience`).
+    /// Passes over the training episodes (at most; see `patience`). Ignored when
+    /// `updates` is set.
     pub epochs: usize,
     /// A budget in updates instead of `epochs`: ⌈updates / updates per epoch⌉ whole
     /// epochs, so every filtered subset of a mix trains for about as many steps (by
@@ -52,7 +53,8 @@ pub struct Config {
     /// rather than 256: four times the updates per epoch, which few-thousand-episode
     /// datasets need.
     pub batch_episodes: usize,
-    /// Learning rate, decayed linearly to `lr_end` over `epochs` (reference: 1e-3 → 1e-4).
+    /// Learning rate, decayed linearly to `lr_end` over the run's updates (the epochs of
+    /// [`Config::epochs_for`]; reference: 1e-3 → 1e-4).
     pub lr: f32,
     pub lr_end: f32,
     /// Adam's ε (reference: 1e-5).
@@ -577,5 +579,20 @@ mod tests {
             .epochs_for(3),
             2
         );
+        // The budget is the whole run, learning-rate schedule included: 10 updates on 12
+        // episodes train exactly as 4 epochs do.
+        let by_epochs = Config {
+            updates: None,
+            epochs: 4,
+            ..cfg.clone()
+        };
+        let losses = |cfg: &Config| {
+            let (_, _, curve) = train(&data(12), cfg, 5, &mut |_| {}).unwrap();
+            curve
+                .iter()
+                .map(|p| p.train_loss.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(losses(&cfg), losses(&by_epochs));
     }
 }
