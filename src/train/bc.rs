@@ -574,7 +574,7 @@ mod tests {
         assert_eq!(
             Config {
                 updates: None,
-                ..cfg
+                ..cfg.clone()
             }
             .epochs_for(3),
             2
