@@ -90,22 +90,15 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         seed: a.seed,
         ..Config::default()
     };
-    // With a budget in updates the bar counts updates; its whole-epoch length is known
-    // after the first epoch (whose update count is every epoch's).
-    let bar = match cfg.updates {
-        Some(budget) => super::progress_bar(budget, "updates"),
-        None => super::progress_bar(cfg.epochs as u64, "epochs"),
-    };
+    // Under --updates the number of epochs depends on the data: the first epoch's update
+    // count (every epoch's) gives it.
+    let bar = super::progress_bar(cfg.epochs as u64, "epochs");
     let summary = train_dataset(&a.dataset, &cfg, &a.output, a.force, &mut |p| {
         if let Some(b) = &bar {
-            if cfg.updates.is_some() {
-                if p.epoch == 1 {
-                    b.set_length(p.updates * cfg.epochs_for(p.updates) as u64);
-                }
-                b.set_position(p.updates);
-            } else {
-                b.set_position(p.epoch as u64);
+            if p.epoch == 1 {
+                b.set_length(cfg.epochs_for(p.updates) as u64);
             }
+            b.set_position(p.epoch as u64);
             b.set_message(format!(
                 "val loss {:.4} acc {:.3}",
                 p.val_loss, p.val_accuracy

@@ -571,14 +571,6 @@ mod tests {
             assert_eq!((summary.epochs, summary.updates), (epochs, updates));
             assert_eq!(curve.len(), epochs);
         }
-        assert_eq!(
-            Config {
-                updates: None,
-                ..cfg.clone()
-            }
-            .epochs_for(3),
-            2
-        );
         // The budget is the whole run, learning-rate schedule included: 10 updates on 12
         // episodes train exactly as 4 epochs do.
         let by_epochs = Config {
@@ -586,6 +578,7 @@ mod tests {
             epochs: 4,
             ..cfg.clone()
         };
+        assert_eq!(by_epochs.epochs_for(3), 4);
         let losses = |cfg: &Config| {
             let (_, _, curve) = train(&data(12), cfg, 5, &mut |_| {}).unwrap();
             curve
