@@ -180,7 +180,8 @@ endef
 define RATIO_RULES
 $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json: $(RUNS)/$(1)/$(2)/seed-$(3)/scored
 	$(MPEDS) filter --ratio $(4) $(RUNS)/$(1)/$(2)/seed-$(3)/data -o $$(@D) --force
-$(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json
+$(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json \
+  | $$(AFTER_$(1)/$(2)/$(3)/$(4))
 	$(MPEDS) bc train $$(<D) -o $$(@D) $(BC_BUDGET) --seed $(call sd,51,$(3)) --force
 $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
 	$(MPEDS) vdn finetune $(RUNS)/$(1)/$(2)/data --reward-model $(RUNS)/$(1)/$(2)/seed-$(3)/rm \
@@ -221,6 +222,16 @@ endif
 $(foreach e,$(ENVS),$(eval $(call ENV_RULES,$(e))))
 $(foreach e,$(ENVS),$(eval $(call ANCHOR_RULES,$(e))))
 $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach k,$(SEEDS),$(eval $(call SEED_RULES,$(e),$(m),$(k))))))
+# Each pipeline's BC waits (order-only) for the results of the pipeline two places
+# before it in the grid. Left alone, make -j trains every BC before it evaluates or
+# fine-tunes any, so an interrupted run leaves nothing in results/; this way results/
+# fills pipeline by pipeline while two steps still run side by side. Order only: no
+# step's inputs or outputs change.
+PIPELINES := $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach k,$(SEEDS),$(foreach r,$(RATIOS),$(e)/$(m)/$(k)/$(r)))))
+pipeline_results = $(foreach a,bc bc-sample vdn,$(RES)/$(word 1,$(1))/$(word 2,$(1))/$(word 4,$(1))/seed-$(word 3,$(1))/$(a).json)
+$(foreach p,$(join $(PIPELINES),$(addprefix @,$(wordlist 1,$(words $(PIPELINES)),- - $(PIPELINES)))),\
+  $(eval AFTER_$(firstword $(subst @, ,$(p))) := $(if $(filter -,$(lastword $(subst @, ,$(p)))),,\
+    $(call pipeline_results,$(subst /, ,$(lastword $(subst @, ,$(p))))))))
 $(foreach e,$(ENVS),$(foreach m,$(MIXES),$(foreach k,$(SEEDS),$(foreach r,$(RATIOS),\
   $(eval $(call RATIO_RULES,$(e),$(m),$(k),$(r)))))))
 
