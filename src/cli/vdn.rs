@@ -41,10 +41,10 @@ pub enum VdnCommand {
     ///   - 1e4 updates on tag too (the reference: 5e4);
     ///   - a conservative penalty α·(logsumexp Q − Q(a_data)) per agent (--cql 3);
     ///   - a hard target copy every 200 updates, not 3 (--target-update-interval);
-    ///   - discrete BCQ's support constraint (--support-threshold 0.6): the target's
-    ///     argmax and the checkpoint's greedy action consider only actions with
-    ///     π_ref(a|o) ≥ 0.6·max π_ref; the checkpoint keeps a copy of the reference in
-    ///     support/ for that.
+    ///   - discrete BCQ's support constraint (--support-threshold 0.6, tag 0.9): the
+    ///     target's argmax and the checkpoint's greedy action consider only actions
+    ///     with π_ref(a|o) ≥ τ·max π_ref; the checkpoint keeps a copy of the reference
+    ///     in support/ for that.
     /// `--cql 0 --target-update-interval 3 --support-threshold 0` (and `--updates 50000`
     /// on tag) is the reference code's form. Reads observations, actions, the reward
     /// model and the reference only; the last network is kept (choosing by test return
@@ -89,9 +89,10 @@ pub struct FinetuneArgs {
     #[arg(long, default_value_t = 3.0)]
     cql: f32,
     /// Discrete BCQ's τ: targets and the greedy action use only actions with
-    /// π_ref(a|o) ≥ τ·max π_ref (0: off, the reference code's unconstrained argmax).
-    #[arg(long, default_value_t = 0.6)]
-    support_threshold: f32,
+    /// π_ref(a|o) ≥ τ·max π_ref (0: off, the reference code's unconstrained argmax)
+    /// [default: 0.6; tag 0.9].
+    #[arg(long)]
+    support_threshold: Option<f32>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output model directory.
@@ -265,7 +266,7 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
         },
         lr: a.lr,
         target_update_interval: a.target_update_interval,
-        support_threshold: a.support_threshold,
+        support_threshold: a.support_threshold.unwrap_or(defaults.support_threshold),
         seed: a.seed,
         ..defaults
     };

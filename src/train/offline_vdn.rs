@@ -59,7 +59,9 @@ pub struct Config {
     /// and the checkpoint's greedy action consider only actions with
     /// π_ref(a|o) ≥ τ · max_a π_ref(a|o), so Q is never bootstrapped from, nor acted
     /// on, actions the data does not support. 0 turns it off (the reference code).
-    /// 0.6 measured best of 0, 0.1, 0.3 and 0.6.
+    /// 0.6 measured best of 0, 0.1, 0.3 and 0.6 on spread and reference; tag 0.9,
+    /// where the learned Q adds nothing to its BC and a looser support let the
+    /// fine-tune fall below it (results/README.md, "vdn finetune").
     #[serde(default)]
     pub support_threshold: f32,
     pub seed: u64,
@@ -80,7 +82,7 @@ impl Config {
             beta: if tag { 10.0 } else { 1.0 },
             kl_clip: (-10.0, 1.0),
             reward_shift: 1.0,
-            support_threshold: 0.6,
+            support_threshold: if tag { 0.9 } else { 0.6 },
             seed: 0,
         }
     }
@@ -374,6 +376,24 @@ mod tests {
         );
         assert!((stats.pred_std - 1.0).abs() < 1e-6);
         assert!((stats.kl_clipped_high - 0.25).abs() < 1e-6);
+    }
+
+    #[test]
+    fn each_env_gets_its_measured_beta_and_support() {
+        for (env, beta, support) in [
+            (EnvKind::Spread, 1.0, 0.6),
+            (EnvKind::Reference, 1.0, 0.6),
+            (EnvKind::Tag, 10.0, 0.9),
+            (EnvKind::TagPaper, 10.0, 0.9),
+        ] {
+            let cfg = Config::for_env(env);
+            assert_eq!(
+                (cfg.beta, cfg.support_threshold),
+                (beta, support),
+                "{env:?}"
+            );
+            assert!(cfg.validate().is_ok(), "{env:?}");
+        }
     }
 
     #[test]
