@@ -45,7 +45,9 @@ RATIOS := 1.0 0.8 0.6 0.4
 ifeq ($(PROFILE),paper)
   EPISODES := 38400
   # 40 epochs of 540 updates on the full mix: 100 took 7.4 min for one BC here, which
-  # would put the 36 BC runs alone past the 3-hour budget.
+  # would put the 36 BC runs alone past the 3-hour budget. The budgets that would fit
+  # 3 hours (7,560 updates, fine-tunes of 5,000) cost the unfiltered cells 3.5–5
+  # points (results/README.md, "What the paper-scale protocol costs").
   BC_BUDGET := --epochs 40
   BC_NOTE := BC ≤ 40 epochs of 64 episodes
   RM_ARGS :=                    # the default, 256 episodes per update
