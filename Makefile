@@ -56,7 +56,7 @@ ifeq ($(PROFILE),paper)
   # The <env>/<mix> whose committed paper-scale fine-tunes were made at τ 0.6, before
   # tag's default became 0.9 (results/README.md): they keep 0.6 until they are rerun
   # (about 45 minutes of 2 cores per mix), so that `make paper` rewrites results/paper.
-  FT_TAU_0_6 := tag-paper/diversified tag-paper/mix-expert tag-paper/pure-expert
+  FT_TAU_0_6 := tag-paper/mix-expert tag-paper/pure-expert
   EVAL_EPISODES := 1000
 else
   EPISODES := 3840
