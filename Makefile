@@ -53,10 +53,6 @@ ifeq ($(PROFILE),paper)
   RM_ARGS :=                    # the default, 256 episodes per update
   RM_NOTE := reward models in batches of 256 episodes
   FT_UPDATES :=                 # the default, 1e4 (the reference code: tag 5e4)
-  # The <env>/<mix> whose committed paper-scale fine-tunes were made at τ 0.6, before
-  # tag's default became 0.9 (results/README.md): they keep 0.6 until they are rerun
-  # (about 45 minutes of 2 cores per mix), so that `make paper` rewrites results/paper.
-  FT_TAU_0_6 := tag-paper/mix-expert tag-paper/pure-expert
   EVAL_EPISODES := 1000
 else
   EPISODES := 3840
@@ -191,7 +187,7 @@ $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/
 	$(MPEDS) bc train $$(<D) -o $$(@D) $(BC_BUDGET) --seed $(call sd,51,$(3)) --force
 $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
 	$(MPEDS) vdn finetune $(RUNS)/$(1)/$(2)/data --reward-model $(RUNS)/$(1)/$(2)/seed-$(3)/rm \
-	  --reference $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc $(FT_UPDATES) $(if $(filter $(1)/$(2),$(FT_TAU_0_6)),--support-threshold 0.6) --seed $(call sd,61,$(3)) -o $$(@D) --force
+	  --reference $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc $(FT_UPDATES) --seed $(call sd,61,$(3)) -o $$(@D) --force
 $(RES)/$(1)/$(2)/$(4)/seed-$(3)/bc.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json
 	@mkdir -p $$(@D)
 	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
