@@ -202,6 +202,36 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     let card: serde_json::Value =
         serde_json::from_slice(&std::fs::read(free.join("card.json")).unwrap()).unwrap();
     assert!(card["support"].is_null());
+    assert!(card["config"].get("act_threshold").is_none());
+
+    // --act-threshold changes how the checkpoint acts, not how it trains: trained
+    // without a support and acting at τ 1, it has the free run's weights and acts as
+    // the greedy BC.
+    let act_only = tmp.path().join("act-only");
+    finetune(
+        &ds,
+        &rm,
+        &bc,
+        &act_only,
+        "2",
+        &[
+            "--updates",
+            "40",
+            "--support-threshold",
+            "0",
+            "--act-threshold",
+            "1",
+        ],
+    );
+    assert_eq!(
+        std::fs::read(act_only.join("model.safetensors")).unwrap(),
+        std::fs::read(free.join("model.safetensors")).unwrap()
+    );
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(act_only.join("card.json")).unwrap()).unwrap();
+    assert_eq!(card["support"]["threshold"], 1.0);
+    assert_eq!(card["config"]["act_threshold"], 1.0);
+    assert_eq!(eval_return(&act_only), eval_return(&bc));
 
     // Same seed, same weights, with one thread or two.
     let a = tmp.path().join("a");
@@ -246,6 +276,10 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     base(&mut cmd, &ds, &rm, &bc);
     cmd.args(["--support-threshold", "2"]);
     one_line_error(&mut cmd, "--support-threshold");
+    let mut cmd = mpeds();
+    base(&mut cmd, &ds, &rm, &bc);
+    cmd.args(["--act-threshold=-0.5"]);
+    one_line_error(&mut cmd, "--act-threshold");
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &tmp.path().join("vdn"));
     one_line_error(&mut cmd, "not a BC checkpoint");

@@ -44,7 +44,7 @@ pub enum VdnCommand {
     ///   - discrete BCQ's support constraint (--support-threshold 0.6, tag 0.9): the
     ///     target's argmax and the checkpoint's greedy action consider only actions
     ///     with π_ref(a|o) ≥ τ·max π_ref; the checkpoint keeps a copy of the reference
-    ///     in support/ for that.
+    ///     in support/ for that (--act-threshold gives the greedy action its own τ).
     /// `--cql 0 --target-update-interval 3 --support-threshold 0` (and `--updates 50000`
     /// on tag) is the reference code's form. Reads observations, actions, the reward
     /// model and the reference only; the last network is kept (choosing by test return
@@ -93,6 +93,10 @@ pub struct FinetuneArgs {
     /// [default: 0.6; tag 0.9].
     #[arg(long)]
     support_threshold: Option<f32>,
+    /// τ of the checkpoint's greedy action only, when it should be tighter (or looser)
+    /// than the targets' --support-threshold; training is unchanged [default: the same].
+    #[arg(long)]
+    act_threshold: Option<f32>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output model directory.
@@ -267,6 +271,7 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
         lr: a.lr,
         target_update_interval: a.target_update_interval,
         support_threshold: a.support_threshold.unwrap_or(defaults.support_threshold),
+        act_threshold: a.act_threshold,
         seed: a.seed,
         ..defaults
     };

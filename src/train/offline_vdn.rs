@@ -64,6 +64,14 @@ pub struct Config {
     /// fine-tune fall below it (results/README.md, "vdn finetune").
     #[serde(default)]
     pub support_threshold: f32,
+    /// τ of the checkpoint's greedy action alone, where it should differ from the
+    /// targets' `support_threshold` (none: the same τ). Q is least reliable on the
+    /// actions its reference barely supports: on paper-scale spread Diversified, acting
+    /// at 0.8 on a fine-tune trained at 0.6 turned its small, consistent losses to its
+    /// BC at ratios 0.6 and 0.4 into a draw. Not a default: wherever the fine-tune
+    /// gains, a tighter τ gives part of the gain back (results/README.md, "vdn finetune").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub act_threshold: Option<f32>,
     pub seed: u64,
 }
 
@@ -83,8 +91,14 @@ impl Config {
             kl_clip: (-10.0, 1.0),
             reward_shift: 1.0,
             support_threshold: if tag { 0.9 } else { 0.6 },
+            act_threshold: None,
             seed: 0,
         }
+    }
+
+    /// The τ the checkpoint's greedy action uses.
+    pub fn act_threshold(&self) -> f32 {
+        self.act_threshold.unwrap_or(self.support_threshold)
     }
 
     /// The first invalid setting, as the flag a user would fix.
@@ -98,6 +112,10 @@ impl Config {
         require(
             (0.0..=1.0).contains(&self.support_threshold),
             "--support-threshold must be in [0, 1]",
+        )?;
+        require(
+            self.act_threshold.is_none_or(|t| (0.0..=1.0).contains(&t)),
+            "--act-threshold must be in [0, 1]",
         )?;
         require(
             non_negative(self.beta),
@@ -267,9 +285,9 @@ pub fn save_checkpoint(
     parents: Vec<Parent>,
     reference_dir: &Path,
 ) -> Result<(), NnError> {
-    let support = (cfg.support_threshold > 0.0).then_some(SupportCard {
+    let support = (cfg.act_threshold() > 0.0).then_some(SupportCard {
         policy: SUPPORT_DIR,
-        threshold: cfg.support_threshold,
+        threshold: cfg.act_threshold(),
     });
     if support.is_some() {
         let to = dir.join(SUPPORT_DIR);
