@@ -231,7 +231,20 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
         serde_json::from_slice(&std::fs::read(act_only.join("card.json")).unwrap()).unwrap();
     assert_eq!(card["support"]["threshold"], 1.0);
     assert_eq!(card["config"]["act_threshold"], 1.0);
+    // Unconstrained, the same weights act differently from BC; at τ 1, exactly as BC.
+    assert_ne!(eval_return(&free), eval_return(&bc));
     assert_eq!(eval_return(&act_only), eval_return(&bc));
+    // And the other way: trained within the support, acting unconstrained.
+    let act_free = tmp.path().join("act-free");
+    finetune(
+        &ds,
+        &rm,
+        &bc,
+        &act_free,
+        "2",
+        &["--updates", "40", "--act-threshold", "0"],
+    );
+    assert!(!act_free.join("support").exists());
 
     // Same seed, same weights, with one thread or two.
     let a = tmp.path().join("a");

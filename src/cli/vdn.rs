@@ -93,8 +93,9 @@ pub struct FinetuneArgs {
     /// [default: 0.6; tag 0.9].
     #[arg(long)]
     support_threshold: Option<f32>,
-    /// τ of the checkpoint's greedy action only, when it should be tighter (or looser)
-    /// than the targets' --support-threshold; training is unchanged [default: the same].
+    /// τ of the checkpoint's greedy action only, when it should differ from
+    /// --support-threshold (which the training targets use); training is unchanged
+    /// (0: an unconstrained greedy action, no support/) [default: --support-threshold].
     #[arg(long)]
     act_threshold: Option<f32>,
     #[arg(long, default_value_t = 0)]

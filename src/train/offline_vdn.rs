@@ -273,9 +273,9 @@ pub struct SupportCard {
     pub threshold: f32,
 }
 
-/// Writes a `vdn-q` checkpoint (`model.safetensors` + `card.json`); with a support
-/// threshold, a copy of the reference (`reference_dir`) goes to `support/`, so the
-/// checkpoint acts as it was trained.
+/// Writes a `vdn-q` checkpoint (`model.safetensors` + `card.json`); with an act
+/// threshold above 0 ([`Config::act_threshold`]), a copy of the reference
+/// (`reference_dir`) goes to `support/`, so the checkpoint acts within its support.
 pub fn save_checkpoint(
     dir: &Path,
     kind: EnvKind,
