@@ -188,7 +188,8 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
         "2",
         &["--updates", "40", "--support-threshold", "1"],
     );
-    assert_eq!(eval_return(&only_bc), eval_return(&bc));
+    let bc_return = eval_return(&bc);
+    assert_eq!(eval_return(&only_bc), bc_return);
     let free = tmp.path().join("free");
     finetune(
         &ds,
@@ -232,8 +233,8 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     assert_eq!(card["support"]["threshold"], 1.0);
     assert_eq!(card["config"]["act_threshold"], 1.0);
     // Unconstrained, the same weights act differently from BC; at τ 1, exactly as BC.
-    assert_ne!(eval_return(&free), eval_return(&bc));
-    assert_eq!(eval_return(&act_only), eval_return(&bc));
+    assert_ne!(eval_return(&free), bc_return);
+    assert_eq!(eval_return(&act_only), bc_return);
     // And the other way: trained within the support, acting unconstrained.
     let act_free = tmp.path().join("act-free");
     finetune(

@@ -68,8 +68,9 @@ pub struct Config {
     /// targets' `support_threshold` (none: the same τ). Q is least reliable on the
     /// actions its reference barely supports: on paper-scale spread Diversified, acting
     /// at 0.8 on a fine-tune trained at 0.6 turned its small, consistent losses to its
-    /// BC at ratios 0.6 and 0.4 into a draw. Not a default: wherever the fine-tune
-    /// gains, a tighter τ gives part of the gain back (results/README.md, "vdn finetune").
+    /// BC at ratios 0.6 and 0.4 into a draw. Not a default: where the fine-tune gains
+    /// most (unfiltered data), a tighter τ gives part of the gain back
+    /// (results/README.md, "vdn finetune").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub act_threshold: Option<f32>,
     pub seed: u64,
