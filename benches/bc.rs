@@ -41,7 +41,7 @@ fn bc_train_step(c: &mut Criterion) {
     // GRU 64, Linear 5 (no head layer), whatever the trainer's defaults are.
     let cfg = Config {
         batch_episodes: EPISODES,
-        hidden: 64,
+        hidden: HIDDEN,
         head: Vec::new(),
         ..Config::default()
     };
