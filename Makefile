@@ -47,7 +47,7 @@ ifeq ($(PROFILE),paper)
   # 40 epochs of 540 updates on the full mix: 100 took 7.4 min for one BC here, which
   # would put the 36 BC runs alone past the 3-hour budget. The budgets that would fit
   # 3 hours (7,560 updates, fine-tunes of 5,000) cost the unfiltered cells 3.5–5
-  # points (results/README.md, "What the paper-scale protocol costs").
+  # points (docs/measurements.md, "The cost of the paper-scale protocol").
   BC_BUDGET := --epochs 40
   BC_NOTE := BC ≤ 40 epochs of 64 episodes
   RM_ARGS :=                    # the default, 256 episodes per update
@@ -60,8 +60,8 @@ else
   # got 40 % of the updates), in batches of 32 episodes; reward models in batches of 64
   # (on these sets better than 256 or level on every card measured, at a third of the
   # time).
-  # Measured to fit `make quick` with 3 seeds in 20 minutes on 2 cores (results/README.md).
-  BC_BUDGET := --updates 1200 --batch-episodes 32
+  # Measured to fit `make quick` with 3 seeds in 20 minutes on 2 cores (docs/measurements.md, "The cost of `make quick`").
+  BC_BUDGET := --update-budget 1200 --batch-episodes 32
   BC_NOTE := BC 1200 updates of 32 episodes
   RM_ARGS := --batch-episodes 64
   RM_NOTE := reward models in batches of 64 episodes
@@ -74,7 +74,7 @@ SOURCE_EPISODES := $(shell echo $$(($(EPISODES) / 4)))
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 MPEDS_BIN := $(TARGET_DIR)/release/mpeds
 # RUN: a command that runs each step elsewhere and waits, e.g. RUN=tools/ray_run.py sends
-# every step to a Ray cluster as a task over a shared filesystem (README: "The
+# every step to a Ray cluster as a task over a shared filesystem (docs/experiment.md: "The
 # experiment on Ray"). Empty: the steps run here.
 RUN ?=
 MPEDS := $(strip $(RUN) $(MPEDS_BIN))
@@ -169,7 +169,7 @@ $(RES)/$(1)/$(2)/seed-$(3)/rm.json: $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
 $(RUNS)/$(1)/$(2)/seed-$(3)/scored: $(RUNS)/$(1)/$(2)/seed-$(3)/rm/card.json
 	rm -rf $$(@D)/data
 	cp -r $(RUNS)/$(1)/$(2)/data $$(@D)/data
-	$(MPEDS) score --model $$(@D)/rm $$(@D)/data
+	$(MPEDS) score --reward-model $$(@D)/rm $$(@D)/data
 	touch $$@
 endef
 
@@ -181,7 +181,7 @@ endef
 # episodes (seed 1000003 + 100·k), so the intervals hold the evaluation's noise too.
 define RATIO_RULES
 $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json: $(RUNS)/$(1)/$(2)/seed-$(3)/scored
-	$(MPEDS) filter --ratio $(4) $(RUNS)/$(1)/$(2)/seed-$(3)/data -o $$(@D) --force
+	$(MPEDS) filter $(RUNS)/$(1)/$(2)/seed-$(3)/data --ratio $(4) -o $$(@D) --force
 $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/data/manifest.json \
   | $$(AFTER_$(1)/$(2)/$(3)/$(4))
 	$(MPEDS) bc train $$(<D) -o $$(@D) $(BC_BUDGET) --seed $(call sd,51,$(3)) --force
@@ -190,13 +190,13 @@ $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)
 	  --reference $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc $(FT_UPDATES) --seed $(call sd,61,$(3)) -o $$(@D) --force
 $(RES)/$(1)/$(2)/$(4)/seed-$(3)/bc.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+	$(MPEDS) eval --env $(1) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
 $(RES)/$(1)/$(2)/$(4)/seed-$(3)/bc-sample.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) $$(<D) --sample --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+	$(MPEDS) eval --env $(1) --policy $$(<D) --sample --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
 $(RES)/$(1)/$(2)/$(4)/seed-$(3)/vdn.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+	$(MPEDS) eval --env $(1) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
 endef
 
 # ---- per env: the anchors of the normalised scores (report's aggregate) -------------
@@ -205,14 +205,14 @@ endef
 define ANCHOR_RULES
 $(RES)/$(1)/anchors/random.json: | $(MPEDS_BIN)
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) random --episodes $(EVAL_EPISODES) --json > $$@
+	$(MPEDS) eval --env $(1) --policy random --episodes $(EVAL_EPISODES) --json > $$@
 $(RES)/$(1)/anchors/expert.json: $(POL)/$(1)/expert/card.json | $(MPEDS_BIN)
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
+	$(MPEDS) eval --env $(1) --policy $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
 endef
 
 # tag-paper runs against the paper's learned prey, which mpeds cannot ship: say so
-# plainly before any step starts (README: "Tag against the paper's prey").
+# plainly before any step starts (docs/environments.md: "tag-paper: tag against the paper's prey").
 PREY_DIR := $(or $(MPEDS_PREY),datasets/external/tag-paper-prey)
 ifneq ($(filter tag-paper,$(ENVS)),)
   ifeq ($(wildcard $(PREY_DIR)/model.safetensors),)
@@ -315,10 +315,10 @@ define ACTIVE_MODEL_RULES
 $(2)/rm/card.json: $(2)/labelled
 	$(MPEDS) reward train $(2)/data -o $$(@D) --ensemble $(ACTIVE_ENSEMBLE) --seed 41 --force
 $(2)/scored: $(2)/rm/card.json
-	$(MPEDS) score --model $(2)/rm $(2)/data
+	$(MPEDS) score --reward-model $(2)/rm $(2)/data
 	touch $$@
 $(2)/0.6/data/manifest.json: $(2)/scored
-	$(MPEDS) filter --ratio 0.6 $(2)/data -o $$(@D) --force
+	$(MPEDS) filter $(2)/data --ratio 0.6 -o $$(@D) --force
 $(2)/0.6/bc/card.json: $(2)/0.6/data/manifest.json
 	$(MPEDS) bc train $$(<D) -o $$(@D) --epochs $(ACTIVE_BC_EPOCHS) --seed 51 --force
 $(3)/rm.json: $(2)/rm/card.json
@@ -326,7 +326,7 @@ $(3)/rm.json: $(2)/rm/card.json
 	cp $$< $$@
 $(3)/bc.json: $(2)/0.6/bc/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) $$(<D) --episodes $(ACTIVE_EVAL_EPISODES) --json > $$@
+	$(MPEDS) eval --env $(1) --policy $$(<D) --episodes $(ACTIVE_EVAL_EPISODES) --json > $$@
 endef
 
 # Round one: a copy of the quick data whose 38,400 simulated labels are replaced by 500
@@ -354,7 +354,7 @@ $(AR)/$(1)/$(2)/$(3)/labelled: $(call active_dir,$(1),$(2),$(PREV_$(3)))/scored
 	rm -rf $$(@D)/data
 	@mkdir -p $$(@D)
 	cp -r $(call active_dir,$(1),$(2),$(PREV_$(3)))/data $$(@D)/data
-	$(MPEDS) query $$(@D)/data --model $(call active_dir,$(1),$(2),$(PREV_$(3)))/rm --strategy $(2) \
+	$(MPEDS) query $$(@D)/data --reward-model $(call active_dir,$(1),$(2),$(PREV_$(3)))/rm --strategy $(2) \
 	  --n $(PREV_$(3)) --seed $(QSEED_$(3)) -o $$(@D)/queries.parquet --force
 	$(MPEDS) label $$(@D)/data --queries $$(@D)/queries.parquet --steepness 5 --normalize zscore \
 	  --seed $(LSEED_$(3)) --append

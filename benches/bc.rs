@@ -6,8 +6,8 @@
 //! Beside it, `fma_ceiling`: independent fused multiply-adds on the widest vectors the CPU
 //! has (AVX-512 or AVX2), one chain set per rayon thread, so nothing but the FMA units
 //! bounds it. Both report their throughput in FLOP, so criterion's `thrpt` lines give the
-//! BC step's share of what this machine can do at all (results/README.md, "What the
-//! paper-scale protocol costs", uses it to bound `make paper`).
+//! BC step's share of what this machine can do at all (docs/measurements.md, "The cost of the
+//! paper-scale protocol", uses it to bound `make paper`).
 //!
 //!     cargo bench --bench bc
 

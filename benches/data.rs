@@ -2,10 +2,10 @@
 //! contiguous f32 buffers for the trainers.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use mpeds::data::filter::write_subset;
 use mpeds::data::generate::{generate, GenerateConfig};
 use mpeds::data::manifest::LineageStep;
-use mpeds::data::query::top_episodes;
-use mpeds::data::subset::write_subset;
+use mpeds::data::returns::top_episodes;
 use mpeds::data::tensor::load_steps;
 use mpeds::data::{Dataset, STEPS_FILE};
 use mpeds::env::EnvKind;

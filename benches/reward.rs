@@ -23,7 +23,9 @@ use mpeds::data::Dataset;
 use mpeds::env::{EnvKind, EPISODE_LEN};
 use mpeds::prefs::Normalize;
 use mpeds::rng::Rng;
-use mpeds::train::reward::{BatchPairs, Config, InputKind, Layout, Learner, RewardNet, Trainer};
+use mpeds::train::reward::{
+    BatchPairs, Config, InputKind, InputLayout, Learner, RewardNet, Trainer,
+};
 
 const EPISODES: usize = 256;
 const PAIRS: usize = 2560;
@@ -77,7 +79,7 @@ fn rm_step(c: &mut Criterion) {
     ] {
         let mut cfg = Config::for_env(EnvKind::Spread);
         cfg.input = input;
-        let layout = Layout::new(&data, ACTIONS, cfg.input);
+        let layout = InputLayout::new(&data, ACTIONS, cfg.input);
         assert_eq!(layout.input_width(), width);
         let net = RewardNet::new(cfg.model, &layout, cfg.hidden, &mut Rng::new(5));
         let mut learner = Learner::new(&cfg.update(), layout, net);

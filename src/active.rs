@@ -225,7 +225,7 @@ pub fn select(
     }
     if members.is_empty() {
         return Err(format!(
-            "--strategy {strategy} needs a reward model (--model)"
+            "--strategy {strategy} needs a reward model (--reward-model)"
         ));
     }
     if strategy == Strategy::Disagreement && members.len() < 2 {
@@ -373,7 +373,7 @@ pub fn query_dataset(
         (Strategy::Uniform, _) => {}
         (s, None) => {
             return Err(QueryError::Config(format!(
-                "--strategy {s} needs a reward model (--model)"
+                "--strategy {s} needs a reward model (--reward-model)"
             )))
         }
         (Strategy::Disagreement, Some(m)) if m.ensemble() < 2 => {
@@ -542,7 +542,7 @@ mod tests {
         assert!(
             err(select(Strategy::Disagreement, &members()[..1], &pool, 1)).contains("--ensemble")
         );
-        assert!(err(select(Strategy::Entropy, &[], &pool, 1)).contains("--model"));
+        assert!(err(select(Strategy::Entropy, &[], &pool, 1)).contains("--reward-model"));
         assert!(err(select(Strategy::Entropy, &members(), &[(0, 9)], 1)).contains("episode 9"));
         assert!(err(select(Strategy::Entropy, &members(), &[(2, 2)], 1)).contains("itself"));
         let mut nan = members();

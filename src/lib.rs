@@ -4,7 +4,9 @@
 //! Dependencies point one way, each layer using only the layers below it:
 //!
 //! ```text
-//! cli (the binary)  →  report, train, active, annotate
+//! cli               →  everything below (one file per verb)
+//! report            →  eval, stats, plot
+//! eval              →  policy, env
 //! active            →  reward_model, data                    (and prefs)
 //! annotate          →  data, env, prefs
 //! train             →  reward_model, data, policy, nn, env   (and plot, stats)
@@ -21,7 +23,7 @@
 //! the trainers; `active` the choice of pairs to label next (`mpeds query`); `report`
 //! the paper's tables from eval results; `annotate` the labelling page's server.
 
-/// `FromStr` and `Display` for a fieldless enum by the names users type on the command
+/// `FromStr`, `Display` and `clap::ValueEnum` for a fieldless enum by the names users type on the command
 /// line: `named_enum!(ModelKind, "model": Mlp = "mlp", Gru = "gru")`. An unknown name is
 /// an error that lists the known ones.
 macro_rules! named_enum {
@@ -37,6 +39,18 @@ macro_rules! named_enum {
                         $crate::one_of(&[$($name),+])
                     )),
                 }
+            }
+        }
+
+        // Help and shell completion list the names; parsing goes through FromStr's.
+        impl clap::ValueEnum for $ty {
+            fn value_variants<'a>() -> &'a [Self] {
+                &[$($ty::$variant),+]
+            }
+            fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+                Some(clap::builder::PossibleValue::new(match self {
+                    $($ty::$variant => $name,)+
+                }))
             }
         }
 
@@ -61,8 +75,10 @@ fn one_of(names: &[&str]) -> String {
 
 pub mod active;
 pub mod annotate;
+pub mod cli;
 pub mod data;
 pub mod env;
+pub mod eval;
 pub mod nn;
 pub mod plot;
 pub mod policy;

@@ -1,13 +1,28 @@
 //! The `mpeds` binary: parses the command line and maps errors to one line on stderr.
 //! All the work happens in the library; src/cli/ holds one file per verb.
 
-mod cli;
-
 use clap::Parser;
+use mpeds::cli;
 
 fn main() {
     let started = std::time::SystemTime::now();
-    let args = cli::Cli::parse();
+    let args = match cli::Cli::try_parse() {
+        Ok(args) => args,
+        Err(e) if !e.use_stderr() => e.exit(), // --help, --version
+        Err(e) => {
+            // clap's error, its usage and tips, folded onto one line like ours.
+            let text = e.render().to_string();
+            let msg = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+                .map(|l| l.strip_prefix("error: ").unwrap_or(l))
+                .collect::<Vec<_>>()
+                .join("; ");
+            eprintln!("mpeds: error: {msg}");
+            std::process::exit(2);
+        }
+    };
     let result = cli::run(args);
     log_step(started, result.is_ok());
     if let Err(e) = result {

@@ -48,7 +48,7 @@ pub enum ModelKind {
     /// Linear → ReLU → GRU → Linear → ReLU → Linear(1) over the episode.
     Gru,
     /// One Linear(1) per step, fitted as a Bradley–Terry logistic regression with
-    /// linfa (`mpeds reward train --model linear`): the classical baseline.
+    /// linfa (`mpeds reward train --arch linear`): the classical baseline.
     Linear,
 }
 
@@ -65,7 +65,7 @@ named_enum!(InputKind, "input": PerAgent = "per-agent", Joint = "joint");
 /// How a step becomes network input: per agent `[o_i, one-hot a_i]`, or all agents'
 /// blocks concatenated (joint); without the one-hot when `actions` is false.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Layout {
+pub struct InputLayout {
     pub agents: usize,
     pub obs_dim: usize,
     pub num_actions: usize,
@@ -90,9 +90,9 @@ pub(crate) fn is_true(b: &bool) -> bool {
     *b
 }
 
-impl Layout {
-    pub fn new(data: &StepTensors, num_actions: usize, input: InputKind) -> Layout {
-        Layout {
+impl InputLayout {
+    pub fn new(data: &StepTensors, num_actions: usize, input: InputKind) -> InputLayout {
+        InputLayout {
             agents: data.agents,
             obs_dim: data.obs_dim,
             num_actions,
@@ -210,7 +210,7 @@ pub enum RewardNet {
 impl RewardNet {
     /// `in-hidden-hidden-1` MLP, or Linear(hidden)+ReLU → GRU(hidden) → Linear(hidden)+ReLU
     /// → Linear(1) (the reference tag RNN's shape), initialised from `rng`.
-    pub fn new(model: ModelKind, layout: &Layout, hidden: usize, rng: &mut Rng) -> RewardNet {
+    pub fn new(model: ModelKind, layout: &InputLayout, hidden: usize, rng: &mut Rng) -> RewardNet {
         let inputs = layout.input_width();
         match model {
             ModelKind::Mlp => RewardNet::Mlp(Mlp::new(&[inputs, hidden, hidden, 1], rng)),
@@ -280,7 +280,12 @@ const INFER_CHUNK: usize = 256;
 const _: () = assert!(SCORE_BLOCK % INFER_CHUNK == 0);
 
 /// No-grad rewards `[episode, t, k]` of `episodes`, in chunks on the rayon pool.
-pub fn predict(net: &RewardNet, layout: &Layout, data: &StepTensors, episodes: &[u32]) -> Vec<f32> {
+pub fn predict(
+    net: &RewardNet,
+    layout: &InputLayout,
+    data: &StepTensors,
+    episodes: &[u32],
+) -> Vec<f32> {
     let per_episode = layout.per_episode();
     let mut out = vec![0.0f32; episodes.len() * per_episode];
     out.par_chunks_mut(INFER_CHUNK * per_episode)
@@ -294,7 +299,7 @@ pub fn predict(net: &RewardNet, layout: &Layout, data: &StepTensors, episodes: &
 
 fn infer_chunk(
     net: &RewardNet,
-    layout: &Layout,
+    layout: &InputLayout,
     data: &StepTensors,
     episodes: &[u32],
     input: &mut Vec<f32>,
@@ -344,7 +349,7 @@ pub struct CardHeader {
     /// Always [`CARD_FORMAT`].
     pub format: String,
     pub env: String,
-    pub layout: Layout,
+    pub layout: InputLayout,
     pub model: ModelKind,
     pub hidden: usize,
     /// Members of an ensemble (`reward train --ensemble K`): absent for a single
@@ -353,11 +358,12 @@ pub struct CardHeader {
     pub ensemble: usize,
 }
 
-fn one() -> usize {
+/// serde's default and skip test for counts that are 1 unless said otherwise.
+pub(crate) fn one() -> usize {
     1
 }
 
-fn is_one(k: &usize) -> bool {
+pub(crate) fn is_one(k: &usize) -> bool {
     *k == 1
 }
 
@@ -406,7 +412,7 @@ pub struct RewardModel {
 /// Each member's rewards `[episode, t, k]` for `episodes`.
 pub fn predict_members(
     nets: &[RewardNet],
-    layout: &Layout,
+    layout: &InputLayout,
     data: &StepTensors,
     episodes: &[u32],
 ) -> Vec<Vec<f32>> {
@@ -640,7 +646,7 @@ mod tests {
 
     #[test]
     fn members_are_saved_under_prefixed_names_and_load_back() {
-        let layout = Layout {
+        let layout = InputLayout {
             agents: 2,
             obs_dim: 3,
             num_actions: 5,
@@ -687,9 +693,9 @@ mod tests {
             actions: vec![2; EPISODE_LEN * 2],
             pred_reward: None,
         };
-        let layout = Layout {
+        let layout = InputLayout {
             distances: Some(RelativePositions { from: 1, count: 1 }),
-            ..Layout::new(&data, 3, InputKind::Joint)
+            ..InputLayout::new(&data, 3, InputKind::Joint)
         };
         assert_eq!(layout.block_width(), 4 + 1 + 3);
         let mut row = Vec::new();
@@ -702,7 +708,7 @@ mod tests {
         ];
         assert_eq!(first_step, expect);
         // Positions past the observation: the layout refuses itself.
-        let past = Layout {
+        let past = InputLayout {
             distances: Some(RelativePositions { from: 1, count: 2 }),
             ..layout
         };

@@ -1,41 +1,18 @@
 //! Ensembles (`reward train --ensemble K`), their scores, and `mpeds query`.
 
+mod common;
+use common::*;
+
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use arrow::array::{Array, AsArray, RecordBatch};
 use arrow::datatypes::{Float32Type, UInt32Type};
-use assert_cmd::Command;
 use mpeds::active::{candidate_pool, criterion, Strategy};
 use mpeds::data::tensor::load_steps;
 use mpeds::data::{Dataset, EPISODES_FILE, PAIRS_FILE, STEPS_FILE};
 use mpeds::env::EPISODE_LEN;
 use mpeds::reward_model::RewardModel;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
-
-/// One line on stderr naming every needle, no panic, a failure status.
-fn fails(cmd: &mut Command, needles: &[&str]) {
-    let out = cmd.output().unwrap();
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-    for needle in needles {
-        assert!(err.contains(needle), "expected {needle:?} in {err}");
-    }
-}
-
-fn ok(cmd: &mut Command) -> String {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
 
 /// Heuristic and random spread episodes, half and half, labelled (10 pairs each).
 fn labelled_spread(dir: &Path, episodes: u32) -> PathBuf {
@@ -131,7 +108,11 @@ fn score(
     Vec<Option<f32>>,
     Vec<Option<f32>>,
 ) {
-    ok(mpeds().arg("score").arg("--model").arg(model).arg(ds));
+    ok(mpeds()
+        .arg("score")
+        .arg("--reward-model")
+        .arg(model)
+        .arg(ds));
     let d = Dataset::open(ds).unwrap();
     let steps = d.read_all(STEPS_FILE).unwrap();
     let episodes = d.read_all(EPISODES_FILE).unwrap();
@@ -286,8 +267,11 @@ fn query_chooses_unlabelled_pairs_where_the_members_disagree() {
         "--seed",
         "1",
     ];
-    let summary: serde_json::Value =
-        serde_json::from_str(&ok(query(&args).arg("--model").arg(&three).arg("--json"))).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&ok(query(&args)
+        .arg("--reward-model")
+        .arg(&three)
+        .arg("--json")))
+    .unwrap();
     assert_eq!(summary["queries"], 20);
     assert!(summary["mean_score"].as_f64() > summary["pool_mean_score"].as_f64());
     let chosen = read_queries(&q).unwrap();
@@ -351,7 +335,10 @@ fn query_chooses_unlabelled_pairs_where_the_members_disagree() {
     );
 
     // The same command gives the same bytes; the dataset is untouched.
-    ok(query(&args).arg("--model").arg(&three).arg("--force"));
+    ok(query(&args)
+        .arg("--reward-model")
+        .arg(&three)
+        .arg("--force"));
     assert_eq!(std::fs::read(&q).unwrap(), bytes);
     assert_eq!(std::fs::read(ds.join(PAIRS_FILE)).unwrap(), before);
 
@@ -368,7 +355,15 @@ fn query_chooses_unlabelled_pairs_where_the_members_disagree() {
     let uniform = read_queries(&q).unwrap();
     assert_eq!(uniform.len(), 30);
     assert!(uniform.iter().all(|c| c.score == 0.0));
-    ok(query(&["--strategy", "entropy", "--n", "5", "--force", "--model"]).arg(&single));
+    ok(query(&[
+        "--strategy",
+        "entropy",
+        "--n",
+        "5",
+        "--force",
+        "--reward-model",
+    ])
+    .arg(&single));
     assert_eq!(read_queries(&q).unwrap().len(), 5);
 
     // Bad input: one line each, no output.
@@ -377,7 +372,7 @@ fn query_chooses_unlabelled_pairs_where_the_members_disagree() {
         let mut cmd = mpeds();
         cmd.arg("query").arg(&ds).arg("-o").arg(&bad).args(extra);
         if let Some(m) = model {
-            cmd.arg("--model").arg(m);
+            cmd.arg("--reward-model").arg(m);
         }
         fails(&mut cmd, needles);
         assert!(!bad.exists());
@@ -390,7 +385,7 @@ fn query_chooses_unlabelled_pairs_where_the_members_disagree() {
     refuse(
         &["--strategy", "disagreement", "--n", "5"],
         None,
-        &["--model"],
+        &["--reward-model"],
     );
     refuse(
         &["--strategy", "uniform", "--n", "50", "--pool", "10"],

@@ -1,17 +1,15 @@
 //! People's labels: journals merged into pairs.parquet (schema version 2), what
 //! inspect says about them, and version-1 datasets still read.
 
+mod common;
+use common::*;
+
 use std::path::{Path, PathBuf};
 
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{Float32Type, TimestampMillisecondType, UInt32Type};
-use assert_cmd::Command;
 use mpeds::data::annotations::{merge, Answer, Choice, Journal};
 use mpeds::data::Dataset;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
 
 fn dataset(dir: &Path, episodes: u32) -> PathBuf {
     let out = dir.join("d");

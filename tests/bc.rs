@@ -1,14 +1,12 @@
 //! Behaviour cloning: it imitates a scripted policy, its model plugs into eval and
 //! generate (greedy and sampled), it is deterministic, and bad input gives one line.
 
+mod common;
+use common::*;
+
 use std::path::Path;
 
-use assert_cmd::Command;
 use predicates::prelude::*;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
 
 fn heuristic_dataset(dir: &Path) {
     mpeds()
@@ -54,7 +52,15 @@ fn train(ds: &Path, out: &Path, threads: &str) -> serde_json::Value {
 
 fn eval_return(policy: &Path, extra: &[&str]) -> f64 {
     let out = mpeds()
-        .args(["eval", "--env", "spread", "--episodes", "300", "--json"])
+        .args([
+            "eval",
+            "--env",
+            "spread",
+            "--episodes",
+            "300",
+            "--json",
+            "--policy",
+        ])
         .arg(policy)
         .args(extra)
         .output()
@@ -66,15 +72,6 @@ fn eval_return(policy: &Path, extra: &[&str]) -> f64 {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     v["return_mean"].as_f64().unwrap()
-}
-
-fn one_line_error(cmd: &mut Command, needle: &str) {
-    let o = cmd.output().unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains(needle), "expected '{needle}' in: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
 }
 
 #[test]
@@ -135,18 +132,20 @@ fn bc_imitates_the_heuristic_and_its_model_is_a_policy() {
     );
 
     // A model for spread is refused on another env, with one line.
-    one_line_error(
-        mpeds().args(["eval", "--env", "tag"]).arg(&model),
-        "trained for env \"spread\", not tag",
+    fails(
+        mpeds()
+            .args(["eval", "--env", "tag", "--policy"])
+            .arg(&model),
+        &["trained for env \"spread\", not tag"],
     );
     // A checkpoint is not a dataset.
-    one_line_error(
+    fails(
         mpeds()
             .args(["bc", "train"])
             .arg(&model)
             .arg("-o")
             .arg(tmp.path().join("x")),
-        "manifest.json",
+        &["manifest.json"],
     );
     assert!(!tmp.path().join("x").exists());
 }
@@ -154,13 +153,13 @@ fn bc_imitates_the_heuristic_and_its_model_is_a_policy() {
 #[test]
 fn bad_inputs_give_one_line_errors() {
     let tmp = tempfile::tempdir().unwrap();
-    one_line_error(
+    fails(
         mpeds()
             .args(["bc", "train"])
             .arg(tmp.path().join("missing"))
             .arg("-o")
             .arg(tmp.path().join("out")),
-        "not a dataset directory",
+        &["not a dataset directory"],
     );
     assert!(!tmp.path().join("out").exists());
     // A Q-network checkpoint is picked by its card's kind; it cannot sample.
@@ -181,30 +180,32 @@ fn bad_inputs_give_one_line_errors() {
         .assert()
         .success();
     mpeds()
-        .args(["eval", "--env", "spread", "--episodes", "8"])
+        .args(["eval", "--env", "spread", "--episodes", "8", "--policy"])
         .arg(vdn.join("last"))
         .assert()
         .success()
         .stdout(predicate::str::contains("return"));
-    one_line_error(
+    fails(
         mpeds()
-            .args(["eval", "--env", "spread", "--sample"])
+            .args(["eval", "--env", "spread", "--sample", "--policy"])
             .arg(vdn.join("last")),
-        "acts greedily",
+        &["acts greedily"],
     );
     // A card of an unknown kind.
     let odd = tmp.path().join("odd");
     std::fs::create_dir(&odd).unwrap();
     std::fs::write(odd.join("card.json"), r#"{"kind": "mystery"}"#).unwrap();
-    one_line_error(
-        mpeds().args(["eval", "--env", "spread"]).arg(&odd),
-        "unknown checkpoint kind \"mystery\"",
+    fails(
+        mpeds()
+            .args(["eval", "--env", "spread", "--policy"])
+            .arg(&odd),
+        &["unknown checkpoint kind \"mystery\""],
     );
-    // --greedy and --sample exclude each other.
-    mpeds()
-        .args(["eval", "--env", "spread", "random", "--greedy", "--sample"])
-        .assert()
-        .failure();
+    // The policy is a flag, as in generate.
+    fails(
+        mpeds().args(["eval", "--env", "spread", "random"]),
+        &["--policy"],
+    );
 }
 
 #[test]
@@ -241,7 +242,7 @@ fn deep_heads_train_and_act() {
         serde_json::json!([21, 4, 4, 3, 3, 3, 3, 3, 3, 3, 3, 3, 5])
     );
     mpeds()
-        .args(["eval", "--env", "spread", "--episodes", "4"])
+        .args(["eval", "--env", "spread", "--episodes", "4", "--policy"])
         .arg(&model)
         .assert()
         .success();
@@ -262,7 +263,14 @@ fn an_update_budget_sets_the_epochs_from_the_data() {
         .arg(&ds)
         .arg("-o")
         .arg(tmp.path().join("bc"))
-        .args(["--updates", "12", "--batch-episodes", "4", "--hidden", "4"])
+        .args([
+            "--update-budget",
+            "12",
+            "--batch-episodes",
+            "4",
+            "--hidden",
+            "4",
+        ])
         .args(["--patience", "0", "--json"])
         .output()
         .unwrap();
@@ -277,14 +285,14 @@ fn an_update_budget_sets_the_epochs_from_the_data() {
             .unwrap();
     assert_eq!(card["config"]["updates"], 12);
 
-    one_line_error(
+    fails(
         mpeds()
             .args(["bc", "train"])
             .arg(&ds)
             .arg("-o")
             .arg(tmp.path().join("zero"))
-            .args(["--updates", "0"]),
-        "--updates must be at least 1",
+            .args(["--update-budget", "0"]),
+        &["--update-budget must be at least 1"],
     );
     assert!(!tmp.path().join("zero").exists());
     // A budget in updates and one in epochs exclude each other.
@@ -293,7 +301,7 @@ fn an_update_budget_sets_the_epochs_from_the_data() {
         .arg(&ds)
         .arg("-o")
         .arg(tmp.path().join("both"))
-        .args(["--updates", "12", "--epochs", "3"])
+        .args(["--update-budget", "12", "--epochs", "3"])
         .assert()
         .failure()
         .stderr(predicate::str::contains("cannot be used with"));

@@ -334,7 +334,7 @@ fn browser_tools() -> Result<(PathBuf, PathBuf), String> {
     match (chromium, driver) {
         (Some(c), Some(d)) => Ok((c, d)),
         (c, d) => Err(format!(
-            "browser test skipped: {} not found (Debian: apt-get install chromium chromium-driver)",
+            "the browser test needs {}, not found (Debian: apt-get install chromium chromium-driver)",
             [("chromium", c.is_none()), ("chromedriver", d.is_none())]
                 .iter()
                 .filter(|(_, missing)| *missing)
@@ -367,15 +367,9 @@ fn expected_pairs(ds: &Path, n: usize, seed: u64) -> Vec<(u32, u32)> {
 }
 
 #[test]
+#[ignore = "needs chromium and chromedriver (apt-get install chromium chromium-driver); .ci/run installs them and runs it"]
 fn label_by_keyboard_survive_a_kill_and_resume() {
-    let (chromium, chromedriver) = match browser_tools() {
-        Ok(t) => t,
-        Err(why) => {
-            eprintln!("{why}");
-            println!("{why}");
-            return;
-        }
-    };
+    let (chromium, chromedriver) = browser_tools().unwrap_or_else(|why| panic!("{why}"));
     let tmp = tempfile::tempdir().unwrap();
     let ds = generate(tmp.path(), "spread", "random", &[]);
     let args = [

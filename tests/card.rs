@@ -2,13 +2,10 @@
 //! dataset card whose front matter parses and names its tables, whose numbers are
 //! `mpeds inspect`'s, and whose bytes do not change from one run to the next.
 
+mod common;
+use common::*;
+
 use std::path::{Path, PathBuf};
-
-use assert_cmd::Command;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
 
 fn run(args: &[&str], dirs: &[&Path]) {
     let out = mpeds().args(args).args(dirs).output().unwrap();
@@ -284,27 +281,13 @@ fn card_front_matter_numbers_and_bytes() {
     }
 }
 
-/// A failing command: non-zero, one line on stderr containing `needle`, no panic.
-fn fails(cmd: &mut Command, needle: &str) {
-    let out = cmd.output().unwrap();
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success(), "should fail: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(
-        err.trim_end().lines().count(),
-        1,
-        "one line expected: {err}"
-    );
-    assert!(err.contains(needle), "expected {needle:?} in {err}");
-}
-
 #[test]
 fn card_keeps_a_foreign_readme_and_refuses_non_datasets() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = generate(tmp.path(), "expert", "heuristic", "3");
     let readme = ds.join("README.md");
     std::fs::write(&readme, "# my own notes\n").unwrap();
-    fails(mpeds().arg("card").arg(&ds), "README.md");
+    fails(mpeds().arg("card").arg(&ds), &["README.md"]);
     assert_eq!(
         std::fs::read_to_string(&readme).unwrap(),
         "# my own notes\n"
@@ -321,11 +304,11 @@ fn card_keeps_a_foreign_readme_and_refuses_non_datasets() {
 
     fails(
         mpeds().arg("card").arg(tmp.path().join("nothing")),
-        "nothing",
+        &["nothing"],
     );
-    fails(mpeds().arg("card").arg(tmp.path()), "manifest.json");
+    fails(mpeds().arg("card").arg(tmp.path()), &["manifest.json"]);
     fails(
         mpeds().args(["card", "--license", "no licence"]).arg(&ds),
-        "license",
+        &["license"],
     );
 }

@@ -1,12 +1,10 @@
 //! The `mpeds` binary end to end: help, env list/check/bench, and bad input.
 
-use assert_cmd::Command;
+mod common;
+use common::*;
+
 use predicates::prelude::*;
 use std::path::{Path, PathBuf};
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -14,36 +12,27 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// A failing command: non-zero exit, exactly one line on stderr naming `needle`, no panic.
-fn fails_with_one_line(cmd: &mut Command, needle: &str) {
-    let out = cmd.output().unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert!(!err.contains("panicked"), "panic: {err}");
-    let first = err.lines().next().unwrap_or("");
-    assert!(
-        first.contains(needle),
-        "expected {needle:?} in the first line of: {err}"
-    );
-    // clap adds a usage hint after its error line; our own errors are one line.
-    let lines: Vec<&str> = err
-        .lines()
-        .filter(|l| !l.trim().is_empty() && !l.starts_with("For more information"))
-        .collect();
-    assert!(lines.len() <= 2, "too much on stderr: {err}");
+/// The names in the "Commands:" section of a `--help`, in order.
+fn commands(help: &str) -> Vec<String> {
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .collect()
 }
 
 #[test]
 fn help_lists_the_verbs() {
-    mpeds()
-        .arg("--help")
-        .assert()
-        .success()
-        .stdout(predicate::str::contains("demo").and(predicate::str::contains("env")));
-    mpeds().args(["env", "--help"]).assert().success().stdout(
-        predicate::str::contains("list")
-            .and(predicate::str::contains("check"))
-            .and(predicate::str::contains("bench")),
+    let verbs = [
+        "demo", "env", "generate", "mix", "concat", "import", "inspect", "label", "annotate",
+        "reward", "query", "score", "filter", "vdn", "bc", "eval", "prey", "verify", "export",
+        "card", "report", "help",
+    ];
+    assert_eq!(commands(&ok(mpeds().arg("--help"))), verbs);
+    assert_eq!(
+        commands(&ok(mpeds().args(["env", "--help"]))),
+        ["list", "check", "bench", "help"]
     );
     mpeds()
         .args(["env", "bench", "--help"])
@@ -54,10 +43,8 @@ fn help_lists_the_verbs() {
 
 #[test]
 fn env_list_describes_every_env() {
-    let out = mpeds().args(["env", "list", "--json"]).output().unwrap();
-    assert!(out.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let rows = v.as_array().unwrap();
+    let v = json(&ok(mpeds().args(["env", "list", "--json"])));
+    let rows = v["envs"].as_array().unwrap();
     let get = |name: &str| rows.iter().find(|r| r["name"] == name).unwrap().clone();
     assert_eq!(get("spread")["obs_dims"], serde_json::json!([18, 18, 18]));
     assert_eq!(get("reference")["num_actions"], 50);
@@ -113,27 +100,27 @@ fn env_check_rejects_bad_recordings_with_one_line() {
     let text = std::fs::read_to_string(fixture("simple_tag.json")).unwrap();
     let truncated = dir.path().join("truncated.json");
     std::fs::write(&truncated, &text[..text.len() / 2]).unwrap();
-    fails_with_one_line(
+    fails(
         mpeds().args(["env", "check"]).arg(&truncated),
-        "truncated.json: not valid JSON",
+        &["truncated.json: not valid JSON"],
     );
 
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v["format"] = serde_json::json!("something-else/v9");
     let unknown = dir.path().join("unknown.json");
     std::fs::write(&unknown, v.to_string()).unwrap();
-    fails_with_one_line(
+    fails(
         mpeds().args(["env", "check"]).arg(&unknown),
-        "unknown recording format",
+        &["unknown recording format"],
     );
 
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v["scenario"] = serde_json::json!("simple_push");
     let scen = dir.path().join("push.json");
     std::fs::write(&scen, v.to_string()).unwrap();
-    fails_with_one_line(
+    fails(
         mpeds().args(["env", "check"]).arg(&scen),
-        "unknown scenario",
+        &["unknown scenario"],
     );
 
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
@@ -143,9 +130,9 @@ fn env_check_rejects_bad_recordings_with_one_line() {
         .pop();
     let shape = dir.path().join("shape.json");
     std::fs::write(&shape, v.to_string()).unwrap();
-    fails_with_one_line(
+    fails(
         mpeds().args(["env", "check"]).arg(&shape),
-        "shape.json: malformed recording",
+        &["shape.json: malformed recording"],
     );
 
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
@@ -155,14 +142,14 @@ fn env_check_rejects_bad_recordings_with_one_line() {
         .remove("rewards");
     let missing = dir.path().join("missing.json");
     std::fs::write(&missing, v.to_string()).unwrap();
-    fails_with_one_line(
+    fails(
         mpeds().args(["env", "check"]).arg(&missing),
-        "missing field `rewards`",
+        &["missing field `rewards`"],
     );
 
-    fails_with_one_line(
+    fails(
         mpeds().args(["env", "check", "/nonexistent/rec.json"]),
-        "/nonexistent/rec.json: cannot read",
+        &["/nonexistent/rec.json: cannot read"],
     );
 }
 
@@ -190,16 +177,22 @@ fn env_bench_prints_the_rate_last() {
 
 #[test]
 fn env_bench_rejects_bad_arguments() {
-    fails_with_one_line(
+    fails(
         mpeds().args(["env", "bench", "--env", "pong"]),
-        "unknown env 'pong'",
+        &[
+            "invalid value 'pong'",
+            "spread, reference, tag, tag-raw, tag-paper",
+        ],
     );
-    fails_with_one_line(mpeds().args(["env", "bench", "--batch", "0"]), "--batch");
-    fails_with_one_line(
+    fails(mpeds().args(["env", "bench", "--batch", "0"]), &["--batch"]);
+    fails(
         mpeds().args(["env", "bench", "--batch", "many"]),
-        "invalid value 'many'",
+        &["invalid value 'many'"],
     );
-    fails_with_one_line(mpeds().args(["env", "bench", "--seconds=-1"]), "--seconds");
+    fails(
+        mpeds().args(["env", "bench", "--seconds=-1"]),
+        &["--seconds"],
+    );
 }
 
 #[test]
@@ -209,4 +202,28 @@ fn demo_runs_on_a_small_budget() {
         .assert()
         .success()
         .stdout(predicate::str::contains("spread").and(predicate::str::contains("tag-raw")));
+    let v = json(&ok(mpeds()
+        .args(["demo", "--episodes", "64", "--json"])
+        .env_remove("MPEDS_PREY")));
+    let envs = v["envs"].as_array().unwrap();
+    assert_eq!(envs.len(), 5);
+    assert_eq!(envs[0]["env"], "spread");
+    assert!(envs[0]["team_return"]["mean"].as_f64().unwrap() < 0.0);
+}
+
+#[test]
+fn every_env_flag_lists_every_env() {
+    for verb in [
+        &["generate"][..],
+        &["eval"],
+        &["vdn", "train"],
+        &["env", "bench"],
+        &["import"],
+    ] {
+        let help = ok(mpeds().args(verb).arg("--help"));
+        assert!(
+            help.contains("spread, reference, tag, tag-raw, tag-paper"),
+            "{verb:?}: {help}"
+        );
+    }
 }

@@ -1,14 +1,12 @@
 //! The dataset verbs end to end through the binary: generate, verify, mix,
 //! inspect, export — and the bad-input catalogue.
 
+mod common;
+use common::*;
+
 use std::path::{Path, PathBuf};
 
-use assert_cmd::Command;
 use predicates::prelude::*;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
 
 fn generate(
     dir: &Path,
@@ -37,20 +35,6 @@ fn generate(
         .assert()
         .success();
     out
-}
-
-/// A failing command: non-zero, one line on stderr containing `needle`, no panic.
-fn fails(cmd: &mut Command, needle: &str) {
-    let out = cmd.output().unwrap();
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success(), "should fail: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(
-        err.trim_end().lines().count(),
-        1,
-        "one line expected: {err}"
-    );
-    assert!(err.contains(needle), "expected {needle:?} in {err}");
 }
 
 fn no_temp_left(dir: &Path) {
@@ -308,7 +292,7 @@ fn mix_takes_exact_counts_and_keeps_origins() {
     // Too few episodes in a source.
     fails(
         &mut mix(&tmp.path().join("big"), "1000"),
-        "has 200 episodes, the mix needs 250",
+        &["has 200 episodes, the mix needs 250"],
     );
     no_temp_left(tmp.path());
 }
@@ -332,35 +316,35 @@ fn mix_rejects_bad_requests() {
             .arg(&out)
             .arg(format!("expert={}", spread.display()))
             .arg(format!("trivial={}", tag.display())),
-        "env mismatch",
+        &["env mismatch"],
     );
     fails(
         mpeds()
             .args(["mix", "--recipe", "best-of", "--total", "10", "-o"])
             .arg(&out)
             .arg(format!("expert={}", spread.display())),
-        "unknown recipe 'best-of'",
+        &["invalid value 'best-of'", "mix-unilateral"],
     );
     fails(
         mpeds()
             .args(["mix", "--recipe", "mix-expert", "--total", "10", "-o"])
             .arg(&out)
             .arg(format!("expert={}", spread.display())),
-        "needs source 'trivial'",
+        &["needs source 'trivial'"],
     );
     fails(
         mpeds()
             .args(["mix", "--recipe", "pure-expert", "--total", "0", "-o"])
             .arg(&out)
             .arg(format!("expert={}", spread.display())),
-        "--total must be at least 1",
+        &["--total must be at least 1"],
     );
     fails(
         mpeds()
             .args(["mix", "--ratios", "expert=x", "--total", "5", "-o"])
             .arg(&out)
             .arg(format!("expert={}", spread.display())),
-        "not a number",
+        &["not a number"],
     );
     assert!(!out.exists());
 }
@@ -382,7 +366,7 @@ fn bad_datasets_get_one_line_naming_the_file() {
         mpeds()
             .args(["generate", "--env", "spread", "--episodes", "0", "-o"])
             .arg(tmp.path().join("zero")),
-        "--episodes must be at least 1",
+        &["--episodes must be at least 1"],
     );
     // output exists without --force; inputs untouched
     let before = std::fs::read(ds.join("steps.parquet")).unwrap();
@@ -390,7 +374,7 @@ fn bad_datasets_get_one_line_naming_the_file() {
         mpeds()
             .args(["generate", "--env", "reference", "--episodes", "5", "-o"])
             .arg(&ds),
-        "already exists (use --force",
+        &["already exists (use --force"],
     );
     assert_eq!(std::fs::read(ds.join("steps.parquet")).unwrap(), before);
     // missing table
@@ -398,7 +382,7 @@ fn bad_datasets_get_one_line_naming_the_file() {
     std::fs::remove_file(d.join("steps.parquet")).unwrap();
     fails(
         mpeds().arg("verify").arg(&d),
-        "steps.parquet: missing table",
+        &["steps.parquet: missing table"],
     );
     // wrong schema version
     let d = copy("version");
@@ -408,20 +392,20 @@ fn bad_datasets_get_one_line_naming_the_file() {
     std::fs::write(d.join("manifest.json"), m).unwrap();
     fails(
         mpeds().arg("inspect").arg(&d),
-        "schema version 99 is not supported",
+        &["schema version 99 is not supported"],
     );
     // truncated Parquet: verify names the hash mismatch, inspect the unreadable file
     let d = copy("truncated");
     let bytes = std::fs::read(d.join("steps.parquet")).unwrap();
     std::fs::write(d.join("steps.parquet"), &bytes[..bytes.len() / 2]).unwrap();
-    fails(mpeds().arg("verify").arg(&d), "steps.parquet: sha256");
+    fails(mpeds().arg("verify").arg(&d), &["steps.parquet: sha256"]);
     fails(
         mpeds()
             .args(["export", "--format", "csv"])
             .arg(&d)
             .arg("-o")
             .arg(tmp.path().join("x")),
-        "steps.parquet: not a readable Parquet file",
+        &["steps.parquet: not a readable Parquet file"],
     );
     assert!(!tmp.path().join("x").exists(), "no partial export");
     // corrupt episodes table (bytes flipped in the middle)
@@ -432,11 +416,11 @@ fn bad_datasets_get_one_line_naming_the_file() {
         *b ^= 0xFF;
     }
     std::fs::write(d.join("episodes.parquet"), &bytes).unwrap();
-    fails(mpeds().arg("verify").arg(&d), "episodes.parquet: sha256");
+    fails(mpeds().arg("verify").arg(&d), &["episodes.parquet: sha256"]);
     // not a dataset at all
     fails(
         mpeds().arg("inspect").arg(tmp.path().join("nothing")),
-        "not a dataset directory",
+        &["not a dataset directory"],
     );
     // a checkpoint that does not exist
     fails(
@@ -452,7 +436,7 @@ fn bad_datasets_get_one_line_naming_the_file() {
                 "-o",
             ])
             .arg(tmp.path().join("p")),
-        "unknown policy 'nope/ckpt'",
+        &["unknown policy 'nope/ckpt'"],
     );
     fails(
         mpeds()
@@ -467,7 +451,7 @@ fn bad_datasets_get_one_line_naming_the_file() {
                 "-o",
             ])
             .arg(tmp.path().join("p")),
-        "has agents 0..2",
+        &["has agents 0..2"],
     );
     no_temp_left(tmp.path());
 }

@@ -3,28 +3,10 @@
 //! the data, reward model and reference, it is deterministic whatever the thread
 //! count, and bad input gives one line.
 
+mod common;
+use common::*;
+
 use std::path::{Path, PathBuf};
-
-use assert_cmd::Command;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
-
-fn ok(cmd: &mut Command) -> Vec<u8> {
-    let o = cmd.output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    o.stdout
-}
-
-fn one_line_error(cmd: &mut Command, needle: &str) {
-    let o = cmd.output().unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains(needle), "expected '{needle}' in: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-}
 
 /// Heuristic (ε 0.3) and random spread episodes, labelled, a reward model and a BC
 /// reference on the top half: the inputs of a fine-tune.
@@ -65,7 +47,7 @@ fn setup(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
         .arg(&ds)
         .arg("-o")
         .arg(&rm));
-    ok(mpeds().arg("score").arg("--model").arg(&rm).arg(&ds));
+    ok(mpeds().arg("score").arg("--reward-model").arg(&rm).arg(&ds));
     ok(mpeds()
         .args(["filter", "--ratio", "0.5"])
         .arg(&ds)
@@ -108,14 +90,22 @@ fn finetune(
         .arg("-o")
         .arg(out)
         .args(extra));
-    serde_json::from_slice(&stdout).unwrap()
+    serde_json::from_str(&stdout).unwrap()
 }
 
 fn eval_return(policy: &Path) -> f64 {
     let stdout = ok(mpeds()
-        .args(["eval", "--env", "spread", "--episodes", "300", "--json"])
+        .args([
+            "eval",
+            "--env",
+            "spread",
+            "--episodes",
+            "300",
+            "--json",
+            "--policy",
+        ])
         .arg(policy));
-    let v: serde_json::Value = serde_json::from_slice(&stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     v["return_mean"].as_f64().unwrap()
 }
 
@@ -271,32 +261,32 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     };
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &rm);
-    one_line_error(&mut cmd, "card.json");
+    fails(&mut cmd, &["card.json"]);
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &bc, &bc);
-    one_line_error(&mut cmd, "not a reward-model card");
+    fails(&mut cmd, &["not a reward-model card"]);
     let mut cmd = mpeds();
     base(&mut cmd, &tmp.path().join("nowhere"), &rm, &bc);
-    one_line_error(&mut cmd, "nowhere");
+    fails(&mut cmd, &["nowhere"]);
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &bc);
     cmd.arg("--beta=-1");
-    one_line_error(&mut cmd, "--beta");
+    fails(&mut cmd, &["--beta"]);
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &bc);
     cmd.args(["--updates", "0"]);
-    one_line_error(&mut cmd, "--updates");
+    fails(&mut cmd, &["--updates"]);
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &bc);
     cmd.args(["--support-threshold", "2"]);
-    one_line_error(&mut cmd, "--support-threshold");
+    fails(&mut cmd, &["--support-threshold"]);
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &bc);
     cmd.args(["--act-threshold=-0.5"]);
-    one_line_error(&mut cmd, "--act-threshold");
+    fails(&mut cmd, &["--act-threshold"]);
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &tmp.path().join("vdn"));
-    one_line_error(&mut cmd, "not a BC checkpoint");
+    fails(&mut cmd, &["not a BC checkpoint"]);
     assert!(!bad.exists());
     // An existing output needs --force.
     let mut cmd = mpeds();
@@ -305,5 +295,5 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     ok(&mut cmd);
     let mut cmd = mpeds();
     base(&mut cmd, &ds, &rm, &bc);
-    one_line_error(&mut cmd, "--force");
+    fails(&mut cmd, &["--force"]);
 }

@@ -4,6 +4,9 @@
 //! (List instead of FixedSizeList, i64 ids, LargeUtf8, snappy or gzip);
 //! tests/interop.rs reads files those tools really wrote.
 
+mod common;
+use common::*;
+
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -13,39 +16,19 @@ use arrow::array::{
 };
 use arrow::compute::cast;
 use arrow::datatypes::{DataType, Field, Float32Type, Schema};
-use assert_cmd::Command;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, GzipLevel};
 use parquet::file::properties::WriterProperties;
 
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
-
+/// `mpeds ARGS`, which must succeed: its stdout.
 fn run_ok(args: &[&str]) -> String {
-    let out = mpeds().args(args).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(out.status.success(), "{args:?} failed: {err}");
-    String::from_utf8(out.stdout).unwrap()
+    ok(mpeds().args(args))
 }
 
-/// A failing command: non-zero, one line on stderr containing `needle`, no panic.
-fn fails(args: &[&str], needle: &str) {
-    let out = mpeds().args(args).output().unwrap();
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success(), "{args:?} should fail: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(
-        err.trim_end().lines().count(),
-        1,
-        "one line expected: {err}"
-    );
-    assert!(err.contains(needle), "expected {needle:?} in {err}");
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+/// `mpeds ARGS`, which must fail with one line naming `needle`.
+fn fails_with(args: &[&str], needle: &str) {
+    fails(mpeds().args(args), &[needle]);
 }
 
 /// A labelled spread dataset of `episodes` episodes.
@@ -134,10 +117,6 @@ fn rewrite(
     write(&path, &batches, compression);
 }
 
-fn json(out: &str) -> serde_json::Value {
-    serde_json::from_str(out).unwrap()
-}
-
 fn f32_values(batches: &[RecordBatch], name: &str) -> Vec<f32> {
     batches
         .iter()
@@ -170,7 +149,7 @@ fn a_table_rewritten_outside_mpeds_is_refused_until_imported() {
         vec!["bc", "train", s(&ds), "-o", s(&out), "--epochs", "1"],
         vec!["verify", s(&ds)],
     ] {
-        fails(&args, "mpeds import --from");
+        fails_with(&args, "mpeds import --from");
         assert!(!out.exists());
     }
     let shown = run_ok(&["inspect", s(&ds)]);
@@ -287,7 +266,7 @@ fn an_edited_dataset_keeps_the_episodes_of_both_tables_and_their_pairs() {
         .filter(|&i| a.value(i) < 6 && b.value(i) < 6)
         .count();
 
-    fails(
+    fails_with(
         &["bc", "train", s(&ds), "-o", s(&tmp.path().join("p"))],
         "import --from",
     );
@@ -484,7 +463,7 @@ fn trajectories_from_other_code_become_a_dataset() {
 
     // what is missing or malformed is named
     let out3 = tmp.path().join("bad");
-    fails(
+    fails_with(
         &[
             "import",
             "--env",
@@ -496,7 +475,7 @@ fn trajectories_from_other_code_become_a_dataset() {
         ],
         "final_obs",
     );
-    fails(
+    fails_with(
         &[
             "import",
             "--env",
@@ -508,7 +487,7 @@ fn trajectories_from_other_code_become_a_dataset() {
         ],
         "column 'obs' row 0 holds 54 values, expected 48",
     );
-    fails(
+    fails_with(
         &[
             "import",
             "--env",
@@ -520,7 +499,7 @@ fn trajectories_from_other_code_become_a_dataset() {
         ],
         "holds 54 values, expected 42",
     );
-    fails(
+    fails_with(
         &[
             "import",
             "--env",
@@ -532,7 +511,7 @@ fn trajectories_from_other_code_become_a_dataset() {
         ],
         "no such file",
     );
-    fails(&["import", "-o", s(&out3)], "give --from DIR");
+    fails_with(&["import", "-o", s(&out3)], "give --from DIR");
     assert!(!out3.exists());
     let bad_pairs = tmp.path().join("badpairs.parquet");
     let p = RecordBatch::try_from_iter([
@@ -542,7 +521,7 @@ fn trajectories_from_other_code_become_a_dataset() {
     ])
     .unwrap();
     write(&bad_pairs, &[p], Compression::SNAPPY);
-    fails(
+    fails_with(
         &[
             "import",
             "--env",

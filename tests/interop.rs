@@ -3,52 +3,29 @@
 //! to `mpeds import --from` and becomes a working dataset through it; trajectories
 //! from other code become datasets through `import --env --steps`.
 
+mod common;
+use common::*;
+
 use std::collections::HashMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use arrow::array::{AsArray, RecordBatch};
 use arrow::datatypes::{Float32Type, UInt32Type};
-use assert_cmd::Command;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+/// `mpeds ARGS`, which must succeed: its stdout.
+fn run_ok(args: &[&str]) -> String {
+    ok(mpeds().args(args))
+}
+
+/// `mpeds ARGS`, which must fail with one line naming `needle`.
+fn fails_with(args: &[&str], needle: &str) {
+    fails(mpeds().args(args), &[needle]);
+}
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/interop")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn run(args: &[&str]) -> (bool, String, String) {
-    let out = Command::cargo_bin("mpeds")
-        .unwrap()
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
-
-fn ok(args: &[&str]) -> String {
-    let (good, out, err) = run(args);
-    assert!(good, "{args:?} failed: {err}");
-    out
-}
-
-fn fails(args: &[&str], needle: &str) {
-    let (good, _, err) = run(args);
-    assert!(!good, "{args:?} should fail");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(
-        err.trim_end().lines().count(),
-        1,
-        "one line expected: {err}"
-    );
-    assert!(err.contains(needle), "expected {needle:?} in {err}");
 }
 
 fn read(path: &Path) -> Vec<RecordBatch> {
@@ -101,10 +78,6 @@ fn obs(batches: &[RecordBatch], name: &str) -> Vec<f32> {
         .collect()
 }
 
-fn json(text: &str) -> serde_json::Value {
-    serde_json::from_str(text).unwrap()
-}
-
 /// A copy, so that nothing a verb does can touch the committed fixtures.
 fn copy(dir: &Path, to: &Path) -> PathBuf {
     std::fs::create_dir_all(to).unwrap();
@@ -134,8 +107,8 @@ fn every_rewritten_dataset_is_refused_then_adopted_by_import() {
             &tmp.path().join(name),
         );
         let out = tmp.path().join(format!("{name}-out"));
-        fails(&["verify", s(&ds)], "mpeds import --from");
-        fails(
+        fails_with(&["verify", s(&ds)], "mpeds import --from");
+        fails_with(
             &[
                 "filter",
                 "--ratio",
@@ -148,16 +121,16 @@ fn every_rewritten_dataset_is_refused_then_adopted_by_import() {
             ],
             "mpeds import --from",
         );
-        fails(
+        fails_with(
             &["bc", "train", s(&ds), "-o", s(&out), "--epochs", "1"],
             "mpeds import --from",
         );
         assert!(!out.exists());
-        let shown = ok(&["inspect", s(&ds)]);
+        let shown = run_ok(&["inspect", s(&ds)]);
         assert!(shown.contains("EDITED"), "{name}: {shown}");
 
         let adopted = tmp.path().join(format!("{name}-adopted"));
-        let summary = json(&ok(&[
+        let summary = json(&run_ok(&[
             "import",
             "--from",
             s(&ds),
@@ -165,7 +138,7 @@ fn every_rewritten_dataset_is_refused_then_adopted_by_import() {
             s(&adopted),
             "--json",
         ]));
-        ok(&["verify", s(&adopted)]);
+        run_ok(&["verify", s(&adopted)]);
         let steps = read(&adopted.join("steps.parquet"));
         if name == "polars-head" {
             let surviving = (0..a.len()).filter(|&i| a[i] < 6 && b[i] < 6).count();
@@ -176,7 +149,7 @@ fn every_rewritten_dataset_is_refused_then_adopted_by_import() {
                 obs(&steps, "obs"),
                 obs(&base_steps, "obs")[..6 * 26 * 54].to_vec()
             );
-            let shown = json(&ok(&["inspect", "--json", s(&adopted)]));
+            let shown = json(&run_ok(&["inspect", "--json", s(&adopted)]));
             assert_eq!(shown["counts"]["episodes"], 6);
         } else {
             assert_eq!(summary["episodes"], 12, "{name}");
@@ -188,7 +161,7 @@ fn every_rewritten_dataset_is_refused_then_adopted_by_import() {
                 "{name}"
             );
         }
-        ok(&[
+        run_ok(&[
             "reward",
             "train",
             s(&adopted),
@@ -197,7 +170,7 @@ fn every_rewritten_dataset_is_refused_then_adopted_by_import() {
             "--epochs",
             "1",
         ]);
-        ok(&[
+        run_ok(&[
             "bc",
             "train",
             s(&adopted),
@@ -213,7 +186,9 @@ fn every_rewritten_dataset_is_refused_then_adopted_by_import() {
 fn trajectories_written_by_pyarrow_polars_and_duckdb_import() {
     let tmp = tempfile::tempdir().unwrap();
     let foreign = fixtures().join("foreign");
-    let expected = json(&std::fs::read_to_string(foreign.join("expected.json")).unwrap());
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(foreign.join("expected.json")).unwrap())
+            .unwrap();
     let cases: [(&str, Vec<&str>); 3] = [
         (
             "pyarrow",
@@ -244,9 +219,9 @@ fn trajectories_written_by_pyarrow_polars_and_duckdb_import() {
             "--json".into(),
         ]);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        let summary = json(&ok(&args));
+        let summary = json(&run_ok(&args));
         assert_eq!(summary["episodes"], 12, "{name}");
-        ok(&["verify", s(&out)]);
+        run_ok(&["verify", s(&out)]);
 
         let episodes = read(&out.join("episodes.parquet"));
         let ids = u32s(&episodes, "episode");
@@ -274,7 +249,7 @@ fn trajectories_written_by_pyarrow_polars_and_duckdb_import() {
                 }
             }
         }
-        let shown = json(&ok(&["inspect", "--json", s(&out)]));
+        let shown = json(&run_ok(&["inspect", "--json", s(&out)]));
         let sources: HashMap<String, u64> = shown["sources"]
             .as_array()
             .unwrap()
@@ -292,7 +267,7 @@ fn trajectories_written_by_pyarrow_polars_and_duckdb_import() {
             assert_eq!(sources.get("alpha"), Some(&6));
             assert_eq!(sources.get("beta"), Some(&6));
             assert_eq!(summary["pairs"], 120);
-            ok(&[
+            run_ok(&[
                 "reward",
                 "train",
                 s(&out),
@@ -306,7 +281,7 @@ fn trajectories_written_by_pyarrow_polars_and_duckdb_import() {
         }
     }
     let bad = &expected["bad-length"];
-    fails(
+    fails_with(
         &[
             "import",
             "--env",

@@ -1,16 +1,14 @@
 //! label (simulated preferences) and filter (top episodes by a score).
 
+mod common;
+use common::*;
+
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{Float32Type, UInt32Type};
-use assert_cmd::Command;
 use mpeds::data::Dataset;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
 
 fn dataset(dir: &Path, name: &str, episodes: u32) -> PathBuf {
     let out = dir.join(name);
@@ -33,13 +31,6 @@ fn dataset(dir: &Path, name: &str, episodes: u32) -> PathBuf {
         .assert()
         .success();
     out
-}
-
-fn fails(cmd: &mut Command, needle: &str) {
-    let out = cmd.output().unwrap();
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
-    assert!(err.contains(needle), "expected {needle:?} in {err}");
 }
 
 fn returns(ds: &Dataset) -> Vec<(u32, f32)> {
@@ -121,7 +112,7 @@ fn label_draws_bradley_terry_pairs() {
     // Labelled once already: a second run needs --force; --per-agent writes one row per agent.
     fails(
         mpeds().arg("label").arg(&dir),
-        "already labelled (--force draws new pairs, --append adds to them)",
+        &["already labelled (--force draws new pairs, --append adds to them)"],
     );
     mpeds()
         .arg("label")
@@ -202,7 +193,7 @@ fn filter_rejects_bad_ratios_and_unscored_data() {
                 .arg(&dir)
                 .arg("-o")
                 .arg(&out),
-            "--ratio must be in (0, 1]",
+            &["--ratio must be in (0, 1]"],
         );
     }
     fails(
@@ -211,7 +202,7 @@ fn filter_rejects_bad_ratios_and_unscored_data() {
             .arg(&dir)
             .arg("-o")
             .arg(&out),
-        "run `mpeds score",
+        &["run `mpeds score"],
     );
     fails(
         mpeds()
@@ -219,7 +210,7 @@ fn filter_rejects_bad_ratios_and_unscored_data() {
             .arg(&dir)
             .arg("-o")
             .arg(&out),
-        "no episode column 'nope'",
+        &["no episode column 'nope'"],
     );
     assert!(!out.exists());
 }
@@ -314,7 +305,7 @@ fn label_queries_append_and_imperfect_teachers() {
             .arg("--queries")
             .arg(&q)
             .arg("--append"),
-        "row 1: episode 999 is not in the dataset",
+        &["row 1: episode 999 is not in the dataset"],
     );
     write_queries(&q, &[5], &[5]);
     fails(
@@ -324,11 +315,11 @@ fn label_queries_append_and_imperfect_teachers() {
             .arg("--queries")
             .arg(&q)
             .arg("--append"),
-        "compares episode 5 with itself",
+        &["compares episode 5 with itself"],
     );
     fails(
         mpeds().arg("label").arg(&dir).args(["--force", "--append"]),
-        "cannot be used with",
+        &["cannot be used with"],
     );
 
     // B-Pref teachers: a tie margin makes ties, a skip margin drops labels (counted),

@@ -2,9 +2,11 @@
 //! of the same architecture in flax (random weights: the paper's are not ours to ship),
 //! its sampler, and `tag-paper` end to end. None of it needs the paper's file.
 
+mod common;
+use common::*;
+
 use std::path::{Path, PathBuf};
 
-use assert_cmd::Command;
 use mpeds::env::prey::{sample_categorical, PREY_HIDDEN, PREY_INPUT};
 use mpeds::policy::prey::import_flax;
 use mpeds::rng::Rng;
@@ -13,12 +15,6 @@ fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures/prey")
         .join(name)
-}
-
-fn mpeds() -> Command {
-    let mut c = Command::cargo_bin("mpeds").unwrap();
-    c.env_remove("MPEDS_PREY");
-    c
 }
 
 fn floats(v: &serde_json::Value) -> Vec<f32> {
@@ -139,17 +135,20 @@ fn import_into(dir: &Path) {
 #[test]
 fn tag_paper_without_a_prey_is_a_one_line_error() {
     let dir = tempfile::tempdir().unwrap();
-    let out = mpeds()
-        .current_dir(dir.path())
-        .args(["eval", "--env", "tag-paper", "random", "--episodes", "4"])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(
-        err.contains("mpeds prey import") && !err.contains("panicked"),
-        "{err}"
+    fails(
+        mpeds()
+            .current_dir(dir.path())
+            .env_remove("MPEDS_PREY")
+            .args([
+                "eval",
+                "--env",
+                "tag-paper",
+                "--policy",
+                "random",
+                "--episodes",
+                "4",
+            ]),
+        &["mpeds prey import"],
     );
 }
 
@@ -172,9 +171,15 @@ fn tag_paper_runs_against_an_imported_prey_the_same_on_any_thread_count() {
         // 300 envs: the batch stepper splits them across threads.
         mpeds()
             .env("RAYON_NUM_THREADS", threads)
-            .arg("--prey")
+            .args([
+                "generate",
+                "--env",
+                "tag-paper",
+                "--policy",
+                "random",
+                "--prey",
+            ])
             .arg(&prey)
-            .args(["generate", "--env", "tag-paper", "--policy", "random"])
             .args(["--episodes", "300", "--seed", "5", "-o"])
             .arg(&out)
             .assert()
@@ -190,6 +195,7 @@ fn tag_paper_runs_against_an_imported_prey_the_same_on_any_thread_count() {
                 "eval",
                 "--env",
                 "tag-paper",
+                "--policy",
                 "random",
                 "--episodes",
                 "64",

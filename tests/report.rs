@@ -1,11 +1,8 @@
 //! `mpeds report`: eval results become the paper's tables (ours beside the paper's)
 //! and SVG plots; a broken result file is a one-line error naming it.
 
-use assert_cmd::Command;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
+mod common;
+use common::*;
 
 fn write(path: &std::path::Path, text: &str) {
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();

@@ -1,12 +1,14 @@
 //! The reward model: its objective's gradient, training, determinism, `score`, bad
 //! input, and that ground truth never reaches the model.
 
+mod common;
+use common::*;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow::array::{ArrayRef, AsArray, Float32Array, RecordBatch};
 use arrow::datatypes::{DataType, Float32Type};
-use assert_cmd::Command;
 use mpeds::data::generate::fsl;
 use mpeds::data::manifest::{sha256_file, Manifest};
 use mpeds::data::mix::replace;
@@ -20,23 +22,8 @@ use mpeds::env::EPISODE_LEN;
 use mpeds::nn::Params;
 use mpeds::rng::Rng;
 use mpeds::train::reward::{
-    BatchPairs, Config, InputKind, Layout, Learner, ModelKind, Objective, RewardNet,
+    BatchPairs, Config, InputKind, InputLayout, Learner, ModelKind, Objective, RewardNet,
 };
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
-
-fn fails(cmd: &mut Command, needles: &[&str]) -> String {
-    let out = cmd.output().unwrap();
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-    for needle in needles {
-        assert!(err.contains(needle), "expected {needle:?} in {err}");
-    }
-    err
-}
 
 fn generate(dir: &Path, name: &str, env: &str, policy: &str, episodes: u32, seed: u32) -> PathBuf {
     let out = dir.join(name);
@@ -112,7 +99,7 @@ fn train(ds: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
 fn score(model: &Path, ds: &Path) {
     mpeds()
         .arg("score")
-        .arg("--model")
+        .arg("--reward-model")
         .arg(model)
         .arg(ds)
         .assert()
@@ -222,7 +209,7 @@ fn full_objective_gradient_through_the_network_matches_finite_differences() {
         cfg.model = model;
         cfg.input = input;
         cfg.hidden = 5;
-        let layout = Layout::new(&data, 3, input);
+        let layout = InputLayout::new(&data, 3, input);
         let mut net = RewardNet::new(model, &layout, cfg.hidden, &mut Rng::new(12));
         // A freshly initialised net predicts nearly constant rewards (Var(r̂) ~ 1e-4), where
         // S/Var(r̂) curves too sharply for finite differences; widen the output layer.
@@ -336,7 +323,7 @@ fn linear_baseline_fits_with_linfa_and_scores_like_any_model() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = labelled_spread(tmp.path(), 400);
     let model = tmp.path().join("linear");
-    let summary = train(&ds, &model, &["--model", "linear"]);
+    let summary = train(&ds, &model, &["--arch", "linear"]);
     assert_eq!(summary["model"], "linear");
     let c = card(&model);
     assert_eq!(c["config"]["model"], "linear");
@@ -349,7 +336,7 @@ fn linear_baseline_fits_with_linfa_and_scores_like_any_model() {
     assert!(m["val_spearman"].as_f64().unwrap() > 0.4, "{m}");
     // The fit is deterministic, and the model works in score and filter.
     let again = tmp.path().join("linear2");
-    train(&ds, &again, &["--model", "linear"]);
+    train(&ds, &again, &["--arch", "linear"]);
     assert_eq!(
         std::fs::read(model.join("model.safetensors")).unwrap(),
         std::fs::read(again.join("model.safetensors")).unwrap()
@@ -369,9 +356,9 @@ fn distances_are_input_beside_the_observations_and_scoring_reads_them() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = labelled_spread(tmp.path(), 400);
     let (plain, with) = (tmp.path().join("plain"), tmp.path().join("distances"));
-    train(&ds, &plain, &["--model", "linear", "--no-distances"]);
+    train(&ds, &plain, &["--arch", "linear", "--no-distances"]);
     // The default.
-    train(&ds, &with, &["--model", "linear"]);
+    train(&ds, &with, &["--arch", "linear"]);
     // Spread's relative positions: 3 landmarks and the 2 other agents, from slot 4.
     assert_eq!(
         card(&with)["layout"]["distances"],
@@ -401,7 +388,7 @@ fn distances_are_input_beside_the_observations_and_scoring_reads_them() {
     train(
         &ds,
         &normalised,
-        &["--hidden", "8", "--updates", "2", "--normalize-input"],
+        &["--hidden", "8", "--max-updates", "2", "--normalize-input"],
     );
     assert!(card(&normalised)["layout"].get("distances").is_none());
 }
@@ -429,7 +416,7 @@ fn same_seed_gives_identical_weights_whatever_the_thread_count() {
         );
         std::fs::read(out.join("model.safetensors")).unwrap()
     };
-    for extra in [&[][..], &["--model", "gru", "--input", "joint"][..]] {
+    for extra in [&[][..], &["--arch", "gru", "--input", "joint"][..]] {
         let tag = extra.len();
         let one = run("1", &format!("one{tag}"), extra);
         let two = run("2", &format!("two{tag}"), extra);
@@ -616,7 +603,7 @@ fn bad_input_gives_one_line_naming_the_file_and_no_output() {
     fails(
         mpeds()
             .arg("score")
-            .arg("--model")
+            .arg("--reward-model")
             .arg(&model)
             .arg(&reference),
         &["rm/card.json", "trained for env 'spread'", "'reference'"],
@@ -631,7 +618,7 @@ fn bad_input_gives_one_line_naming_the_file_and_no_output() {
     fails(
         mpeds()
             .arg("score")
-            .arg("--model")
+            .arg("--reward-model")
             .arg(tmp.path().join("nope"))
             .arg(&ds),
         &["nope", "no model directory"],
@@ -639,7 +626,7 @@ fn bad_input_gives_one_line_naming_the_file_and_no_output() {
     fails(
         mpeds()
             .arg("score")
-            .arg("--model")
+            .arg("--reward-model")
             .arg(&unlabelled)
             .arg(&ds),
         &["u/card.json", "missing model card"],
@@ -649,7 +636,11 @@ fn bad_input_gives_one_line_naming_the_file_and_no_output() {
     std::fs::copy(model.join("card.json"), broken.join("card.json")).unwrap();
     std::fs::write(broken.join("model.safetensors"), b"not weights").unwrap();
     fails(
-        mpeds().arg("score").arg("--model").arg(&broken).arg(&ds),
+        mpeds()
+            .arg("score")
+            .arg("--reward-model")
+            .arg(&broken)
+            .arg(&ds),
         &["broken/model.safetensors"],
     );
     // None of that touched the dataset.
@@ -751,11 +742,11 @@ fn ground_truth_never_reaches_the_model_scores_or_filter() {
         train(
             ds,
             &tmp.path().join(format!("{name}-linear")),
-            &["--model", "linear"],
+            &["--arch", "linear"],
         );
         mpeds()
             .arg("score")
-            .arg("--model")
+            .arg("--reward-model")
             .arg(tmp.path().join(name))
             .arg(ds)
             .assert()

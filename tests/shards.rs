@@ -1,12 +1,9 @@
 //! `generate --shard I/N` and `concat`: N workers make one dataset, byte for byte.
 
+mod common;
+use common::*;
+
 use std::path::Path;
-
-use assert_cmd::Command;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
 
 fn generate(out: &Path, env: &str, episodes: &str, seed: &str, shard: Option<&str>) {
     let mut c = mpeds();

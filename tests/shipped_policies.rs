@@ -77,22 +77,28 @@ fn shipped_tag_checkpoints() {
 }
 
 /// The committed tag-paper checkpoints (adversaries trained against the paper's prey)
-/// load without the prey; against it (once imported: `mpeds prey import`), expert ≥
-/// +40.0 (the reference code's expert: +42.9), the ladder, trivial between random and
-/// rookie3. The prey is not ours to ship, so a clone without it checks loading only.
+/// load without the prey.
 #[test]
-fn shipped_tag_paper_checkpoints() {
+fn shipped_tag_paper_checkpoints_load() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/policies/tag-paper");
     for name in ["expert", "rookie1", "rookie2", "rookie3", "trivial"] {
         let dir = root.join(name);
         load(dir.to_str().unwrap(), EnvKind::TagPaper)
             .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     }
+}
+
+/// Against the paper's prey: expert ≥ +40.0 (the reference code's expert: +42.9), the
+/// ladder, trivial between random and rookie3. The prey is not ours to ship.
+#[test]
+#[ignore = "needs the paper's prey in datasets/external/tag-paper-prey (mpeds prey import --help); .ci/run runs it where it is"]
+fn shipped_tag_paper_checkpoints_against_the_paper_prey() {
     let prey = Path::new(env!("CARGO_MANIFEST_DIR")).join(mpeds::policy::prey::DEFAULT_DIR);
-    if !prey.join("model.safetensors").exists() {
-        eprintln!("tag-paper: the paper's prey is not imported; checked loading only");
-        return;
-    }
+    assert!(
+        prey.join("model.safetensors").exists(),
+        "the paper's prey is not imported into {} (mpeds prey import --help)",
+        prey.display()
+    );
     mpeds::env::prey::install(mpeds::policy::prey::load(&prey).unwrap());
     check(EnvKind::TagPaper, 40.0, &ROOKIES, false);
 }

@@ -1,14 +1,12 @@
 //! Online VDN: it learns, its checkpoints plug into eval and generate, and it is
 //! deterministic.
 
+mod common;
+use common::*;
+
 use std::path::Path;
 
-use assert_cmd::Command;
 use predicates::prelude::*;
-
-fn mpeds() -> Command {
-    Command::cargo_bin("mpeds").unwrap()
-}
 
 fn train(out: &Path, threads: &str) {
     mpeds()
@@ -37,6 +35,7 @@ fn eval_return(policy: &str) -> f64 {
             "eval",
             "--env",
             "spread",
+            "--policy",
             policy,
             "--episodes",
             "500",
@@ -109,7 +108,7 @@ fn vdn_learns_and_its_checkpoints_are_policies() {
     mpeds().arg("verify").arg(&ds).assert().success();
     // A checkpoint for another env is refused with one line.
     let err = mpeds()
-        .args(["eval", "--env", "tag"])
+        .args(["eval", "--env", "tag", "--policy"])
         .arg(out.join("last"))
         .output()
         .unwrap();
@@ -279,7 +278,7 @@ fn deep_q_networks_train_and_act() {
         serde_json::json!([21, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5])
     );
     mpeds()
-        .args(["eval", "--env", "spread", "--episodes", "4"])
+        .args(["eval", "--env", "spread", "--episodes", "4", "--policy"])
         .arg(out.join("last"))
         .assert()
         .success();

@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use mpeds::annotate::{Config, Queries, Server};
-use mpeds::data::annotations::merge;
-use mpeds::data::Dataset;
+use crate::annotate::{Config, Queries, Server};
+use crate::data::annotations::merge;
+use crate::data::Dataset;
 
 /// Label pairs of episodes yourself: a page in the browser shows two episodes side
 /// by side (left = a, right = b) and takes your answer.
@@ -65,12 +65,21 @@ pub struct Args {
     /// Append the answers of every journal to pairs.parquet instead of serving.
     #[arg(long, conflicts_with_all = ["annotator", "pairs", "queries", "token"])]
     merge: bool,
+    /// Print one JSON object on stdout's last line: with --merge: path, journals, added,
+    /// already_merged, skips, cut_lines, total_rows; serving: url, annotator, answered,
+    /// total, journal (printed once the server listens).
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.merge {
         let ds = Dataset::open(&args.dir)?;
         let s = merge(&ds, &super::command_line())?;
+        if args.json {
+            println!("{}", serde_json::to_string(&s)?);
+            return Ok(());
+        }
         if s.cut_lines > 0 {
             eprintln!(
                 "warning: {} journal(s) ended in a line a crash cut short; that answer was never acknowledged and is not merged",
@@ -100,6 +109,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         token: args.token,
     })?;
     let s = server.status();
+    if args.json {
+        let v = serde_json::json!({
+            "url": s.url, "annotator": annotator, "answered": s.answered, "total": s.total,
+            "journal": s.journal.display().to_string(),
+        });
+        println!("{v}");
+        server.run();
+        return Ok(());
+    }
     println!(
         "{annotator}: {} of {} pairs answered; answers go to {}",
         s.answered,

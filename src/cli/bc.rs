@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 
-use mpeds::train::bc::{train_dataset, Config};
+use crate::train::bc::{train_dataset, Config};
 
 #[derive(Subcommand, Debug)]
 pub enum BcCommand {
@@ -21,7 +21,7 @@ pub enum BcCommand {
     ///
     /// Example:
     ///   mpeds bc train ds/spread/expert -o models/spread-bc --epochs 100
-    ///   mpeds bc train ds/spread/best-40 -o models/bc-40 --updates 1200 --batch-episodes 32
+    ///   mpeds bc train ds/spread/best-40 -o models/bc-40 --update-budget 1200 --batch-episodes 32
     #[command(verbatim_doc_comment)]
     Train(TrainArgs),
 }
@@ -29,19 +29,18 @@ pub enum BcCommand {
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// The dataset directory to imitate.
-    dataset: PathBuf,
+    dir: PathBuf,
     /// Output model directory.
     #[arg(short, long)]
     output: PathBuf,
-    /// Maximum passes over the training episodes.
+    /// Passes over the training episodes (--patience may stop sooner).
     #[arg(long, default_value_t = Config::default().epochs)]
     epochs: usize,
-    /// Train for a budget of about this many updates instead of --epochs, rounded up
-    /// to whole epochs (⌈N / updates per epoch⌉), so a small filtered subset trains as
-    /// long as the whole dataset. Unlike reward train's --updates, a length, not a cap
-    /// (--patience still stops early).
-    #[arg(long, conflicts_with = "epochs")]
-    updates: Option<u64>,
+    /// Train for about N updates instead of --epochs: ⌈N / updates per epoch⌉ whole
+    /// epochs, so a small filtered subset trains as long as the whole dataset
+    /// (--patience may still stop sooner).
+    #[arg(long, value_name = "N", conflicts_with = "epochs")]
+    update_budget: Option<u64>,
     /// Episodes per update (each gives one sequence per agent).
     #[arg(long, default_value_t = Config::default().batch_episodes)]
     batch_episodes: usize,
@@ -60,12 +59,15 @@ pub struct TrainArgs {
     /// Epochs without a better validation loss before stopping (0: never stop early).
     #[arg(long, default_value_t = Config::default().patience)]
     patience: usize,
+    /// Seed of the held-out split, the initialisation and the minibatches.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: train_episodes, val_episodes,
+    /// epochs, best_epoch, updates, train_loss, train_accuracy, val_loss, val_accuracy,
+    /// seconds.
     #[arg(long)]
     json: bool,
 }
@@ -79,7 +81,7 @@ pub fn run(cmd: BcCommand) -> anyhow::Result<()> {
 fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     let cfg = Config {
         epochs: a.epochs,
-        updates: a.updates,
+        updates: a.update_budget,
         batch_episodes: a.batch_episodes,
         hidden: a.hidden,
         head: a.head.iter().copied().filter(|&w| w > 0).collect(),
@@ -90,10 +92,10 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         seed: a.seed,
         ..Config::default()
     };
-    // Under --updates the number of epochs depends on the data: the first epoch's update
+    // Under --update-budget the number of epochs depends on the data: the first epoch's update
     // count (every epoch's) gives it.
     let bar = super::progress_bar(cfg.epochs as u64, "epochs");
-    let summary = train_dataset(&a.dataset, &cfg, &a.output, a.force, &mut |p| {
+    let summary = train_dataset(&a.dir, &cfg, &a.output, a.force, &mut |p| {
         if let Some(b) = &bar {
             if p.epoch == 1 {
                 b.set_length(cfg.epochs_for(p.updates) as u64);
@@ -114,7 +116,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         println!(
             "trained BC on {} ({} train / {} val episodes, {} epochs, best {}) in {:.1} s: \
              train loss {:.4} acc {:.3}, val loss {:.4} acc {:.3}; saved {}",
-            a.dataset.display(),
+            a.dir.display(),
             summary.train_episodes,
             summary.val_episodes,
             summary.epochs,

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use mpeds::data::card::{write_card, CardConfig, DEFAULT_LICENSE};
-use mpeds::data::Dataset;
+use crate::data::card::{write_card, CardConfig, DEFAULT_LICENSE};
+use crate::data::Dataset;
 
 /// Write a Hugging Face dataset card into a dataset: README.md and returns.svg.
 ///
@@ -38,7 +38,8 @@ pub struct Args {
     /// Replace a README.md or returns.svg that mpeds card did not write.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: readme, plot, episodes, transitions,
+    /// coverage, saco, sources.
     #[arg(long)]
     json: bool,
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use mpeds::data::concat::{concat, ConcatConfig};
+use crate::data::concat::{concat, ConcatConfig};
 
 /// Join datasets of one env into one, in the order given.
 ///
@@ -30,22 +30,22 @@ use mpeds::data::concat::{concat, ConcatConfig};
 #[command(verbatim_doc_comment)]
 pub struct Args {
     /// The datasets to join, in order.
-    #[arg(required = true)]
-    inputs: Vec<PathBuf>,
+    #[arg(required = true, value_name = "DIR")]
+    dirs: Vec<PathBuf>,
     /// Output dataset directory.
     #[arg(short, long)]
     output: PathBuf,
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: path, env, inputs, episodes, steps, ids_kept.
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = ConcatConfig {
-        inputs: args.inputs,
+        inputs: args.dirs,
         args: super::command_line(),
         force: args.force,
     };

@@ -7,8 +7,9 @@ use std::time::Instant;
 
 use clap::Args as ClapArgs;
 
-use mpeds::env::vec::{random_policy_returns, run_random};
-use mpeds::env::EnvKind;
+use crate::env::vec::{random_policy_returns, run_random};
+use crate::env::EnvKind;
+use crate::eval::mean_std;
 
 /// Run every env with random actions: returns beside JaxMARL's, and env-steps/s.
 ///
@@ -27,11 +28,35 @@ pub struct Args {
     /// Seed of the reset and action streams.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    #[command(flatten)]
+    prey: super::PreyArg,
+    /// Print one JSON object on stdout's last line: episodes, seed, envs (a list of
+    /// {env, skipped, team_return, first_agent, jaxmarl_first_agent, env_steps_per_s},
+    /// returns as {mean, std}).
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(serde::Serialize)]
+struct MeanStd {
+    mean: f64,
+    std: f64,
+}
+
+#[derive(serde::Serialize)]
+struct Row {
+    env: &'static str,
+    /// Why the env did not run (tag-paper without its prey).
+    skipped: Option<&'static str>,
+    team_return: Option<MeanStd>,
+    first_agent: Option<MeanStd>,
+    jaxmarl_first_agent: Option<MeanStd>,
+    env_steps_per_s: Option<f64>,
 }
 
 /// JaxMARL 0.2.0's random-policy return of the first agent (agent_0 or adversary_0),
 /// mean and std over 4096 episodes (docs/mpe.md §7.2).
-fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
+fn jaxmarl_random(kind: EnvKind) -> Option<(f64, f64)> {
     match kind {
         EnvKind::Spread => Some((-27.6, 8.3)),
         EnvKind::Reference => Some((-29.3, 10.7)),
@@ -41,6 +66,13 @@ fn jaxmarl_random(kind: EnvKind) -> Option<(f32, f32)> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    args.prey.apply();
+    let rows: Vec<Row> = EnvKind::ALL.iter().map(|&k| measure(k, &args)).collect();
+    if args.json {
+        let v = serde_json::json!({ "episodes": args.episodes, "seed": args.seed, "envs": rows });
+        println!("{v}");
+        return Ok(());
+    }
     println!(
         "random actions, {} episodes of 26 steps per env (seed {})",
         args.episodes, args.seed
@@ -49,46 +81,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "{:<10} {:>16} {:>18} {:>18} {:>14}",
         "env", "team return", "first agent's", "JaxMARL 0.2.0", "env-steps/s"
     );
-    for kind in EnvKind::ALL {
-        if mpeds::policy::prey::ensure(kind).is_err() {
-            println!(
-                "{:<10} (skipped: the paper's prey is not imported; mpeds prey import --help)",
-                kind.name()
-            );
+    let pm = |m: &Option<MeanStd>| {
+        m.as_ref()
+            .map(|m| format!("{:+.2} ± {:.1}", m.mean, m.std))
+            .unwrap_or_default()
+    };
+    for r in &rows {
+        if let Some(why) = r.skipped {
+            println!("{:<10} (skipped: {why})", r.env);
             continue;
         }
-        let spec = kind.scenario().spec().clone();
-        let na = spec.num_agents();
-        let per_agent = random_policy_returns(kind, args.episodes as usize, args.seed, 1024);
-        let team: Vec<f32> = per_agent
-            .chunks_exact(na)
-            .map(|r| spec.team_return(r))
-            .collect();
-        let first: Vec<f32> = per_agent.iter().step_by(na).copied().collect();
-        let (mean, std) = mean_std(&team);
-        let (mean0, std0) = mean_std(&first);
-        let jax = jaxmarl_random(kind)
-            .map(|(m, s)| format!("{m:+.2} ± {s:.1}"))
-            .unwrap_or_else(|| {
-                match kind {
-                    EnvKind::TagPaper => "(learned prey)",
-                    _ => "(scripted prey)",
-                }
-                .into()
-            });
-        let mut env = kind.vec_env(1024, args.seed);
-        let mut actions = Vec::new();
-        run_random(env.as_mut(), 26, &mut actions);
-        let t = Instant::now();
-        let n = run_random(env.as_mut(), 26 * 20, &mut actions);
-        let rate = n as f64 / t.elapsed().as_secs_f64();
+        let jax = match (&r.jaxmarl_first_agent, r.env) {
+            (Some(_), _) => pm(&r.jaxmarl_first_agent),
+            (None, "tag-paper") => "(learned prey)".into(),
+            (None, _) => "(scripted prey)".into(),
+        };
         println!(
             "{:<10} {:>16} {:>18} {:>18} {:>12.2} M",
-            kind.name(),
-            format!("{mean:+.2} ± {std:.1}"),
-            format!("{mean0:+.2} ± {std0:.1}"),
+            r.env,
+            pm(&r.team_return),
+            pm(&r.first_agent),
             jax,
-            rate / 1e6
+            r.env_steps_per_s.unwrap_or(0.0) / 1e6
         );
     }
     println!("team return: spread, reference: mean over agents; tag, tag-raw: the adversaries'.");
@@ -98,9 +112,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn mean_std(xs: &[f32]) -> (f64, f64) {
-    let n = xs.len() as f64;
-    let mean = xs.iter().map(|&x| x as f64).sum::<f64>() / n;
-    let var = xs.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n;
-    (mean, var.sqrt())
+fn measure(kind: EnvKind, args: &Args) -> Row {
+    let mut row = Row {
+        env: kind.name(),
+        skipped: None,
+        team_return: None,
+        first_agent: None,
+        jaxmarl_first_agent: jaxmarl_random(kind).map(|(mean, std)| MeanStd { mean, std }),
+        env_steps_per_s: None,
+    };
+    if crate::policy::prey::ensure(kind).is_err() {
+        row.skipped = Some("the paper's prey is not imported; mpeds prey import --help");
+        return row;
+    }
+    let spec = kind.scenario().spec().clone();
+    let na = spec.num_agents();
+    let per_agent = random_policy_returns(kind, args.episodes as usize, args.seed, 1024);
+    let (mean, std) = mean_std(per_agent.chunks_exact(na).map(|r| spec.team_return(r)));
+    row.team_return = Some(MeanStd { mean, std });
+    let (mean, std) = mean_std(per_agent.iter().step_by(na).copied());
+    row.first_agent = Some(MeanStd { mean, std });
+    let mut env = kind.vec_env(1024, args.seed);
+    let mut actions = Vec::new();
+    run_random(env.as_mut(), 26, &mut actions);
+    let t = Instant::now();
+    let n = run_random(env.as_mut(), 26 * 20, &mut actions);
+    row.env_steps_per_s = Some(n as f64 / t.elapsed().as_secs_f64());
+    row
 }

@@ -6,12 +6,14 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use clap::{Args, Subcommand};
 
-use mpeds::env::replay::{self, Report};
-use mpeds::env::{vec::run_random, EnvKind, EPISODE_LEN};
+use crate::env::replay::{self, Report};
+use crate::env::{vec::run_random, EnvKind, EPISODE_LEN};
 
 #[derive(Subcommand, Debug)]
 pub enum EnvCommand {
     /// List the environments: agents, observation dims, actions, episode length.
+    ///
+    /// Example: mpeds env list --json
     List(ListArgs),
     /// Replay JaxMARL recordings through the port and report the worst deviation per field.
     ///
@@ -27,13 +29,17 @@ pub enum EnvCommand {
     Check(CheckArgs),
     /// Measure env-steps/s with random actions and auto-reset; the last line is the rate.
     ///
+    /// The rate is the median of many short measurements of whole episodes, after a
+    /// warm-up; `cargo bench --bench env_step` measures the same loop with criterion.
+    ///
     /// Example: mpeds env bench --env spread --batch 1024 --seconds 3
     Bench(BenchArgs),
 }
 
 #[derive(Args, Debug)]
 pub struct ListArgs {
-    /// Print JSON instead of a table.
+    /// Print one JSON object on stdout's last line: envs, a list of {name, jaxmarl_id,
+    /// agents, obs_dims, num_actions, episode_len, summary} (instead of a table).
     #[arg(long)]
     json: bool,
 }
@@ -43,14 +49,14 @@ pub struct CheckArgs {
     /// Recording files (JSON).
     #[arg(required = true, value_name = "FILE")]
     files: Vec<PathBuf>,
-    /// Print the reports as JSON (one array).
+    /// Print one JSON object on stdout's last line: passed, recordings (a list of
+    /// each file's report: deviations per field, mismatches).
     #[arg(long)]
     json: bool,
 }
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// Environment: spread, reference, tag, tag-raw.
     #[arg(long, default_value = "spread")]
     env: EnvKind,
     /// Number of environments stepped together.
@@ -65,6 +71,12 @@ pub struct BenchArgs {
     /// Seed of the reset and action streams.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    #[command(flatten)]
+    prey: super::PreyArg,
+    /// Print one JSON object on stdout's last line: env, batch, threads, env_steps,
+    /// seconds, samples, min, median, max (env-steps/s).
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
@@ -91,7 +103,7 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
                 })
             })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&rows)?);
+        println!("{}", serde_json::json!({ "envs": rows }));
         return Ok(());
     }
     println!(
@@ -124,14 +136,15 @@ fn check(args: CheckArgs) -> anyhow::Result<()> {
     for f in &args.files {
         reports.push(replay::check_file(f)?);
     }
+    let failed = reports.iter().filter(|r| !r.passed()).count();
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&reports)?);
+        let v = serde_json::json!({ "passed": failed == 0, "recordings": reports });
+        println!("{v}");
     } else {
         for r in &reports {
             print_report(r);
         }
     }
-    let failed = reports.iter().filter(|r| !r.passed()).count();
     if failed > 0 {
         bail!(
             "{failed} of {} recordings deviate from JaxMARL beyond tolerance",
@@ -190,7 +203,8 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
             .context("starting the thread pool")?;
     }
     let batch = args.batch as usize;
-    mpeds::policy::prey::ensure(args.env).map_err(anyhow::Error::msg)?;
+    args.prey.apply();
+    crate::policy::prey::ensure(args.env).map_err(anyhow::Error::msg)?;
     let mut env = args.env.vec_env(batch, args.seed);
     let mut actions = Vec::new();
     // Chunks of whole episodes keep the auto-reset share the same in every measurement.
@@ -209,6 +223,15 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
     let elapsed = start.elapsed().as_secs_f64();
     rates.sort_by(|a, b| a.total_cmp(b));
     let median = rates[rates.len() / 2];
+    if args.json {
+        let v = serde_json::json!({
+            "env": args.env.name(), "batch": batch, "threads": rayon::current_num_threads(),
+            "env_steps": total, "seconds": elapsed, "samples": rates.len(),
+            "min": rates[0], "median": median, "max": rates[rates.len() - 1],
+        });
+        println!("{v}");
+        return Ok(());
+    }
     println!(
         "env {} batch {} threads {}: {} env-steps in {:.2} s over {} samples",
         args.env,

@@ -6,10 +6,10 @@ use std::path::PathBuf;
 use anyhow::bail;
 use clap::Args as ClapArgs;
 
-use mpeds::data::manifest::LineageStep;
-use mpeds::data::query::top_episodes;
-use mpeds::data::subset::write_subset;
-use mpeds::data::{schema, Dataset};
+use crate::data::filter::write_subset;
+use crate::data::manifest::LineageStep;
+use crate::data::returns::top_episodes;
+use crate::data::{schema, Dataset};
 
 /// Keep the episodes with the highest predicted return.
 ///
@@ -19,15 +19,15 @@ use mpeds::data::{schema, Dataset};
 /// scored first (mpeds score). --by ranks by another numeric episode column
 /// instead, e.g. --by true_return for the oracle filter.
 ///
-/// Example: mpeds filter --ratio 0.6 ds/spread/diversified -o ds/spread/diversified-0.6
+/// Example: mpeds filter ds/spread/diversified --ratio 0.6 -o ds/spread/diversified-0.6
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
+    /// The dataset directory.
+    dir: PathBuf,
     /// Share of episodes to keep, in (0, 1].
     #[arg(long)]
     ratio: f64,
-    /// The dataset directory.
-    dir: PathBuf,
     /// Output dataset directory.
     #[arg(short, long)]
     output: PathBuf,
@@ -37,7 +37,7 @@ pub struct Args {
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: path, episodes, steps, pairs.
     #[arg(long)]
     json: bool,
 }

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use clap::Args as ClapArgs;
 
-use mpeds::data::generate::{generate, GenerateConfig};
-use mpeds::env::EnvKind;
-use mpeds::policy::{self, EpsilonNoise, Policy, Unilateral};
+use crate::data::generate::{generate, GenerateConfig};
+use crate::env::EnvKind;
+use crate::policy::{self, EpsilonNoise, Policy, Unilateral};
 
 /// Roll a policy out for N episodes into a new dataset.
 ///
@@ -31,7 +31,6 @@ use mpeds::policy::{self, EpsilonNoise, Policy, Unilateral};
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
-    /// Environment: spread, reference, tag, tag-raw, tag-paper.
     #[arg(long)]
     env: EnvKind,
     /// The policy every agent follows.
@@ -61,7 +60,8 @@ pub struct Args {
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: path, env, episodes, steps,
+    /// mean_return, steps_bytes, seconds.
     #[arg(long)]
     json: bool,
     /// I/N: make only the I-th (0-based) of N contiguous parts of the --episodes
@@ -69,6 +69,8 @@ pub struct Args {
     /// dataset; `mpeds concat` joins the parts (byte-identical to one run).
     #[arg(long, value_name = "I/N", value_parser = parse_shard)]
     shard: Option<(u64, u64)>,
+    #[command(flatten)]
+    prey: super::PreyArg,
 }
 
 fn parse_shard(s: &str) -> Result<(u64, u64), String> {
@@ -90,11 +92,12 @@ fn parse_shard(s: &str) -> Result<(u64, u64), String> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    args.prey.apply();
     if !(0.0..=1.0).contains(&args.epsilon) {
         bail!("--epsilon must be in [0, 1], got {}", args.epsilon);
     }
     let kind = args.env;
-    mpeds::policy::prey::ensure(kind).map_err(anyhow::Error::msg)?;
+    crate::policy::prey::ensure(kind).map_err(anyhow::Error::msg)?;
     let spec = kind.scenario().spec().clone();
     let main = policy::load_with(&args.policy, kind, args.sample).map_err(anyhow::Error::msg)?;
     let deviator = match &args.deviate {

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use anyhow::bail;
 use clap::Args as ClapArgs;
 
-use mpeds::data::import::{from_edited, from_files, ForeignFiles, ImportSummary};
-use mpeds::env::EnvKind;
+use crate::data::import::{from_edited, from_files, ForeignFiles, ImportSummary};
+use crate::env::EnvKind;
 
 /// Make a dataset from tables written outside mpeds.
 ///
@@ -34,7 +34,7 @@ pub struct Args {
     /// A dataset directory (with its old manifest.json) whose tables were edited.
     #[arg(long, conflicts_with_all = ["env", "steps", "episodes", "pairs", "source"])]
     from: Option<PathBuf>,
-    /// The env of trajectories from other code: spread, reference, tag, tag-raw.
+    /// The env of trajectories from other code.
     #[arg(long, requires = "steps")]
     env: Option<EnvKind>,
     /// Steps from other code: one row per (episode, t) (schemas/import.md).
@@ -55,7 +55,8 @@ pub struct Args {
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: path, env, episodes, steps, pairs,
+    /// dropped_episodes, dropped_step_rows, dropped_pairs, dropped_columns.
     #[arg(long)]
     json: bool,
 }

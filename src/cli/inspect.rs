@@ -5,9 +5,9 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use mpeds::data::annotations::label_stats;
-use mpeds::data::query::{episode_column, return_stats};
-use mpeds::data::{parquet_rows, schema, Dataset, TableState, PAIRS_FILE};
+use crate::data::annotations::label_stats;
+use crate::data::returns::{episode_column, return_stats};
+use crate::data::{parquet_rows, schema, Dataset, TableState, PAIRS_FILE};
 
 /// Summarise a dataset per source: returns, steps, sizes.
 ///
@@ -26,7 +26,8 @@ use mpeds::data::{parquet_rows, schema, Dataset, TableState, PAIRS_FILE};
 pub struct Args {
     /// The dataset directory.
     dir: PathBuf,
-    /// Print JSON instead of tables.
+    /// Print one JSON object on stdout's last line: path, env, counts, sources,
+    /// tables, table_states, table_rows, labels (instead of tables).
     #[arg(long)]
     json: bool,
     /// Print the histogram even when not on a terminal.
@@ -75,7 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "table_rows": rows,
             "labels": labels,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        println!("{}", serde_json::to_string(&v)?);
         return Ok(());
     }
     println!(

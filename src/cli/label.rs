@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use mpeds::data::label::{label, LabelConfig, Teacher};
-use mpeds::data::Dataset;
-use mpeds::prefs::Normalize;
+use crate::data::label::{label, LabelConfig, Teacher};
+use crate::data::Dataset;
+use crate::prefs::Normalize;
 
 /// Simulate preference labels over pairs of episodes (reads true returns).
 ///
@@ -43,7 +43,8 @@ pub struct Args {
     /// How sharply the preference follows the return difference.
     #[arg(long, default_value_t = 5.0)]
     steepness: f64,
-    /// zscore or range.
+    /// How true returns are normalised before the sigmoid (zscore: the paper's
+    /// "standardised"; range: the reference code's R / (max - min)).
     #[arg(long, default_value = "zscore")]
     normalize: Normalize,
     /// Seed of the pair draws and the labels.
@@ -67,7 +68,8 @@ pub struct Args {
     /// Add to existing pairs.
     #[arg(long)]
     append: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: path, pairs, rows, total_rows, ties,
+    /// skipped, agreement_with_true_order.
     #[arg(long)]
     json: bool,
 }

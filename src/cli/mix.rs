@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use clap::Args as ClapArgs;
 
-use mpeds::data::mix::{mix, MixConfig, Recipe};
+use crate::data::mix::{mix, MixConfig, Recipe};
 
 /// Mix source datasets in given proportions (the paper's Table 1 recipes).
 ///
@@ -26,8 +26,9 @@ pub struct Args {
     /// Source datasets, NAME=DIR.
     #[arg(required = true, value_name = "NAME=DIR")]
     sources: Vec<String>,
-    /// A shipped recipe: diversified, mix-expert, pure-expert, mix-unilateral.
-    #[arg(long, conflicts_with = "ratios")]
+    /// A shipped recipe (datasets/recipes/).
+    #[arg(long, conflicts_with = "ratios",
+          value_parser = clap::builder::PossibleValuesParser::new(crate::data::mix::RECIPES.iter().map(|r| r.0)))]
     recipe: Option<String>,
     /// Custom proportions, e.g. expert=3,trivial=1.
     #[arg(long)]
@@ -44,7 +45,7 @@ pub struct Args {
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: path, env, episodes, composition.
     #[arg(long)]
     json: bool,
 }

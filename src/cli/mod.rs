@@ -1,5 +1,16 @@
 //! The command line: one file per verb, each a clap-derive struct whose doc comments
-//! are its help, and a `run` that calls the library.
+//! are its help, and a `run` that calls the library. It lives in the library (the
+//! binary only parses and prints errors) so that docs/cli.md is generated from it
+//! ([`markdown`]) and other front ends can run verbs in process.
+//!
+//! The grammar every verb follows: the dataset is the positional `DIR` (several:
+//! `DIR...`); a new output is `-o/--output` and `--force` replaces it; randomness is
+//! `--seed`; a reward-model directory is `--reward-model`; a policy is `--policy`;
+//! `--json` prints one JSON object on stdout's last line; an on/off setting is
+//! `--x/--no-x` (the last one given wins); options for experiments rather than
+//! everyday use are under the "Advanced" heading of `--help`.
+
+mod markdown;
 
 pub mod annotate;
 pub mod bc;
@@ -23,7 +34,13 @@ pub mod score;
 pub mod vdn;
 pub mod verify;
 
+use std::path::PathBuf;
+
 use clap::{Parser, Subcommand};
+
+use crate::env::EnvKind;
+
+pub use markdown::markdown;
 
 /// mpeds: offline multi-agent RL from human feedback on the Multi-Agent Particle Environment.
 ///
@@ -34,10 +51,83 @@ use clap::{Parser, Subcommand};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
-    /// The prey checkpoint `tag-paper` runs against (default: datasets/external/tag-paper-prey,
-    /// or $MPEDS_PREY); see `mpeds prey import --help`.
-    #[arg(long, global = true, value_name = "DIR")]
-    pub prey: Option<std::path::PathBuf>,
+}
+
+/// `--prey`, on the verbs that run an env (tag-paper needs the prey to step).
+#[derive(clap::Args, Debug, Default)]
+pub struct PreyArg {
+    /// The prey checkpoint `--env tag-paper` runs against (default: $MPEDS_PREY, else
+    /// datasets/external/tag-paper-prey); see `mpeds prey import --help`.
+    #[arg(long, value_name = "DIR", help_heading = "Environment")]
+    prey: Option<PathBuf>,
+}
+
+impl PreyArg {
+    /// Makes `--prey` the directory the prey is loaded from, if given.
+    pub fn apply(&self) {
+        if let Some(dir) = &self.prey {
+            crate::policy::prey::set_dir(dir.clone());
+        }
+    }
+}
+
+/// The env names for `--env`: parsed by [`EnvKind`]'s `FromStr` (JaxMARL's names are
+/// accepted too), listed from [`EnvKind::ALL`] in help and completions. A parser
+/// rather than a `ValueEnum`, so names with parameters can be added later.
+#[derive(Clone, Debug)]
+pub struct EnvParser;
+
+impl clap::builder::TypedValueParser for EnvParser {
+    type Value = EnvKind;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<EnvKind, clap::Error> {
+        let invalid = |what: &str| {
+            let mut e = clap::Error::new(clap::error::ErrorKind::InvalidValue).with_cmd(cmd);
+            if let Some(arg) = arg {
+                e.insert(
+                    clap::error::ContextKind::InvalidArg,
+                    clap::error::ContextValue::String(arg.to_string()),
+                );
+            }
+            e.insert(
+                clap::error::ContextKind::InvalidValue,
+                clap::error::ContextValue::String(what.to_string()),
+            );
+            e.insert(
+                clap::error::ContextKind::ValidValue,
+                clap::error::ContextValue::Strings(
+                    EnvKind::ALL.iter().map(|k| k.name().to_string()).collect(),
+                ),
+            );
+            e
+        };
+        let s = value
+            .to_str()
+            .ok_or_else(|| invalid(&value.to_string_lossy()))?;
+        s.parse().map_err(|_: String| invalid(s))
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        Some(Box::new(
+            EnvKind::ALL
+                .iter()
+                .map(|k| clap::builder::PossibleValue::new(k.name())),
+        ))
+    }
+}
+
+impl clap::builder::ValueParserFactory for EnvKind {
+    type Parser = EnvParser;
+    fn value_parser() -> EnvParser {
+        EnvParser
+    }
 }
 
 // A verb with an Args struct: its summary here (`about`), its long help from that
@@ -98,9 +188,6 @@ pub enum Command {
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    if let Some(dir) = cli.prey {
-        mpeds::policy::prey::set_dir(dir);
-    }
     match cli.command {
         Command::Prey(c) => prey::run(c),
         Command::Demo(a) => demo::run(a),

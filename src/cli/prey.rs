@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Args as ClapArgs, Subcommand};
 
-use mpeds::policy::prey::{self, CARD_KIND, DEFAULT_DIR, PAPER_PREY_SHA256, SOURCE_URL};
+use crate::policy::prey::{self, CARD_KIND, DEFAULT_DIR, PAPER_PREY_SHA256, SOURCE_URL};
 
 #[derive(Subcommand, Debug)]
 pub enum PreyCommand {
@@ -15,32 +15,36 @@ pub enum PreyCommand {
 
 /// Convert the reference code's learned tag prey into a mpeds checkpoint.
 ///
-/// The paper's tag tables were measured against a learned prey, the reference code's
+/// The paper's tag tables come from games against a learned prey, the reference code's
 /// `model/tag/fixed_good_agent.msgpack` (an ActorRNN: Dense 16→128, GRU 128, Dense
 /// 128→128, Dense 128→5; it samples its moves). Its repository has no licence, so
 /// mpeds does not ship it: download it once, then import it. The file's sha256 must
 /// be the paper's (ce98…707c) unless --any. The checkpoint goes to
 /// datasets/external/tag-paper-prey by default (git-ignored), where `--env tag-paper`
-/// finds it; `--prey DIR` (any verb) or $MPEDS_PREY point elsewhere.
+/// finds it; `--prey DIR` (on the verbs that run an env) or $MPEDS_PREY point elsewhere.
 ///
 /// Example:
 ///   curl -LO https://github.com/NataliaZhang/Jax-MARLHF/raw/main/model/tag/fixed_good_agent.msgpack
 ///   mpeds prey import fixed_good_agent.msgpack
-///   mpeds eval --env tag-paper datasets/policies/tag-paper/expert --episodes 1000
+///   mpeds eval --env tag-paper --policy datasets/policies/tag-paper/expert --episodes 1000
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct ImportArgs {
     /// The flax checkpoint (`flax.serialization.to_bytes` of the ActorRNN's variables).
     file: PathBuf,
     /// Output directory (model.safetensors and card.json).
-    #[arg(short, long, default_value = DEFAULT_DIR)]
-    out: PathBuf,
+    #[arg(short, long, value_name = "DIR", default_value = DEFAULT_DIR)]
+    output: PathBuf,
     /// Accept a file that is not the paper's prey (same architecture, other weights).
     #[arg(long)]
     any: bool,
     /// Replace an existing checkpoint in the output directory.
     #[arg(long)]
     force: bool,
+    /// Print one JSON object on stdout's last line: path, file, sha256, bytes, parameters,
+    /// paper_prey.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(cmd: PreyCommand) -> anyhow::Result<()> {
@@ -50,11 +54,11 @@ pub fn run(cmd: PreyCommand) -> anyhow::Result<()> {
 }
 
 fn import(args: ImportArgs) -> anyhow::Result<()> {
-    let weights = args.out.join(mpeds::nn::WEIGHTS_FILE);
+    let weights = args.output.join(crate::nn::WEIGHTS_FILE);
     if weights.exists() && !args.force {
         anyhow::bail!(
             "{} already holds a checkpoint (--force replaces it)",
-            args.out.display()
+            args.output.display()
         );
     }
     let imported = prey::import_flax(&args.file, args.any).map_err(anyhow::Error::msg)?;
@@ -71,8 +75,17 @@ fn import(args: ImportArgs) -> anyhow::Result<()> {
         },
         "mpeds_version": env!("CARGO_PKG_VERSION"),
     });
-    prey::save(&args.out, &imported.net, &card).map_err(anyhow::Error::msg)?;
+    prey::save(&args.output, &imported.net, &card).map_err(anyhow::Error::msg)?;
     let params: usize = imported.net.tensors().iter().map(|t| t.len()).sum();
+    if args.json {
+        let v = serde_json::json!({
+            "path": args.output.display().to_string(), "file": args.file.display().to_string(),
+            "sha256": imported.sha256, "bytes": imported.bytes, "parameters": params,
+            "paper_prey": paper,
+        });
+        println!("{v}");
+        return Ok(());
+    }
     println!(
         "imported {} ({} bytes, {} parameters{}) into {}",
         args.file.display(),
@@ -83,7 +96,7 @@ fn import(args: ImportArgs) -> anyhow::Result<()> {
         } else {
             ", not the paper's prey (--any)"
         },
-        args.out.display()
+        args.output.display()
     );
     Ok(())
 }

@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use mpeds::active::{query_dataset, QueryConfig, Strategy};
-use mpeds::data::Dataset;
-use mpeds::reward_model::RewardModel;
+use crate::active::{query_dataset, QueryConfig, Strategy};
+use crate::data::Dataset;
+use crate::reward_model::RewardModel;
 
 /// Choose the pairs of episodes to label next, where a reward model is least sure.
 ///
@@ -23,16 +23,16 @@ use mpeds::reward_model::RewardModel;
 /// metadata) through a temporary file and a rename. Then `mpeds label --queries
 /// OUTPUT` (simulated) or `mpeds annotate --queries OUTPUT` (a person) asks them.
 ///
-/// Example: mpeds query ds/div --model models/rm-ens --strategy disagreement --n 500 --seed 1 -o q.parquet
+/// Example: mpeds query ds/div --reward-model models/rm-ens --strategy disagreement --n 500 --seed 1 -o q.parquet
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
     /// The dataset directory (read only).
     dir: PathBuf,
     /// The reward-model directory (mpeds reward train); not needed for uniform.
-    #[arg(long)]
-    model: Option<PathBuf>,
-    /// uniform, disagreement or entropy.
+    #[arg(long, value_name = "DIR")]
+    reward_model: Option<PathBuf>,
+    /// How candidates are ranked (see above).
     #[arg(long)]
     strategy: Strategy,
     /// Pairs to choose.
@@ -54,7 +54,8 @@ pub struct Args {
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: path, strategy, queries, pool,
+    /// labelled, ensemble, mean_score, pool_mean_score.
     #[arg(long)]
     json: bool,
 }
@@ -69,7 +70,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
     let ds = Dataset::open(&args.dir)?;
-    let model = args.model.as_deref().map(RewardModel::load).transpose()?;
+    let model = args
+        .reward_model
+        .as_deref()
+        .map(RewardModel::load)
+        .transpose()?;
     let s = query_dataset(&ds, model.as_ref(), &cfg, &args.output, args.force)?;
     if args.json {
         println!("{}", serde_json::to_string(&s)?);

@@ -47,14 +47,28 @@ pub struct Args {
     /// The active-learning results of `make active`, not the paper's tables.
     #[arg(long)]
     active: bool,
+    /// Print one JSON object on stdout's last line: tables, plots (the files written).
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let written = if args.active {
-        mpeds::report::write_active(&args.results, args.note.as_deref())?
+        crate::report::write_active(&args.results, args.note.as_deref())?
     } else {
-        mpeds::report::write(&args.results, args.note.as_deref())?
+        crate::report::write(&args.results, args.note.as_deref())?
     };
+    if args.json {
+        let plots: Vec<String> = written
+            .plots
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        let v =
+            serde_json::json!({ "tables": written.tables.display().to_string(), "plots": plots });
+        println!("{v}");
+        return Ok(());
+    }
     println!(
         "wrote {} and {} plots",
         written.tables.display(),

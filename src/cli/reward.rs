@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 
-use mpeds::data::Dataset;
-use mpeds::train::reward::{self, Config, InputKind, ModelKind, Progress};
+use crate::data::Dataset;
+use crate::train::reward::{self, Config, InputKind, ModelKind, Progress};
 
 #[derive(Subcommand, Debug)]
 pub enum RewardCommand {
@@ -20,10 +20,10 @@ pub enum RewardCommand {
 /// after training, for the card's report only.
 ///
 /// Episodes are held out (--val-fraction) with every pair touching them. Training is
-/// budgeted by updates (--updates), not passes: the held-out loss is evaluated every
-/// --eval-every updates, training stops after --patience evaluations without a lower
-/// one and keeps the best, so small and large datasets both train until they stop
-/// improving. MODEL/card.json reports held-out pair accuracy, accuracy against noiseless
+/// budgeted by updates (--max-updates), not passes: the held-out loss is evaluated
+/// every --eval-every updates, training stops after --patience evaluations without a
+/// lower one and keeps the best, so small and large datasets both train until they
+/// stop improving. MODEL/card.json reports held-out pair accuracy, accuracy against noiseless
 /// labels, Pearson and Spearman correlation of predicted with true returns on the
 /// held-out episodes, the config and the dataset's lineage.
 ///
@@ -36,16 +36,16 @@ pub enum RewardCommand {
 /// default) is the single model.
 ///
 /// Defaults: MLP 128 for spread and MLP 64 for reference on joint input, with plain
-/// alpha = 1 (the paper's alpha / Var(r) ranked held-out episodes worse on every env
-/// measured); for tag a per-agent MLP 64 with alpha = 0 (its contact reward is a sum
-/// over adversaries, on one step and off the next); the distances as input everywhere
-/// (results/README.md has the measurements); AdamW lr 1e-3
-/// (cosine, restarted every 200 updates), weight decay 1e-4, eps 1e-5, clip 0.5; 256
-/// episodes per minibatch; at most 10,000 updates, evaluated every 200, patience 4.
+/// alpha = 1; for tag a per-agent MLP 64 with alpha = 0 (its contact reward is a sum
+/// over adversaries, on one step and off the next); the distances as input everywhere;
+/// AdamW lr 1e-3 (cosine, restarted every 200 updates), weight decay 1e-4, eps 1e-5,
+/// clip 0.5; 256 episodes per minibatch; at most 10,000 updates, evaluated every 200,
+/// patience 4. docs/measurements.md has the measurements behind them.
 ///
-/// Example: mpeds reward train ds/spread/diversified -o models/spread-div-rm
-///          mpeds reward train ds/spread/diversified --model linear -o models/spread-div-linear
-///          mpeds reward train ds/spread/diversified --ensemble 5 -o models/spread-div-ens
+/// Examples:
+///   mpeds reward train ds/spread/diversified -o models/spread-div-rm
+///   mpeds reward train ds/spread/diversified --arch linear -o models/spread-div-linear
+///   mpeds reward train ds/spread/diversified --ensemble 5 -o models/spread-div-ens
 #[derive(Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct TrainArgs {
@@ -54,81 +54,81 @@ pub struct TrainArgs {
     /// Output model directory.
     #[arg(short, long)]
     output: PathBuf,
-    /// mlp, gru or linear (default: mlp). linear is
-    /// the Bradley–Terry baseline: logistic regression (linfa) on differences of
-    /// episode-summed step features; --hidden, --alpha and the optimiser flags do not
-    /// apply to it.
+    /// The network: mlp, gru, or linear, the Bradley–Terry baseline (logistic
+    /// regression, linfa, on differences of episode-summed step features; --hidden,
+    /// --alpha and the optimiser flags do not apply to it) [default: mlp].
     #[arg(long)]
-    model: Option<ModelKind>,
-    /// joint (all agents at once; the default for spread and reference) or per-agent
-    /// (r(o_i, a_i) summed over agents; the default for tag).
+    arch: Option<ModelKind>,
+    /// joint: all agents at once (the default for spread and reference); per-agent:
+    /// r(o_i, a_i) summed over agents (the default for tag).
     #[arg(long)]
     input: Option<InputKind>,
-    /// Hidden width (default: 128 for spread, 64 otherwise).
+    /// Hidden width [default: 128 for spread, 64 otherwise].
     #[arg(long)]
     hidden: Option<usize>,
-    /// Weight of the temporal smoothness term (default: 1; 0 for tag).
+    /// Weight of the temporal smoothness term [default: 1; 0 for tag].
     #[arg(long)]
     alpha: Option<f32>,
-    /// Use plain alpha, not alpha / Var(r) (the reference code's form; the default).
-    #[arg(long, conflicts_with = "var_scale")]
-    no_var_scale: bool,
-    /// Use alpha / Var(r) (the paper's eq. 1).
-    #[arg(long)]
-    var_scale: bool,
-    /// The budget: at most this many updates.
-    #[arg(long)]
-    updates: Option<u64>,
-    /// Updates between held-out evaluations.
-    #[arg(long)]
-    eval_every: Option<u64>,
-    /// Stop after this many evaluations without a lower held-out loss (0: never).
-    #[arg(long)]
-    patience: Option<usize>,
-    /// At most this many passes over the training episodes as well.
-    #[arg(long)]
-    epochs: Option<usize>,
-    /// Share of episodes held out, in [0, 1).
-    #[arg(long, default_value_t = 0.1)]
-    val_fraction: f64,
-    /// Episodes per minibatch.
-    #[arg(long)]
-    batch_episodes: Option<usize>,
-    /// Peak learning rate.
-    #[arg(long)]
-    lr: Option<f32>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
     /// Members of a bootstrap ensemble (1: a single model).
     #[arg(long, default_value_t = 1)]
     ensemble: usize,
-    /// Train on observations normalised to zero mean and unit variance over the
-    /// training episodes (folded into the first layer: the model reads raw ones).
-    /// Leaves the distances out.
-    #[arg(long, conflicts_with = "no_normalize_input")]
-    normalize_input: bool,
-    /// Train on the raw observations.
+    /// At most this many updates (early stopping may end sooner) [default: 10000].
+    #[arg(long, value_name = "N")]
+    max_updates: Option<u64>,
+    /// At most this many passes over the training episodes as well.
     #[arg(long)]
-    no_normalize_input: bool,
-    /// Leave the actions out of the input: a reward of the observations alone.
-    #[arg(long, conflicts_with = "with_actions")]
-    no_actions: bool,
-    /// Input the actions beside the observations.
+    epochs: Option<usize>,
+    /// Stop after this many evaluations without a lower held-out loss (0: never).
     #[arg(long)]
-    with_actions: bool,
-    /// Input the lengths of the observation's relative positions (agent to landmark,
-    /// agent to agent) beside it (the default).
-    #[arg(long, conflicts_with = "no_distances")]
-    distances: bool,
-    /// Input the observations without their distances.
+    patience: Option<usize>,
+    /// Share of episodes held out, in [0, 1).
+    #[arg(long, default_value_t = 0.1)]
+    val_fraction: f64,
+    /// Episodes per minibatch [default: 256].
     #[arg(long)]
-    no_distances: bool,
+    batch_episodes: Option<usize>,
+    /// Peak learning rate [default: 1e-3].
+    #[arg(long)]
+    lr: Option<f32>,
+    /// Seed of the held-out split, the initialisation and the minibatches.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
     /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: path, env, model, input,
+    /// ensemble (when above 1), train_episodes, train_pairs, val_pairs, best_updates,
+    /// updates, seconds, metrics.
     #[arg(long)]
     json: bool,
+    /// Updates between held-out evaluations [default: 200].
+    #[arg(long, help_heading = "Advanced")]
+    eval_every: Option<u64>,
+    /// Smoothness weight alpha / Var(r), the paper's eq. 1 (--no-var-scale: plain
+    /// alpha, the reference code's form and the default).
+    #[arg(long, overrides_with = "no_var_scale", help_heading = "Advanced")]
+    var_scale: bool,
+    #[arg(long, overrides_with = "var_scale", hide = true)]
+    no_var_scale: bool,
+    /// Train on observations normalised to zero mean and unit variance over the
+    /// training episodes (folded into the first layer: the model reads raw ones);
+    /// leaves the distances out unless --distances is given too.
+    #[arg(long, overrides_with = "no_normalize_input", help_heading = "Advanced")]
+    normalize_input: bool,
+    #[arg(long, overrides_with = "normalize_input", hide = true)]
+    no_normalize_input: bool,
+    /// Input the actions beside the observations (the default); --no-actions: a
+    /// reward of the observations alone.
+    #[arg(long, overrides_with = "no_actions", help_heading = "Advanced")]
+    actions: bool,
+    #[arg(long, overrides_with = "actions", hide = true)]
+    no_actions: bool,
+    /// Input the lengths of the observation's relative positions (agent to landmark,
+    /// agent to agent) beside it (the default); --no-distances leaves them out.
+    #[arg(long, overrides_with = "no_distances", help_heading = "Advanced")]
+    distances: bool,
+    #[arg(long, overrides_with = "distances", hide = true)]
+    no_distances: bool,
 }
 
 pub fn run(cmd: RewardCommand) -> anyhow::Result<()> {
@@ -140,7 +140,7 @@ pub fn run(cmd: RewardCommand) -> anyhow::Result<()> {
 fn train(args: TrainArgs) -> anyhow::Result<()> {
     let ds = Dataset::open(&args.dir)?;
     let mut cfg = Config::for_env(ds.env());
-    if let Some(m) = args.model {
+    if let Some(m) = args.arch {
         cfg.model = m;
     }
     if let Some(i) = args.input {
@@ -155,7 +155,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     if args.no_var_scale || args.var_scale {
         cfg.var_scale = args.var_scale;
     }
-    if let Some(u) = args.updates {
+    if let Some(u) = args.max_updates {
         cfg.updates = u;
     }
     if let Some(e) = args.eval_every {
@@ -179,8 +179,8 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     if args.normalize_input || args.no_normalize_input {
         cfg.normalize_input = args.normalize_input;
     }
-    if args.no_actions || args.with_actions {
-        cfg.actions = args.with_actions;
+    if args.no_actions || args.actions {
+        cfg.actions = args.actions;
     }
     // The env's defaults have the distances. They are lengths of raw positions: asked
     // for normalised input alone, they are left out (asked for both, the config refuses).

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use mpeds::data::Dataset;
-use mpeds::reward_model::RewardModel;
+use crate::data::Dataset;
+use crate::reward_model::RewardModel;
 
 /// Fill pred_reward (per step) and pred_return (per episode) from a reward model.
 ///
@@ -15,22 +15,22 @@ use mpeds::reward_model::RewardModel;
 /// manifest last), and the manifest's lineage records a `score` step with the
 /// model's path and weights hash. Then `mpeds filter --ratio R` keeps the best.
 ///
-/// Example: mpeds score --model models/spread-div-rm ds/spread/diversified
+/// Example: mpeds score --reward-model models/spread-div-rm ds/spread/diversified
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
-    /// The reward-model directory (mpeds reward train).
-    #[arg(long)]
-    model: PathBuf,
     /// The dataset directory (modified in place).
     dir: PathBuf,
-    /// Print the summary as JSON.
+    /// The reward-model directory (mpeds reward train).
+    #[arg(long, value_name = "DIR")]
+    reward_model: PathBuf,
+    /// Print one JSON object on stdout's last line: path, episodes, steps, mean_pred_return.
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let model = RewardModel::load(&args.model)?;
+    let model = RewardModel::load(&args.reward_model)?;
     let ds = Dataset::open(&args.dir)?;
     let s = model.score_dataset(&ds, &super::command_line())?;
     if args.json {
@@ -41,7 +41,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             s.episodes,
             s.steps,
             s.path,
-            args.model.display(),
+            args.reward_model.display(),
             s.mean_pred_return
         );
     }

@@ -5,10 +5,10 @@ use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 
-use mpeds::data::Dataset;
-use mpeds::env::EnvKind;
-use mpeds::train::offline_vdn as offline;
-use mpeds::train::vdn::{train_dir, Config, UpdateConfig};
+use crate::data::Dataset;
+use crate::env::EnvKind;
+use crate::train::offline_vdn as offline;
+use crate::train::vdn::{train_dir, Config, UpdateConfig};
 
 #[derive(Subcommand, Debug)]
 pub enum VdnCommand {
@@ -61,12 +61,12 @@ pub enum VdnCommand {
 #[derive(Args, Debug)]
 pub struct FinetuneArgs {
     /// The dataset directory (its observations and actions).
-    dataset: PathBuf,
+    dir: PathBuf,
     /// Reward model directory from `mpeds reward train`.
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     reward_model: PathBuf,
     /// Reference policy from `mpeds bc train` (π_ref of the KL term).
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     reference: PathBuf,
     /// KL coefficient β [default: 1; tag 10].
     #[arg(long)]
@@ -80,39 +80,44 @@ pub struct FinetuneArgs {
     /// Hidden widths of the agent network.
     #[arg(long, value_delimiter = ',', default_value = "64,64")]
     hidden: Vec<usize>,
+    /// Learning rate (Adam).
     #[arg(long, default_value_t = 1e-3)]
     lr: f32,
-    /// Updates between hard target-network copies (the reference code: 3).
-    #[arg(long, default_value_t = 200)]
-    target_update_interval: u64,
-    /// Weight of a conservative (CQL) penalty on Q of actions the data did not take (0: the reference code's plain double-Q).
-    #[arg(long, default_value_t = 3.0)]
-    cql: f32,
     /// Discrete BCQ's τ: targets and the greedy action use only actions with
     /// π_ref(a|o) ≥ τ·max π_ref (0: off, the reference code's unconstrained argmax)
     /// [default: 0.6; tag 0.9].
     #[arg(long)]
     support_threshold: Option<f32>,
-    /// τ of the checkpoint's greedy action only, when it should differ from
-    /// --support-threshold (which the training targets use); training is unchanged
-    /// (0: an unconstrained greedy action, no support/) [default: --support-threshold].
-    #[arg(long)]
-    act_threshold: Option<f32>,
+    /// Seed of the initialisation and the minibatches.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output model directory.
     #[arg(short, long)]
     output: PathBuf,
+    /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Print the summary as JSON.
+    /// Print one JSON object on stdout's last line: episodes, updates, final_loss,
+    /// reward ({pred_mean, pred_std, kl_mean, kl_clipped_high, team_reward_mean}),
+    /// seconds.
     #[arg(long)]
     json: bool,
+    /// Updates between hard target-network copies (the reference code: 3).
+    #[arg(long, default_value_t = 200, help_heading = "Advanced")]
+    target_update_interval: u64,
+    /// Weight of a conservative (CQL) penalty on Q of actions the data did not take
+    /// (0: the reference code's plain double-Q).
+    #[arg(long, default_value_t = 3.0, help_heading = "Advanced")]
+    cql: f32,
+    /// τ of the checkpoint's greedy action only, when it should differ from
+    /// --support-threshold (which the training targets use); training is unchanged
+    /// (0: an unconstrained greedy action, no support/) [default: --support-threshold].
+    #[arg(long, help_heading = "Advanced")]
+    act_threshold: Option<f32>,
 }
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// Environment: spread, reference, tag, tag-raw.
     #[arg(long)]
     env: EnvKind,
     /// Environment steps to train for.
@@ -164,29 +169,32 @@ pub struct TrainArgs {
     /// Share of the iterations the guide collects.
     #[arg(long, default_value_t = 0.5)]
     guide_fraction: f64,
-    /// Fixed parts each update's batch is cut into, run side by side, their gradients
-    /// summed in order: the weights are the same for any thread count, but not across
-    /// shard counts. 1 (the shipped policies' update) by default: 2 measured only ~5 %
-    /// faster on spread (11.4 s against 12.0 s for 1.5e6 env steps), the update being
-    /// too small (0.12 GFLOP) to split well over this machine's two cores.
-    #[arg(long, default_value_t = Config::default().learner.shards)]
-    shards: usize,
-    /// Collect each iteration's episodes while the learner takes its updates on the
-    /// replay so far (one block of lag; the same weights for any thread count). Off by
-    /// default: collection is a small share of a run, and on spread the overlap
-    /// measured slower than collecting, then learning (23.6 s against 20.9 s for 1.5e6
-    /// env steps).
-    #[arg(long)]
-    overlap: bool,
+    /// Seed of the resets, the exploration and the initialisation.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output directory.
     #[arg(short, long)]
     output: PathBuf,
+    /// Replace the output if it exists.
     #[arg(long)]
     force: bool,
+    /// Print one JSON object on stdout's last line: checkpoints (a list of {path,
+    /// test_return, updates, env_steps}), best_test_return, final_test_return, updates,
+    /// env_steps, episodes, guided_episodes, seconds.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    prey: super::PreyArg,
+    /// Fixed parts each update's batch is cut into, run side by side, their gradients
+    /// summed in order: the weights are the same for any thread count, but not across
+    /// shard counts (1: the shipped policies' update). Worth more than 1 only on more
+    /// cores than two (docs/measurements.md).
+    #[arg(long, default_value_t = Config::default().learner.shards, help_heading = "Advanced")]
+    shards: usize,
+    /// Collect each iteration's episodes while the learner takes its updates on the
+    /// replay so far (one block of lag; the same weights for any thread count).
+    #[arg(long, help_heading = "Advanced")]
+    overlap: bool,
 }
 
 pub fn run(cmd: VdnCommand) -> anyhow::Result<()> {
@@ -197,7 +205,8 @@ pub fn run(cmd: VdnCommand) -> anyhow::Result<()> {
 }
 
 fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
-    mpeds::policy::prey::ensure(a.env).map_err(anyhow::Error::msg)?;
+    a.prey.apply();
+    crate::policy::prey::ensure(a.env).map_err(anyhow::Error::msg)?;
     let cfg = Config {
         timesteps: a.timesteps,
         num_envs: a.num_envs,
@@ -258,7 +267,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
 }
 
 fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
-    let kind = Dataset::open(&a.dataset)?.env();
+    let kind = Dataset::open(&a.dir)?.env();
     let defaults = offline::Config::for_env(kind);
     let cfg = offline::Config {
         updates: a.updates.unwrap_or(defaults.updates),
@@ -278,7 +287,7 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
     };
     let bar = super::progress_bar(cfg.updates, "updates");
     let summary = offline::finetune_dir(
-        &a.dataset,
+        &a.dir,
         &a.reward_model,
         &a.reference,
         &cfg,
@@ -300,7 +309,7 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
         println!(
             "fine-tuned VDN on {} ({} episodes, {} updates, β {}) in {:.1} s: final TD loss {:.4}, \
              mean KL term {:+.3}; saved {}",
-            a.dataset.display(),
+            a.dir.display(),
             summary.episodes,
             summary.updates,
             cfg.beta,

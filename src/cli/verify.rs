@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use mpeds::data::{verify::verify, Dataset};
+use crate::data::{verify::verify, Dataset};
 
 /// Check a dataset's hashes and invariants.
 ///
@@ -17,25 +17,32 @@ use mpeds::data::{verify::verify, Dataset};
 #[command(verbatim_doc_comment)]
 pub struct Args {
     /// Dataset directories.
-    #[arg(required = true)]
+    #[arg(required = true, value_name = "DIR")]
     dirs: Vec<PathBuf>,
-    /// Print the reports as JSON lines.
+    /// Print one JSON object on stdout's last line: datasets, a list of {path, env,
+    /// episodes, steps, pairs, tables_checked}, one per DIR.
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut reports = Vec::new();
     for dir in &args.dirs {
         let r = verify(&Dataset::open(dir)?)?;
-        if args.json {
-            println!("{}", serde_json::to_string(&r)?);
-        } else {
+        if !args.json {
             let pairs = r.pairs.map(|p| format!(", {p} pairs")).unwrap_or_default();
             println!(
                 "{}: ok ({}, {} episodes, {} steps{pairs}; hashes match)",
                 r.path, r.env, r.episodes, r.steps
             );
         }
+        reports.push(r);
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string(&serde_json::json!({ "datasets": reports }))?
+        );
     }
     Ok(())
 }

@@ -18,7 +18,7 @@ use std::path::Path;
 use arrow::array::{Array, AsArray, FixedSizeListArray};
 use arrow::datatypes::{Float32Type, UInt32Type, UInt8Type};
 
-use super::query::{return_stats, ReturnStats};
+use super::returns::{return_stats, ReturnStats};
 use super::schema::{self as col, Column};
 use super::{atomic_write, DataError, Dataset, Result};
 use super::{EPISODES_FILE, MANIFEST_FILE, PAIRS_FILE, STEPS_FILE};
@@ -80,8 +80,8 @@ impl Coverage {
 /// for every f32 input, where numpy multiplies in the array's f32; so a value within
 /// an f32 rounding error of a half-way point can round the other way there. −0.0 and
 /// 0.0 (and anything that rounds to either) are one value, as in numpy's
-/// comparisons; every NaN is one value. A row's key is [`RowHash`] of the rounded
-/// values and the actions: with 128 bits, a collision among 10⁶ rows has a chance
+/// comparisons; every NaN is one value. A row's key is [`row_key`] of the rounded
+/// values and the actions (blake3): with 128 bits, a collision among 10⁶ rows has a chance
 /// of about 10¹²/2¹²⁹.
 #[derive(Clone, Debug, Default)]
 pub struct CoverageCounter {
@@ -117,64 +117,18 @@ pub fn rounded_bits(x: f32) -> u64 {
     }
 }
 
-/// The 128-bit key of one joint (observation, action) row.
+/// The 128-bit key of one joint (observation, action) row: blake3 of the rounded
+/// values, a separator and the actions, so a row's two parts cannot trade places.
 pub fn row_key(obs: &[f32], action: &[u8]) -> u128 {
-    let mut h = RowHash::new();
+    let mut h = blake3::Hasher::new();
     for &x in obs {
-        h.word(rounded_bits(x));
+        h.update(&rounded_bits(x).to_le_bytes());
     }
-    // A separator, then the actions: a row's two parts cannot trade places.
-    h.word(u64::MAX);
-    for &a in action {
-        h.word(a as u64);
-    }
-    h.finish()
-}
-
-/// A small fixed hash (no seed from the process, no dependency): two 64-bit lanes,
-/// each a chain of murmur3's `fmix64` over the words, with different constants;
-/// the length is folded in at the end. Not cryptographic; deterministic everywhere.
-pub struct RowHash {
-    a: u64,
-    b: u64,
-    n: u64,
-}
-
-fn fmix64(mut k: u64) -> u64 {
-    k ^= k >> 33;
-    k = k.wrapping_mul(0xff51_afd7_ed55_8ccd);
-    k ^= k >> 33;
-    k = k.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-    k ^ (k >> 33)
-}
-
-impl RowHash {
-    pub fn new() -> RowHash {
-        RowHash {
-            a: 0x243f_6a88_85a3_08d3,
-            b: 0x1319_8a2e_0370_7344,
-            n: 0,
-        }
-    }
-
-    pub fn word(&mut self, w: u64) {
-        self.a = fmix64(self.a ^ w).wrapping_add(0x9e37_79b9_7f4a_7c15);
-        self.b = fmix64(self.b.wrapping_add(w.wrapping_mul(0xa076_1d64_78bd_642f))).rotate_left(27)
-            ^ 0xe703_7ed1_a0b4_28db;
-        self.n += 1;
-    }
-
-    pub fn finish(&self) -> u128 {
-        let hi = fmix64(self.a ^ self.n);
-        let lo = fmix64(self.b ^ self.n.rotate_left(32) ^ 0x8ebc_6af0_9c88_c6e3);
-        ((hi as u128) << 64) | lo as u128
-    }
-}
-
-impl Default for RowHash {
-    fn default() -> Self {
-        RowHash::new()
-    }
+    h.update(&u64::MAX.to_le_bytes());
+    h.update(action);
+    let mut key = [0u8; 16];
+    h.finalize_xof().fill(&mut key);
+    u128::from_le_bytes(key)
 }
 
 /// What `write_card` wrote, for the command line.

@@ -10,8 +10,7 @@ use std::sync::mpsc::sync_channel;
 use std::sync::Arc;
 
 use arrow::array::{
-    ArrayRef, FixedSizeListArray, Float32Array, RecordBatch, StringArray, UInt16Array, UInt32Array,
-    UInt64Array, UInt8Array,
+    ArrayRef, FixedSizeListArray, Float32Array, RecordBatch, UInt16Array, UInt32Array, UInt8Array,
 };
 use arrow::datatypes::{DataType, Field};
 
@@ -141,48 +140,33 @@ fn episodes_batch(
     policy: &str,
     block: &Episodes,
 ) -> RecordBatch {
-    let (n, d, c) = (dims.agents, dims.obs_dim, block.count);
+    let c = block.count;
     let ids: Vec<u32> = (0..c as u64)
         .map(|k| (block.first_episode + k) as u32)
         .collect();
     let (team, agent) = episode_returns(spec, block);
-    let (dev, dev_policy) = match &cfg.deviator {
-        Some((a, p)) => (
-            UInt8Array::from(vec![Some(*a); c]),
-            StringArray::from(vec![Some(p.as_str()); c]),
-        ),
-        None => (UInt8Array::new_null(c), StringArray::new_null(c)),
+    let (deviator, deviator_policy) = match &cfg.deviator {
+        Some((a, p)) => (Some(*a), Some(p.clone())),
+        None => (None, None),
     };
-    let columns: Vec<ArrayRef> = vec![
-        Arc::new(UInt32Array::from(ids.clone())),
-        Arc::new(StringArray::from(vec![cfg.source.as_str(); c])),
-        Arc::new(StringArray::from(vec![policy; c])),
-        Arc::new(dev),
-        Arc::new(dev_policy),
-        Arc::new(UInt64Array::from(vec![cfg.seed; c])),
-        Arc::new(UInt64Array::from(
-            (0..c as u64)
-                .map(|k| block.first_episode + k)
-                .collect::<Vec<_>>(),
-        )),
-        Arc::new(UInt32Array::from(ids)),
-        Arc::new(UInt16Array::from(vec![EPISODE_LEN as u16; c])),
-        Arc::new(Float32Array::from(team)),
-        Arc::new(fsl(
-            Arc::new(Float32Array::from(agent)),
-            DataType::Float32,
-            n,
-        )),
-        Arc::new(Float32Array::new_null(c)),
-        Arc::new(fsl(
-            Arc::new(Float32Array::from(block.final_obs.clone())),
-            DataType::Float32,
-            n * d,
-        )),
-        Arc::new(Float32Array::new_null(c)),
-    ];
-    RecordBatch::try_new(schema::arrow_schema(schema::EPISODES, dims), columns)
-        .expect("columns match the schema")
+    schema::EpisodeColumns {
+        episode: ids.clone(),
+        source: vec![cfg.source.clone(); c],
+        policy: vec![policy.to_string(); c],
+        deviator: vec![deviator; c],
+        deviator_policy: vec![deviator_policy; c],
+        seed: vec![cfg.seed; c],
+        stream_episode: (0..c as u64).map(|k| block.first_episode + k).collect(),
+        origin_episode: ids,
+        length: vec![EPISODE_LEN as u16; c],
+        true_return: team,
+        true_agent_return: agent,
+        final_obs: block.final_obs.clone(),
+        pred_return: None,
+        pred_return_std: None,
+    }
+    .batch(dims)
+    .expect("columns match the schema")
 }
 
 /// Generate `cfg.episodes` episodes of `policy` into the new dataset `out`.

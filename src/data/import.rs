@@ -18,8 +18,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow::array::{
-    Array, ArrayRef, AsArray, BooleanArray, Float32Array, RecordBatch, StringArray, UInt16Array,
-    UInt32Array, UInt64Array, UInt8Array,
+    Array, ArrayRef, AsArray, BooleanArray, Float32Array, RecordBatch, UInt32Array,
 };
 use arrow::compute::{concat_batches, filter_record_batch, take_record_batch};
 use arrow::datatypes::{
@@ -753,35 +752,23 @@ pub fn from_files(
         }
     }
     let c = ids.len();
-    let episodes = RecordBatch::try_new(
-        col::arrow_schema(col::EPISODES, dims),
-        vec![
-            Arc::new(UInt32Array::from(ids.clone())),
-            Arc::new(StringArray::from(sources)),
-            Arc::new(StringArray::from(policies)),
-            Arc::new(UInt8Array::new_null(c)),
-            Arc::new(StringArray::new_null(c)),
-            Arc::new(UInt64Array::from(seeds)),
-            Arc::new(UInt64Array::from(
-                ids.iter().map(|&e| e as u64).collect::<Vec<_>>(),
-            )),
-            Arc::new(UInt32Array::from(ids.clone())),
-            Arc::new(UInt16Array::from(vec![EPISODE_LEN as u16; c])),
-            Arc::new(Float32Array::from(returns)),
-            Arc::new(fsl(
-                Arc::new(Float32Array::from(agent_returns)),
-                DataType::Float32,
-                n,
-            )),
-            Arc::new(Float32Array::new_null(c)),
-            Arc::new(fsl(
-                Arc::new(Float32Array::from(final_obs)),
-                DataType::Float32,
-                n * d,
-            )),
-            Arc::new(Float32Array::new_null(c)),
-        ],
-    )
+    let episodes = col::EpisodeColumns {
+        episode: ids.clone(),
+        source: sources,
+        policy: policies,
+        deviator: vec![None; c],
+        deviator_policy: vec![None; c],
+        seed: seeds,
+        stream_episode: ids.iter().map(|&e| e as u64).collect(),
+        origin_episode: ids.clone(),
+        length: vec![EPISODE_LEN as u16; c],
+        true_return: returns,
+        true_agent_return: agent_returns,
+        final_obs,
+        pred_return: None,
+        pred_return_std: None,
+    }
+    .batch(dims)
     .map_err(|e| DataError::new(&path, e))?;
     let steps = RecordBatch::try_new(
         col::arrow_schema(col::STEPS, dims),

@@ -3,12 +3,13 @@
 //! `episodes.parquet` (one row per episode), `steps.parquet` (one row per episode
 //! and t, sorted by both), `pairs.parquet` (after `label`) and `manifest.json`.
 //! Storage goes through arrow-rs + parquet; queries (inspect, selections) through
-//! polars in [`query`]. Knows nothing of training.
+//! polars in [`returns`]. Knows nothing of training.
 
 pub mod annotations;
 pub mod card;
 pub mod concat;
 pub mod export;
+pub mod filter;
 pub mod generate;
 pub mod import;
 pub mod label;
@@ -17,10 +18,9 @@ pub mod mix;
 pub mod normalize;
 pub mod pairs;
 pub mod queries;
-pub mod query;
+pub mod returns;
 pub mod schema;
 pub mod score;
-pub mod subset;
 pub mod tensor;
 pub mod verify;
 

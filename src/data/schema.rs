@@ -186,3 +186,83 @@ pub fn arrow_schema(columns: &[Column], dims: Dims) -> Arc<Schema> {
             .collect::<Vec<_>>(),
     ))
 }
+
+/// The episodes table's columns by name, for the verbs that make episodes (generate,
+/// import): [`EpisodeColumns::batch`] puts each where [`EPISODES`] says, so no caller
+/// depends on the column order. Per-agent and observation columns are flat, episode
+/// by episode; `None` in an optional column is a null.
+#[derive(Clone, Debug, Default)]
+pub struct EpisodeColumns {
+    pub episode: Vec<u32>,
+    pub source: Vec<String>,
+    pub policy: Vec<String>,
+    pub deviator: Vec<Option<u8>>,
+    pub deviator_policy: Vec<Option<String>>,
+    pub seed: Vec<u64>,
+    pub stream_episode: Vec<u64>,
+    pub origin_episode: Vec<u32>,
+    pub length: Vec<u16>,
+    pub true_return: Vec<f32>,
+    pub true_agent_return: Vec<f32>,
+    pub final_obs: Vec<f32>,
+    /// Unscored episodes: `None` (all null).
+    pub pred_return: Option<Vec<f32>>,
+    pub pred_return_std: Option<Vec<f32>>,
+}
+
+impl EpisodeColumns {
+    /// The episodes as one record batch of the [`EPISODES`] schema.
+    pub fn batch(self, dims: Dims) -> Result<arrow::array::RecordBatch, arrow::error::ArrowError> {
+        use arrow::array::{
+            ArrayRef, FixedSizeListArray, Float32Array, StringArray, UInt16Array, UInt32Array,
+            UInt64Array, UInt8Array,
+        };
+        let rows = self.episode.len();
+        let list = |values: Vec<f32>, size: usize| -> ArrayRef {
+            Arc::new(FixedSizeListArray::new(
+                Arc::new(Field::new("item", DataType::Float32, false)),
+                size as i32,
+                Arc::new(Float32Array::from(values)),
+                None,
+            ))
+        };
+        let optional = |values: Option<Vec<f32>>| -> ArrayRef {
+            match values {
+                Some(v) => Arc::new(Float32Array::from(v)),
+                None => Arc::new(Float32Array::new_null(rows)),
+            }
+        };
+        let mut s = self;
+        let columns: Vec<ArrayRef> = EPISODES
+            .iter()
+            .map(|c| -> ArrayRef {
+                match c.name {
+                    EPISODE => Arc::new(UInt32Array::from(std::mem::take(&mut s.episode))),
+                    SOURCE => Arc::new(StringArray::from(std::mem::take(&mut s.source))),
+                    POLICY => Arc::new(StringArray::from(std::mem::take(&mut s.policy))),
+                    DEVIATOR => Arc::new(UInt8Array::from(std::mem::take(&mut s.deviator))),
+                    DEVIATOR_POLICY => {
+                        Arc::new(StringArray::from(std::mem::take(&mut s.deviator_policy)))
+                    }
+                    SEED => Arc::new(UInt64Array::from(std::mem::take(&mut s.seed))),
+                    STREAM_EPISODE => {
+                        Arc::new(UInt64Array::from(std::mem::take(&mut s.stream_episode)))
+                    }
+                    ORIGIN_EPISODE => {
+                        Arc::new(UInt32Array::from(std::mem::take(&mut s.origin_episode)))
+                    }
+                    LENGTH => Arc::new(UInt16Array::from(std::mem::take(&mut s.length))),
+                    TRUE_RETURN => Arc::new(Float32Array::from(std::mem::take(&mut s.true_return))),
+                    TRUE_AGENT_RETURN => {
+                        list(std::mem::take(&mut s.true_agent_return), dims.agents)
+                    }
+                    FINAL_OBS => list(std::mem::take(&mut s.final_obs), dims.agents * dims.obs_dim),
+                    PRED_RETURN => optional(s.pred_return.take()),
+                    PRED_RETURN_STD => optional(s.pred_return_std.take()),
+                    other => unreachable!("EpisodeColumns has no column {other}"),
+                }
+            })
+            .collect();
+        arrow::array::RecordBatch::try_new(arrow_schema(EPISODES, dims), columns)
+    }
+}

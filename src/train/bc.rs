@@ -37,8 +37,8 @@ pub struct Config {
     /// Width of the encoder and of the GRU (the reference `ActorRNN` uses 128).
     pub hidden: usize,
     /// Widths of ReLU layers between the GRU and the logits. One of 128, as in the
-    /// reference `ActorRNN` (it imitates markedly better than none; results/README.md
-    /// has the numbers).
+    /// reference `ActorRNN` (it imitates markedly better than none;
+    /// docs/measurements.md).
     pub head: Vec<usize>,
     /// Passes over the training episodes (at most; see `patience`). Ignored when
     /// `updates` is set.
@@ -46,7 +46,7 @@ pub struct Config {
     /// A budget in updates instead of `epochs`: ⌈updates / updates per epoch⌉ whole
     /// epochs, so every filtered subset of a mix trains for about as many steps (by
     /// `epochs`, the best 40 % would get 40 % of the full mix's updates, too few on a
-    /// few-thousand-episode set; results/README.md has the measurements).
+    /// few-thousand-episode set; docs/measurements.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub updates: Option<u64>,
     /// Episodes per update; each contributes one sequence per agent. 64 (with lr 5e-3)
@@ -94,7 +94,10 @@ impl Config {
     /// The first invalid setting, as the flag a user would fix.
     pub fn validate(&self) -> Result<(), String> {
         require(self.epochs > 0, "--epochs must be at least 1")?;
-        require(self.updates != Some(0), "--updates must be at least 1")?;
+        require(
+            self.updates != Some(0),
+            "--update-budget must be at least 1",
+        )?;
         require(
             self.batch_episodes > 0,
             "--batch-episodes must be at least 1",
@@ -503,7 +506,7 @@ mod tests {
             Config::validate,
             &[
                 (|c| c.epochs = 0, "--epochs"),
-                (|c| c.updates = Some(0), "--updates"),
+                (|c| c.updates = Some(0), "--update-budget"),
                 (|c| c.batch_episodes = 0, "--batch-episodes"),
                 (|c| c.hidden = 0, "--hidden"),
                 (|c| c.head = vec![0], "--head"),

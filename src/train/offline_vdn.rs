@@ -41,7 +41,8 @@ pub struct Config {
     /// The update (the online trainer's): 32 episodes per update (the reference's 32
     /// rollouts), widths 64, 64, Adam ε 1e-3, γ 0.9, clip 25, and the conservative Q
     /// penalty's weight `cql_alpha`: 0 is the reference code's plain double-Q, which
-    /// chases actions the data never took; 3 measured best of 0, 1, 3 and 10.
+    /// chases actions the data never took; 3 is the best of the weights tried
+    /// (docs/measurements.md).
     #[serde(flatten)]
     pub learner: UpdateConfig,
     /// Adam's learning rate, constant (reference: 1e-3).
@@ -59,18 +60,16 @@ pub struct Config {
     /// and the checkpoint's greedy action consider only actions with
     /// π_ref(a|o) ≥ τ · max_a π_ref(a|o), so Q is never bootstrapped from, nor acted
     /// on, actions the data does not support. 0 turns it off (the reference code).
-    /// 0.6 measured best of 0, 0.1, 0.3 and 0.6 on spread and reference; tag 0.9,
-    /// where the learned Q adds nothing to its BC and a looser support let the
-    /// fine-tune fall below it (results/README.md, "vdn finetune").
+    /// 0.6 on spread and reference; tag 0.9, where the learned Q adds nothing to its
+    /// BC and a looser support let the fine-tune fall below it (docs/measurements.md).
     #[serde(default)]
     pub support_threshold: f32,
     /// τ of the checkpoint's greedy action alone, where it should differ from the
     /// targets' `support_threshold` (none: the same τ). Q is least reliable on the
-    /// actions its reference barely supports: on paper-scale spread Diversified, acting
-    /// at 0.8 on a fine-tune trained at 0.6 turned its small, consistent losses to its
-    /// BC at ratios 0.6 and 0.4 into a draw. Not a default: where the fine-tune gains
-    /// most (unfiltered data), a tighter τ gives part of the gain back
-    /// (results/README.md, "vdn finetune").
+    /// actions its reference barely supports, so acting tighter than training can
+    /// remove small losses to the BC. Not a default: where the fine-tune gains most
+    /// (unfiltered data), a tighter τ gives part of the gain back
+    /// (docs/measurements.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub act_threshold: Option<f32>,
     pub seed: u64,

@@ -44,7 +44,7 @@ use crate::rng::Rng;
 use crate::stats::{pearson, spearman};
 
 pub use super::reward_objective::{BatchPairs, Learner, Objective, StepLoss, UpdateConfig};
-pub use crate::reward_model::{InputKind, Layout, ModelKind, RewardNet};
+pub use crate::reward_model::{InputKind, InputLayout, ModelKind, RewardNet};
 
 // ================================================================================
 // Config
@@ -108,7 +108,10 @@ pub struct Config {
     /// its own initialisation and minibatch order ([`member_seed`]); the held-out split
     /// is the run seed's for every member. Members train side by side on the rayon pool.
     /// Left out of the card when 1, so a single model's card is what it always was.
-    #[serde(default = "one", skip_serializing_if = "is_one")]
+    #[serde(
+        default = "crate::reward_model::one",
+        skip_serializing_if = "crate::reward_model::is_one"
+    )]
     pub ensemble: usize,
     /// Train on observations normalised over the training episodes (per feature, zero
     /// mean and unit variance; folded into the first layer afterwards, so the saved
@@ -127,8 +130,8 @@ pub struct Config {
     /// Input the lengths of the env's relative positions (agent to landmark, agent to
     /// agent) after each observation (`--distances`). MPE's rewards are functions of
     /// these distances; from a few thousand labelled episodes the networks do not find
-    /// them in the raw coordinates (results/README.md has the measurements). Left out of
-    /// the card when off.
+    /// them in the raw coordinates (docs/measurements.md). Left out of the card when
+    /// off.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub distances: Option<RelativePositions>,
 }
@@ -137,21 +140,12 @@ fn is_false(b: &bool) -> bool {
     !*b
 }
 
-fn one() -> usize {
-    1
-}
-
-fn is_one(k: &usize) -> bool {
-    *k == 1
-}
-
 impl Config {
     /// The paper's and reference code's settings for `env`, with the distances as
     /// input everywhere and, on tag, a per-agent MLP without the smoothness term: tag's
     /// reward is a sum over adversaries of a contact indicator, one step on and the
     /// next off, which the per-agent decomposition matches and the smoothness term
-    /// fights (quick Diversified, held-out Spearman: joint GRU 0.51, per-agent MLP with
-    /// distances 0.60 at α 1 and 0.82 at α 0; results/README.md has the sweep).
+    /// fights (docs/measurements.md has the sweep).
     pub fn for_env(env: EnvKind) -> Config {
         let (model, input, hidden, alpha) = match env {
             EnvKind::Spread => (ModelKind::Mlp, InputKind::Joint, 128, 1.0),
@@ -198,7 +192,7 @@ impl Config {
             self.batch_episodes > 0,
             "--batch-episodes must be at least 1",
         )?;
-        require(self.updates > 0, "--updates must be at least 1")?;
+        require(self.updates > 0, "--max-updates must be at least 1")?;
         require(self.eval_every > 0, "--eval-every must be at least 1")?;
         require(self.epochs != Some(0), "--epochs must be at least 1")?;
         require(self.ensemble > 0, "--ensemble must be at least 1")?;
@@ -405,7 +399,7 @@ pub struct Trainer<'d> {
 /// The result of [`Trainer::fit`]: the best network and how it was reached.
 pub struct Fitted {
     pub net: RewardNet,
-    pub layout: Layout,
+    pub layout: InputLayout,
     /// The round of the kept network (0: none beat the untrained one) and its updates.
     pub best_round: usize,
     pub best_updates: u64,
@@ -436,10 +430,10 @@ impl<'d> Trainer<'d> {
     ) -> Result<Trainer<'d>, String> {
         cfg.validate()?;
         check_actions(&data.actions, num_actions)?;
-        let layout = Layout {
+        let layout = InputLayout {
             actions: cfg.actions,
             distances: cfg.distances,
-            ..Layout::new(data, num_actions, cfg.input)
+            ..InputLayout::new(data, num_actions, cfg.input)
         };
         layout.check()?;
         if split.train_pairs.is_empty() {
@@ -757,7 +751,7 @@ pub fn ensemble_predictions(members: &[Member], data: &StepTensors) -> (Vec<f32>
 /// the card computes for an ensemble's mean.
 pub fn evaluate_predictions(
     cfg: &Config,
-    layout: &Layout,
+    layout: &InputLayout,
     pairs: &Pairs,
     split: &Split,
     rewards: &[f32],
@@ -971,7 +965,7 @@ pub struct TrainSummary {
     pub model: ModelKind,
     pub input: InputKind,
     /// Members (left out when 1).
-    #[serde(skip_serializing_if = "is_one")]
+    #[serde(skip_serializing_if = "crate::reward_model::is_one")]
     pub ensemble: usize,
     pub train_episodes: usize,
     pub train_pairs: usize,
@@ -1380,7 +1374,7 @@ mod tests {
                 (|c| c.lr = f32::NAN, "--lr"),
                 (|c| c.alpha = -1.0, "--alpha"),
                 (|c| c.epochs = Some(0), "--epochs"),
-                (|c| c.updates = 0, "--updates"),
+                (|c| c.updates = 0, "--max-updates"),
                 (|c| c.eval_every = 0, "--eval-every"),
                 (|c| c.batch_episodes = 0, "--batch-episodes"),
                 (|c| c.val_fraction = 1.0, "--val-fraction"),

@@ -13,7 +13,7 @@
 use crate::data::tensor::StepTensors;
 use crate::env::EPISODE_LEN;
 use crate::nn::Linear;
-use crate::reward_model::{InputKind, Layout, RewardNet};
+use crate::reward_model::{InputKind, InputLayout, RewardNet};
 
 /// A feature whose spread is below this is only shifted (a constant or padding column).
 const MIN_STD: f64 = 1e-6;
@@ -79,7 +79,7 @@ impl InputNorm {
 
     /// Makes `net`, trained on normalised observations, read raw ones: the first layer's
     /// weight of feature column c becomes W·s_c and its bias b − Σ_c W·s_c·μ_c.
-    pub fn fold_into(&self, net: &mut RewardNet, layout: &Layout) {
+    pub fn fold_into(&self, net: &mut RewardNet, layout: &InputLayout) {
         let first = match net {
             RewardNet::Mlp(mlp) => &mut mlp.layers[0],
             RewardNet::Gru(gru) => &mut gru.encoder,
@@ -170,7 +170,7 @@ mod tests {
         ] {
             let raw = data(5, 3, 4);
             let all: Vec<u32> = (0..5).collect();
-            let layout = Layout::new(&raw, 5, input);
+            let layout = InputLayout::new(&raw, 5, input);
             let norm = InputNorm::fit(&raw, &all[..3], input);
             let net = RewardNet::new(model, &layout, 8, &mut Rng::new(3));
             let on_normalised = predict(&net, &layout, &norm.apply(&raw), &all);

@@ -1,4 +1,4 @@
-//! The Bradley–Terry linear baseline of `mpeds reward train --model linear`: a
+//! The Bradley–Terry linear baseline of `mpeds reward train --arch linear`: a
 //! per-step reward r(o, a) = w·x(o, a), fitted with linfa's logistic regression.
 //!
 //! With R̂(τ) = Σ_t w·x_t = w·Φ(τ), the preference model P(a ≻ b) = σ(R̂_a − R̂_b) is a
@@ -20,7 +20,7 @@ use crate::data::pairs::Pairs;
 use crate::data::tensor::StepTensors;
 use crate::env::EPISODE_LEN;
 use crate::nn::Mlp;
-use crate::reward_model::{Layout, RewardNet};
+use crate::reward_model::{InputLayout, RewardNet};
 use crate::rng::Rng;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,7 +43,7 @@ impl Default for Config {
 
 /// Φ(τ) for every episode: `[episodes, width]`, summed over steps (and over agents for
 /// a per-agent layout).
-pub fn episode_features(layout: &Layout, data: &StepTensors) -> Array2<f64> {
+pub fn episode_features(layout: &InputLayout, data: &StepTensors) -> Array2<f64> {
     let width = layout.input_width();
     let mut step = vec![0.0f32; layout.agents * layout.block_width()];
     let mut phi = Array2::<f64>::zeros((data.episodes, width));
@@ -63,7 +63,7 @@ pub fn episode_features(layout: &Layout, data: &StepTensors) -> Array2<f64> {
 /// the `train_episodes`; returns the linear network.
 pub fn fit(
     cfg: &Config,
-    layout: &Layout,
+    layout: &InputLayout,
     data: &StepTensors,
     pairs: &Pairs,
     train_episodes: &[u32],

@@ -23,7 +23,8 @@ use crate::nn::{
     Params, Shards,
 };
 use crate::reward_model::{
-    episode_major_to_time_major, episode_returns, time_major_to_episode_major, Layout, RewardNet,
+    episode_major_to_time_major, episode_returns, time_major_to_episode_major, InputLayout,
+    RewardNet,
 };
 
 /// The pair terms of one minibatch. Index `i < batch` is the minibatch's episode i
@@ -183,7 +184,7 @@ pub struct Learner {
     pub net: RewardNet,
     /// The summed (clipped, after `step`) gradient of the last update.
     pub grads: RewardNet,
-    pub layout: Layout,
+    pub layout: InputLayout,
     adam: Adam,
     schedule: LrSchedule,
     alpha: f32,
@@ -195,7 +196,7 @@ pub struct Learner {
 }
 
 impl Learner {
-    pub fn new(cfg: &UpdateConfig, layout: Layout, net: RewardNet) -> Learner {
+    pub fn new(cfg: &UpdateConfig, layout: InputLayout, net: RewardNet) -> Learner {
         let grads = net.zeros_like();
         let shards = Shards::new(cfg.shards.max(1), |_| Shard {
             input: Vec::new(),
@@ -303,7 +304,7 @@ struct Shard {
 /// Training forward of `episodes`; leaves their rewards in `shard.rewards`.
 fn forward_train(
     net: &RewardNet,
-    layout: &Layout,
+    layout: &InputLayout,
     data: &StepTensors,
     episodes: &[u32],
     shard: &mut Shard,
@@ -334,7 +335,7 @@ fn forward_train(
 }
 
 /// Backward of the last [`forward_train`] from ∂L/∂rewards (`[e, t, k]`).
-fn backward(net: &RewardNet, layout: &Layout, d_rewards: &[f32], shard: &mut Shard) {
+fn backward(net: &RewardNet, layout: &InputLayout, d_rewards: &[f32], shard: &mut Shard) {
     let k = layout.outputs_per_step();
     let rows = d_rewards.len();
     shard.grads.set_zero();
@@ -385,7 +386,7 @@ mod tests {
                 var_scale: true,
                 shards: 3,
             };
-            let layout = Layout::new(&data, 4, InputKind::PerAgent);
+            let layout = InputLayout::new(&data, 4, InputKind::PerAgent);
             let net = RewardNet::new(model, &layout, 4, &mut Rng::new(1));
             let mut learner = Learner::new(&cfg, layout, net);
             let pairs = BatchPairs {

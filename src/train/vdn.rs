@@ -74,8 +74,8 @@ pub struct Config {
     /// acts with the weights from before the updates, whatever the thread timing — and
     /// should put both cores to work. False (serial: collect, then learn on everything)
     /// is the default, how the shipped policies were trained and what older cards,
-    /// without the field, mean: on spread's 1.5·10⁶ env steps here the overlap took
-    /// 23.6 s against 20.9 s serial (26.4 against 20.9 CPU-seconds).
+    /// without the field, mean; on two cores the overlap is slower
+    /// (docs/measurements.md).
     #[serde(default)]
     pub overlap: bool,
 }

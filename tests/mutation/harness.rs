@@ -977,7 +977,7 @@ impl Verb {
                     a.extend(s(&["--normalize", "range"]));
                 }
             }
-            Verb::Score => a.extend(["--model".into(), p(&fx.rm), p(ds)]),
+            Verb::Score => a.extend(["--reward-model".into(), p(&fx.rm), p(ds)]),
             Verb::RewardTrain => {
                 a.extend([p(ds), "-o".into(), p(out)]);
                 a.extend(s(&[
@@ -988,7 +988,7 @@ impl Verb {
                     "--batch-episodes",
                     "4",
                 ]));
-                a.extend(s(&["--model", *rng.pick(&["mlp", "gru", "linear"])]));
+                a.extend(s(&["--arch", *rng.pick(&["mlp", "gru", "linear"])]));
                 if rng.coin() {
                     a.extend(s(&["--input", "per-agent"]));
                 }
@@ -1105,7 +1105,7 @@ impl Fixture {
                 "reward", "train", &bs, "-o", &rs, "--epochs", "1", "--hidden", "4",
             ],
         )?;
-        run_ok(bin, &["score", "--model", &rs, &bs])?;
+        run_ok(bin, &["score", "--reward-model", &rs, &bs])?;
         run_ok(
             bin,
             &[

@@ -189,7 +189,7 @@ pub fn top_episodes(ds: &Dataset, by: &str, k: usize) -> Result<Vec<u32>> {
         .unwrap_or(0);
     if n_null > 0 {
         let hint = if by == col::PRED_RETURN {
-            ": run `mpeds score --model MODEL DIR` first"
+            ": run `mpeds score --reward-model MODEL DIR` first"
         } else {
             ""
         };
