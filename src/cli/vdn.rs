@@ -7,7 +7,7 @@ use clap::{Args, Subcommand};
 
 use crate::data::Dataset;
 use crate::env::EnvKind;
-use crate::train::offline_vdn as offline;
+use crate::train::vdn::offline;
 use crate::train::vdn::{train_dir, Config, UpdateConfig};
 
 #[derive(Subcommand, Debug)]

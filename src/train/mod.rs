@@ -9,13 +9,11 @@
 //! reaches a gradient. Online VDN learns from the environment's reward by design.
 
 pub mod bc;
-pub mod offline_vdn;
 pub mod reward;
 pub mod reward_input;
 pub mod reward_linear;
 pub mod reward_objective;
 pub mod scaffold;
 pub mod vdn;
-pub mod vdn_update;
 
 pub use scaffold::{Result, TrainError};

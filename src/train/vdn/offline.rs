@@ -11,7 +11,7 @@
 //! offline Q-learner needs. Only observations, actions, the reward model and the
 //! reference reach this trainer — never the environment or a true reward.
 //!
-//! The agent network and its update are the online trainer's ([`super::vdn_update`]); the
+//! The agent network and its update are the online trainer's ([`super::update`]); the
 //! result is a `vdn-q` checkpoint for `eval` and `generate` that also carries the
 //! reference in `support/`: with discrete BCQ's support constraint (the default) the
 //! targets during training and the greedy action afterwards use only actions the
@@ -21,8 +21,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::scaffold::{non_negative, positive, require, Card, Result, TrainError};
-use super::vdn_update::{q_header, Learner, Replay, UpdateConfig};
+use super::update::{q_header, Learner, Replay, UpdateConfig};
 use crate::data::manifest::{dataset_parent, file_parent, Parent};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset, OutputDir};
@@ -32,6 +31,7 @@ use crate::policy::bc::BcPolicy;
 use crate::policy::q::SUPPORT_DIR;
 use crate::reward_model::RewardModel;
 use crate::rng::Rng;
+use crate::train::scaffold::{non_negative, positive, require, Card, Result, TrainError};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Config {

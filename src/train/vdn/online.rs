@@ -12,8 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::scaffold::{positive, require, Card, CurveCsv, Fixed, Result, TrainError};
-pub use super::vdn_update::{q_header, Learner, Replay, UpdateConfig};
+pub use super::update::{q_header, Learner, Replay, UpdateConfig};
 use crate::data::manifest::{file_parent, Parent};
 use crate::data::{atomic_write, OutputDir};
 use crate::env::{EnvKind, EPISODE_LEN};
@@ -22,6 +21,7 @@ use crate::policy::q::QPolicy;
 use crate::policy::rollout::{evaluate, rollout};
 use crate::policy::EpsilonNoise;
 use crate::rng::Rng;
+use crate::train::scaffold::{positive, require, Card, CurveCsv, Fixed, Result, TrainError};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Config {

@@ -1,5 +1,5 @@
 //! The VDN update both VDN trainers run (online on the environment's reward,
-//! [`super::vdn`]; offline on a learned one, [`super::offline_vdn`]): a replay of whole
+//! [`super::online`]; offline on a learned one, [`super::offline`]): a replay of whole
 //! episodes and the learner, a parameter-shared MLP agent network (observation +
 //! one-hot agent id → Q per action) with Q_tot = Σ_i Q_i, a target network and
 //! one-step double-Q targets (JaxMARL's `vdn_ff`). Also the `vdn-q` checkpoint header
@@ -10,11 +10,11 @@ use std::ops::Range;
 use ndarray::{s, Array2, Array3};
 use serde::{Deserialize, Serialize};
 
-use super::scaffold::{non_negative, positive, require, PolicyHeader};
 use crate::env::{EnvKind, EPISODE_LEN};
 use crate::nn::{argmax_rows, shard_ranges, Adam, Mlp, MlpTape, MlpWorkspace, Params, Shards};
 use crate::policy::q::{masked_argmax, CARD_KIND};
 use crate::rng::Rng;
+use crate::train::scaffold::{non_negative, positive, require, PolicyHeader};
 
 /// What one [`Learner::update`] uses: the network's widths, the batch, the optimiser and
 /// the TD target's settings. Both VDN trainers' configs hold one (`learner`; flattened
