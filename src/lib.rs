@@ -63,6 +63,7 @@ pub mod active;
 pub mod annotate;
 pub mod data;
 pub mod env;
+pub mod eval;
 pub mod nn;
 pub mod plot;
 pub mod policy;
