@@ -50,30 +50,6 @@ fn train(ds: &Path, out: &Path, threads: &str) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
-fn eval_return(policy: &Path, extra: &[&str]) -> f64 {
-    let out = mpeds()
-        .args([
-            "eval",
-            "--env",
-            "spread",
-            "--episodes",
-            "300",
-            "--json",
-            "--policy",
-        ])
-        .arg(policy)
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    v["return_mean"].as_f64().unwrap()
-}
-
 #[test]
 fn bc_imitates_the_heuristic_and_its_model_is_a_policy() {
     let tmp = tempfile::tempdir().unwrap();

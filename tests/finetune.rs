@@ -93,22 +93,6 @@ fn finetune(
     serde_json::from_str(&stdout).unwrap()
 }
 
-fn eval_return(policy: &Path) -> f64 {
-    let stdout = ok(mpeds()
-        .args([
-            "eval",
-            "--env",
-            "spread",
-            "--episodes",
-            "300",
-            "--json",
-            "--policy",
-        ])
-        .arg(policy));
-    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    v["return_mean"].as_f64().unwrap()
-}
-
 #[test]
 fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     let tmp = tempfile::tempdir().unwrap();
@@ -124,7 +108,7 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     assert!((-10.0..=1.0).contains(&kl), "{r}");
     // Random spread scores about −27.6; learning from half-heuristic data with the
     // learned reward must do clearly better.
-    let ret = eval_return(&out);
+    let ret = eval_return(&out, &[]);
     assert!(ret > -24.0, "fine-tuned VDN return {ret}");
     // Its card is a vdn-q checkpoint tracing all three inputs.
     let card: serde_json::Value =
@@ -178,8 +162,8 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
         "2",
         &["--updates", "40", "--support-threshold", "1"],
     );
-    let bc_return = eval_return(&bc);
-    assert_eq!(eval_return(&only_bc), bc_return);
+    let bc_return = eval_return(&bc, &[]);
+    assert_eq!(eval_return(&only_bc, &[]), bc_return);
     let free = tmp.path().join("free");
     finetune(
         &ds,
@@ -223,8 +207,8 @@ fn finetune_learns_from_the_learned_reward_and_is_a_policy() {
     assert_eq!(card["support"]["threshold"], 1.0);
     assert_eq!(card["config"]["act_threshold"], 1.0);
     // Unconstrained, the same weights act differently from BC; at τ 1, exactly as BC.
-    assert_ne!(eval_return(&free), bc_return);
-    assert_eq!(eval_return(&act_only), bc_return);
+    assert_ne!(eval_return(&free, &[]), bc_return);
+    assert_eq!(eval_return(&act_only, &[]), bc_return);
     // And the other way: trained within the support, acting unconstrained.
     let act_free = tmp.path().join("act-free");
     finetune(

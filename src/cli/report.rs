@@ -59,14 +59,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         crate::report::write(&args.results, args.note.as_deref())?
     };
     if args.json {
-        let plots: Vec<String> = written
-            .plots
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect();
-        let v =
-            serde_json::json!({ "tables": written.tables.display().to_string(), "plots": plots });
-        println!("{v}");
+        println!("{}", serde_json::to_string(&written)?);
         return Ok(());
     }
     println!(
