@@ -60,7 +60,8 @@ else
   # got 40 % of the updates), in batches of 32 episodes; reward models in batches of 64
   # (on these sets better than 256 or level on every card measured, at a third of the
   # time).
-  # Measured to fit `make quick` with 3 seeds in 20 minutes on 2 cores (docs/measurements.md, "The cost of `make quick`").
+  # Measured to fit `make quick` with 3 seeds in 20 minutes on the 2-core AVX-512 machine
+  # (docs/measurements.md, "The cost of `make quick`").
   BC_BUDGET := --update-budget 1200 --batch-episodes 32
   BC_NOTE := BC 1200 updates of 32 episodes
   RM_ARGS := --batch-episodes 64

@@ -22,10 +22,10 @@ use mpeds::data::tensor::{load_steps, StepTensors};
 use mpeds::data::Dataset;
 use mpeds::env::{EnvKind, EPISODE_LEN};
 use mpeds::prefs::Normalize;
-use mpeds::rng::Rng;
-use mpeds::train::reward::{
+use mpeds::reward::train::{
     BatchPairs, Config, InputKind, InputLayout, Learner, RewardNet, Trainer,
 };
+use mpeds::rng::Rng;
 
 const EPISODES: usize = 256;
 const PAIRS: usize = 2560;

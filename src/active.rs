@@ -34,7 +34,7 @@ use crate::data::tensor::load_steps;
 use crate::data::{DataError, Dataset, TableWriter, EPISODES_FILE, PAIRS_FILE};
 use crate::nn::WEIGHTS_FILE;
 use crate::prefs::{draw_pairs, sigmoid};
-use crate::reward_model::{ModelError, RewardModel};
+use crate::reward::{ModelError, RewardModel};
 use crate::rng::Rng;
 
 /// The columns of queries.parquet.

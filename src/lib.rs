@@ -5,12 +5,13 @@
 //!
 //! ```text
 //! cli               →  everything below (one file per verb)
-//! report            →  eval, stats, plot
+//! report            →  eval, data, stats, plot
 //! eval              →  policy, env
-//! active            →  reward_model, data                    (and prefs)
+//! active            →  reward, data                          (and prefs)
 //! annotate          →  data, env, prefs
-//! train             →  reward_model, data, policy, nn, env   (and plot, stats)
-//! reward_model      →  data, nn, env
+//! train             →  reward, scaffold, data, policy, nn, env (and plot, stats)
+//! reward            →  scaffold, data, nn, env               (and stats)
+//! scaffold          →  data, nn, env
 //! data              →  policy, env                           (and prefs, plot)
 //! policy            →  nn, env
 //! nn, env, prefs    →  rng
@@ -18,10 +19,11 @@
 //!
 //! `env` is the MPE port; `nn` the hand-written layers; `policy` everything that acts
 //! (built-ins, trained checkpoints, rollouts); `data` the dataset tables and the
-//! verbs on them (generate rolls policies out, hence data → policy); `reward_model` a
-//! trained reward model at inference (what `score` and `vdn finetune` run); `train`
-//! the trainers; `active` the choice of pairs to label next (`mpeds query`); `report`
-//! the paper's tables from eval results; `annotate` the labelling page's server.
+//! verbs on them (generate rolls policies out, hence data → policy); `reward` the
+//! reward model (at inference, what `score` and `vdn finetune` run, and its trainer);
+//! `scaffold` what every trainer shares; `train` the policy trainers (BC, VDN);
+//! `active` the choice of pairs to label next (`mpeds query`); `report` the paper's
+//! tables from eval results; `annotate` the labelling page's server.
 
 /// `FromStr`, `Display` and `clap::ValueEnum` for a fieldless enum by the names users type on the command
 /// line: `named_enum!(ModelKind, "model": Mlp = "mlp", Gru = "gru")`. An unknown name is
@@ -84,8 +86,9 @@ pub mod plot;
 pub mod policy;
 pub mod prefs;
 pub mod report;
-pub mod reward_model;
+pub mod reward;
 pub mod rng;
+pub mod scaffold;
 pub mod stats;
 pub mod train;
 

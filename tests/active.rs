@@ -12,7 +12,7 @@ use mpeds::active::{candidate_pool, criterion, Strategy};
 use mpeds::data::tensor::load_steps;
 use mpeds::data::{Dataset, EPISODES_FILE, PAIRS_FILE, STEPS_FILE};
 use mpeds::env::EPISODE_LEN;
-use mpeds::reward_model::RewardModel;
+use mpeds::reward::RewardModel;
 
 /// Heuristic and random spread episodes, half and half, labelled (10 pairs each).
 fn labelled_spread(dir: &Path, episodes: u32) -> PathBuf {

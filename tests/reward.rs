@@ -20,10 +20,10 @@ use mpeds::data::{
 };
 use mpeds::env::EPISODE_LEN;
 use mpeds::nn::Params;
-use mpeds::rng::Rng;
-use mpeds::train::reward::{
+use mpeds::reward::train::{
     BatchPairs, Config, InputKind, InputLayout, Learner, ModelKind, Objective, RewardNet,
 };
+use mpeds::rng::Rng;
 
 fn generate(dir: &Path, name: &str, env: &str, policy: &str, episodes: u32, seed: u32) -> PathBuf {
     let out = dir.join(name);
@@ -521,7 +521,7 @@ fn score_block_by_block_gives_the_scores_of_one_pass() {
     let ds = generate(tmp.path(), "big", "spread", "random", episodes, 5);
     score(&model, &ds);
     let d = Dataset::open(&ds).unwrap();
-    let one_pass = mpeds::reward_model::RewardModel::load(&model)
+    let one_pass = mpeds::reward::RewardModel::load(&model)
         .unwrap()
         .scores(&mpeds::data::tensor::load_steps(&d, false).unwrap())
         .unwrap();

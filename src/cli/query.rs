@@ -6,7 +6,7 @@ use clap::Args as ClapArgs;
 
 use crate::active::{query_dataset, QueryConfig, Strategy};
 use crate::data::Dataset;
-use crate::reward_model::RewardModel;
+use crate::reward::RewardModel;
 
 /// Choose the pairs of episodes to label next, where a reward model is least sure.
 ///

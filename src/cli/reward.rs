@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::{Args, Subcommand};
 
 use crate::data::Dataset;
-use crate::train::reward::{self, Config, InputKind, ModelKind, Progress};
+use crate::reward::train::{self, Config, InputKind, ModelKind, Progress};
 
 #[derive(Subcommand, Debug)]
 pub enum RewardCommand {
@@ -200,7 +200,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     // Each member's latest update count: the bar shows their sum.
     let members = cfg.ensemble;
     let positions = std::sync::Mutex::new(vec![0u64; members]);
-    let summary = reward::train_dataset(
+    let summary = train::train_dataset(
         &ds,
         cfg,
         &args.output,

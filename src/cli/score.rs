@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use crate::data::Dataset;
-use crate::reward_model::RewardModel;
+use crate::reward::RewardModel;
 
 /// Fill pred_reward (per step) and pred_return (per episode) from a reward model.
 ///

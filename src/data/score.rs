@@ -71,7 +71,7 @@ pub struct Scores {
     /// Mean over members of the per-step reward (a single model's own rewards).
     pub per_step: Vec<f32>,
     /// Σ_t `per_step`, per episode (the one summation order of
-    /// [`crate::reward_model::episode_returns`]).
+    /// [`crate::reward::episode_returns`]).
     pub returns: Vec<f32>,
     /// Standard deviation over members (divisor K) of the per-step reward; `None` for
     /// a single model.

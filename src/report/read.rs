@@ -23,7 +23,7 @@ struct EvalReturn {
 }
 
 /// The reward model's held-out numbers the reports show, from its card's `metrics`;
-/// `None` where missing or null. A view, not `train::reward::Metrics`: that type's
+/// `None` where missing or null. A view, not `reward::train::Metrics`: that type's
 /// plain f64 fields are written as null when NaN (no held-out pairs) and would not
 /// read back, and the report needs none of its other fields.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
@@ -372,7 +372,7 @@ mod tests {
         assert_eq!(view.return_mean, eval.return_mean);
 
         // a card's metrics as `reward train` writes them; NaN is written as null
-        let metrics = crate::train::reward::Metrics {
+        let metrics = crate::reward::train::Metrics {
             val_loss: 0.5,
             val_preference_loss: 0.4,
             val_pair_accuracy: f64::NAN,

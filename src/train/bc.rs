@@ -17,10 +17,6 @@ use std::path::Path;
 use ndarray::{Array2, Array3};
 use serde::{Deserialize, Serialize};
 
-use super::scaffold::{
-    positive, require, shuffle, Card, CurveCsv, EarlyStopping, EpisodeSplit, Fixed, PolicyHeader,
-    Result, TrainError, Verdict,
-};
 use crate::data::manifest::{dataset_parent, Parent};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset, OutputDir};
@@ -31,6 +27,10 @@ use crate::nn::{
 };
 use crate::policy::bc::CARD_KIND;
 use crate::rng::Rng;
+use crate::scaffold::{
+    positive, require, shuffle, Card, CurveCsv, EarlyStopping, EpisodeSplit, Fixed, PolicyHeader,
+    Result, TrainError, Verdict,
+};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Config {
@@ -497,7 +497,7 @@ pub fn train_dataset(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::scaffold::assert_refused;
+    use crate::scaffold::assert_refused;
 
     #[test]
     fn every_invalid_setting_is_refused_by_name() {

@@ -2,18 +2,14 @@
 //! top (serde, defaults from the paper or the reference code), CleanRL style, and a
 //! `Config::validate` that every entry point runs, so a library caller gets an error
 //! for a bad setting, never a panic. What they share (split, early stopping, card,
-//! curve, errors) is [`scaffold`].
+//! curve, errors) is [`crate::scaffold`]; the reward-model trainer is
+//! [`crate::reward::train`], beside the model it trains.
 //!
 //! The offline trainers read datasets only through [`crate::data::tensor`] and
 //! [`crate::data::pairs`] (observations, actions, preference pairs): ground truth never
 //! reaches a gradient. Online VDN learns from the environment's reward by design.
 
 pub mod bc;
-pub mod reward;
-pub mod reward_input;
-pub mod reward_linear;
-pub mod reward_objective;
-pub mod scaffold;
 pub mod vdn;
 
-pub use scaffold::{Result, TrainError};
+pub use crate::scaffold::{Result, TrainError};

@@ -63,7 +63,15 @@ pub fn repo(rel: &str) -> PathBuf {
 /// The greedy (or `extra`-flagged) test return of `policy` on 300 spread episodes.
 pub fn eval_return(policy: &Path, extra: &[&str]) -> f64 {
     let out = ok(mpeds()
-        .args(["eval", "--env", "spread", "--episodes", "300", "--json", "--policy"])
+        .args([
+            "eval",
+            "--env",
+            "spread",
+            "--episodes",
+            "300",
+            "--json",
+            "--policy",
+        ])
         .arg(policy)
         .args(extra));
     let r: mpeds::eval::EvalResult = serde_json::from_value(json(&out)).unwrap();

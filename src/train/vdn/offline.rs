@@ -29,9 +29,9 @@ use crate::env::{check_actions, EnvKind, EPISODE_LEN};
 use crate::nn::{self, Mlp, NnError, Params};
 use crate::policy::bc::BcPolicy;
 use crate::policy::q::SUPPORT_DIR;
-use crate::reward_model::RewardModel;
+use crate::reward::RewardModel;
 use crate::rng::Rng;
-use crate::train::scaffold::{non_negative, positive, require, Card, Result, TrainError};
+use crate::scaffold::{non_negative, positive, require, Card, Result, TrainError};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Config {

@@ -21,7 +21,7 @@ use crate::policy::q::QPolicy;
 use crate::policy::rollout::{evaluate, rollout};
 use crate::policy::EpsilonNoise;
 use crate::rng::Rng;
-use crate::train::scaffold::{positive, require, Card, CurveCsv, Fixed, Result, TrainError};
+use crate::scaffold::{positive, require, Card, CurveCsv, Fixed, Result, TrainError};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Config {
@@ -548,7 +548,7 @@ pub fn train_dir(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::scaffold::assert_refused;
+    use crate::scaffold::assert_refused;
 
     #[test]
     fn guided_iterations_are_the_fraction_spread_evenly() {

@@ -14,7 +14,7 @@ use crate::env::{EnvKind, EPISODE_LEN};
 use crate::nn::{argmax_rows, shard_ranges, Adam, Mlp, MlpTape, MlpWorkspace, Params, Shards};
 use crate::policy::q::{masked_argmax, CARD_KIND};
 use crate::rng::Rng;
-use crate::train::scaffold::{non_negative, positive, require, PolicyHeader};
+use crate::scaffold::{non_negative, positive, require, PolicyHeader};
 
 /// What one [`Learner::update`] uses: the network's widths, the batch, the optimiser and
 /// the TD target's settings. Both VDN trainers' configs hold one (`learner`; flattened

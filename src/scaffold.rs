@@ -13,7 +13,6 @@ use serde::Serialize;
 use crate::data::{atomic_write, DataError};
 use crate::env::EnvKind;
 use crate::nn::{self, NnError, Params};
-use crate::reward_model::ModelError;
 use crate::rng::Rng;
 
 // ================================================================================
@@ -34,15 +33,6 @@ pub enum TrainError {
     /// message names the file.
     #[error("{0}")]
     Output(String),
-}
-
-impl From<ModelError> for TrainError {
-    fn from(e: ModelError) -> Self {
-        match e {
-            ModelError::Data(e) => TrainError::Data(e),
-            ModelError::Nn(e) => TrainError::Nn(e),
-        }
-    }
 }
 
 pub type Result<T, E = TrainError> = std::result::Result<T, E>;

@@ -22,7 +22,7 @@ use crate::nn::{
     bradley_terry, shard_ranges, step_smoothness, variance, Adam, GruNetTape, LrSchedule, MlpTape,
     Params, Shards,
 };
-use crate::reward_model::{
+use crate::reward::model::{
     episode_major_to_time_major, episode_returns, time_major_to_episode_major, InputLayout,
     RewardNet,
 };
@@ -359,7 +359,7 @@ fn backward(net: &RewardNet, layout: &InputLayout, d_rewards: &[f32], shard: &mu
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reward_model::{InputKind, ModelKind};
+    use crate::reward::{InputKind, ModelKind};
     use crate::rng::Rng;
 
     #[test]

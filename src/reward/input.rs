@@ -13,7 +13,7 @@
 use crate::data::tensor::StepTensors;
 use crate::env::EPISODE_LEN;
 use crate::nn::Linear;
-use crate::reward_model::{InputKind, InputLayout, RewardNet};
+use crate::reward::{InputKind, InputLayout, RewardNet};
 
 /// A feature whose spread is below this is only shifted (a constant or padding column).
 const MIN_STD: f64 = 1e-6;
@@ -112,7 +112,7 @@ fn fold_column(layer: &mut Linear, column: usize, mean: f32, scale: f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reward_model::{predict, ModelKind};
+    use crate::reward::{predict, ModelKind};
     use crate::rng::Rng;
 
     fn data(episodes: usize, agents: usize, obs_dim: usize) -> StepTensors {

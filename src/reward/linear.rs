@@ -20,7 +20,7 @@ use crate::data::pairs::Pairs;
 use crate::data::tensor::StepTensors;
 use crate::env::EPISODE_LEN;
 use crate::nn::Mlp;
-use crate::reward_model::{InputLayout, RewardNet};
+use crate::reward::{InputLayout, RewardNet};
 use crate::rng::Rng;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

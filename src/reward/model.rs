@@ -1,7 +1,7 @@
 //! A trained reward model at inference: the network r̂(o, a), how a step becomes its
 //! input, the model directory (`card.json` + `model.safetensors`) and scoring a dataset
 //! with it. `mpeds score` and `vdn finetune` use this module alone; the trainer
-//! ([`crate::train::reward`]) builds on it.
+//! ([`crate::reward::train`]) builds on it.
 //!
 //! An ensemble (`reward train --ensemble K`) is K networks of one shape in one
 //! directory: the card's header says `ensemble: K` and `model.safetensors` holds member
@@ -28,6 +28,16 @@ use crate::nn::{
     GruNet, Mlp, MlpWorkspace, NnError, Params, Tensor, TensorMut, CARD_FILE, WEIGHTS_FILE,
 };
 use crate::rng::Rng;
+
+/// A trainer's error from a model's: the same file-naming messages.
+impl From<ModelError> for crate::scaffold::TrainError {
+    fn from(e: ModelError) -> Self {
+        match e {
+            ModelError::Data(e) => crate::scaffold::TrainError::Data(e),
+            ModelError::Nn(e) => crate::scaffold::TrainError::Nn(e),
+        }
+    }
+}
 
 /// What can go wrong loading or running a model; each message names its file.
 #[derive(Debug, thiserror::Error)]
