@@ -63,11 +63,10 @@ pub struct PreyArg {
 }
 
 impl PreyArg {
-    /// Makes `--prey` the directory the prey is loaded from, if given.
+    /// Makes `--prey` the directory the prey is loaded from (without it: $MPEDS_PREY
+    /// or the default, never an earlier in-process run's `--prey`).
     pub fn apply(&self) {
-        if let Some(dir) = &self.prey {
-            crate::policy::prey::set_dir(dir.clone());
-        }
+        crate::policy::prey::set_dir(self.prey.clone());
     }
 }
 
@@ -213,9 +212,138 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-/// The command line as typed (without the program name), for the lineage.
+thread_local! {
+    /// The arguments [`main`] is running (without the program name).
+    static COMMAND_LINE: std::cell::RefCell<Vec<String>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// The command line as typed (without the program name), for the lineage: the
+/// arguments given to [`main`], not the process's (a Python caller's argv is not
+/// the verb's).
 pub fn command_line() -> Vec<String> {
-    std::env::args().skip(1).collect()
+    COMMAND_LINE.with(|c| c.borrow().clone())
+}
+
+/// Runs one command line (without the program name) as the `mpeds` binary does and
+/// returns its exit code: 0; 1 when the verb failed, with one line on stderr; 2 for a
+/// usage error, folded onto one line. `--help` and `--version` print and return 0.
+/// Nothing here ends the process, so other front ends (the Python package) run verbs
+/// in process.
+pub fn main<I, T>(args: I) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let args: Vec<std::ffi::OsString> = args.into_iter().map(Into::into).collect();
+    let started = std::time::SystemTime::now();
+    let parsed = Cli::try_parse_from(std::iter::once("mpeds".into()).chain(args.iter().cloned()));
+    let cli = match parsed {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            // --help, --version: what clap prints, then success.
+            let _ = e.print();
+            return 0;
+        }
+        Err(e) => {
+            // clap's error, its usage and tips, folded onto one line like ours.
+            let text = e.render().to_string();
+            let msg = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+                .map(|l| l.strip_prefix("error: ").unwrap_or(l))
+                .collect::<Vec<_>>()
+                .join("; ");
+            eprintln!("mpeds: error: {msg}");
+            return 2;
+        }
+    };
+    let words: Vec<String> = args
+        .iter()
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect();
+    let previous = COMMAND_LINE.with(|c| c.replace(words.clone()));
+    let result = run(cli);
+    COMMAND_LINE.with(|c| *c.borrow_mut() = previous);
+    log_step(started, result.is_ok(), &words);
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("mpeds: error: {}", error_line(&e));
+            1
+        }
+    }
+}
+
+/// An error as one line: what failed, with its causes joined on the same line. Some
+/// library errors (polars, arrow) span lines: they are folded onto this one.
+pub fn error_line(e: &anyhow::Error) -> String {
+    let msg = e
+        .chain()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(": ");
+    msg.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// With MPEDS_STEP_LOG=FILE, appends one tab-separated line per run: start and end (Unix
+/// seconds), wall and CPU seconds, `ok` or `failed`, and the command line. The Makefile
+/// sets it, so the time of an experiment that make resumed across sessions still adds up
+/// (`make times`). A log that cannot be written is reported and does not fail the step.
+fn log_step(started: std::time::SystemTime, ok: bool, args: &[String]) {
+    let Some(path) = std::env::var_os("MPEDS_STEP_LOG").filter(|p| !p.is_empty()) else {
+        return;
+    };
+    let unix = |t: std::time::SystemTime| {
+        t.duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64())
+    };
+    let ended = std::time::SystemTime::now();
+    let wall = ended
+        .duration_since(started)
+        .map_or(0.0, |d| d.as_secs_f64());
+    let cpu = cpu_seconds().map_or(String::new(), |s| format!("{s:.2}"));
+    // The program as the process was started, then the verb's arguments.
+    let program = std::env::args().next().unwrap_or_else(|| "mpeds".into());
+    let command: Vec<String> = std::iter::once(&program)
+        .chain(args)
+        .map(|a| a.replace(['\t', '\n'], " "))
+        .collect();
+    let line = format!(
+        "{:.3}\t{:.3}\t{wall:.3}\t{cpu}\t{}\t{}\n",
+        unix(started),
+        unix(ended),
+        if ok { "ok" } else { "failed" },
+        command.join(" ")
+    );
+    // One write of one line in append mode: lines of steps run side by side stay whole.
+    let written = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, line.as_bytes()));
+    if let Err(e) = written {
+        eprintln!(
+            "mpeds: warning: cannot append to the step log {}: {e}",
+            std::path::Path::new(&path).display()
+        );
+    }
+}
+
+/// User + system CPU seconds of this process so far (Linux: /proc/self/stat, in clock
+/// ticks of 1/100 s); `None` elsewhere.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The command name (field 2) may hold spaces; the fields after its ')' do not.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let mut fields = rest.split_whitespace().skip(11); // fields 14 (utime) and 15 (stime)
+    let utime: f64 = fields.next()?.parse().ok()?;
+    let stime: f64 = fields.next()?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }
 
 /// A progress bar on stderr when it is a terminal; none when piped.

@@ -19,7 +19,7 @@
 //! h' = (1 − z) ⊙ n + z ⊙ h
 //! ```
 
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex};
 
 use crate::nn::math::{multiversion, sigmoid, tanh};
 use crate::rng::Rng;
@@ -230,17 +230,19 @@ pub fn sample_categorical(logits: &[f32; PREY_ACTIONS], rng: &mut Rng) -> u8 {
     (logits.len() - 1) as u8
 }
 
-static INSTALLED: OnceLock<Arc<PreyNet>> = OnceLock::new();
+static INSTALLED: Mutex<Option<Arc<PreyNet>>> = Mutex::new(None);
 
-/// Makes `net` the prey of every `tag-paper` env this process builds. The first
-/// installed prey stays (a process runs against one prey); returns the one in use.
+/// Makes `net` the prey of every `tag-paper` env built from now on (an env built
+/// before keeps the prey it was built with); returns it.
 pub fn install(net: PreyNet) -> Arc<PreyNet> {
-    INSTALLED.get_or_init(|| Arc::new(net)).clone()
+    let net = Arc::new(net);
+    *INSTALLED.lock().unwrap_or_else(|e| e.into_inner()) = Some(net.clone());
+    net
 }
 
 /// The installed prey, if any.
 pub fn installed() -> Option<Arc<PreyNet>> {
-    INSTALLED.get().cloned()
+    INSTALLED.lock().unwrap_or_else(|e| e.into_inner()).clone()
 }
 
 #[cfg(test)]

@@ -38,7 +38,7 @@ pub enum StepError {
 
 /// The object-safe face of [`VecEnv`], so the CLI can pick an env at run time while
 /// each `VecEnv<S>` keeps a monomorphised inner loop.
-pub trait BatchEnv: Send {
+pub trait BatchEnv: Send + Sync {
     fn spec(&self) -> &EnvSpec;
     fn batch(&self) -> usize;
     /// Current observations, `[batch, obs_len]`, row b = env b (after any auto-reset).

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+use std::sync::Mutex;
 
 use sha2::{Digest, Sha256};
 
@@ -30,17 +30,26 @@ pub const CARD_KIND: &str = "prey-gru";
 pub const SOURCE_URL: &str =
     "https://github.com/NataliaZhang/Jax-MARLHF/raw/main/model/tag/fixed_good_agent.msgpack";
 
-static DIR_OVERRIDE: OnceLock<PathBuf> = OnceLock::new();
+/// `--prey DIR` of the verb running now.
+static DIR_OVERRIDE: Mutex<Option<PathBuf>> = Mutex::new(None);
+/// The directory the installed prey was loaded from.
+static LOADED_FROM: Mutex<Option<PathBuf>> = Mutex::new(None);
 
-/// `--prey DIR`: the prey checkpoint every `tag-paper` env of this process uses.
-pub fn set_dir(dir: PathBuf) {
-    let _ = DIR_OVERRIDE.set(dir);
+fn locked<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// `--prey DIR`: the prey checkpoint the `tag-paper` envs use from now on; `None`
+/// returns to `$MPEDS_PREY` or the default. Every verb sets it (to `None` without
+/// `--prey`), so one verb's `--prey` does not carry over to the next run in process.
+pub fn set_dir(dir: Option<PathBuf>) {
+    *locked(&DIR_OVERRIDE) = dir;
 }
 
 /// The checkpoint directory in effect: `--prey`, then `$MPEDS_PREY`, then the default.
 pub fn dir() -> PathBuf {
-    if let Some(d) = DIR_OVERRIDE.get() {
-        return d.clone();
+    if let Some(d) = locked(&DIR_OVERRIDE).clone() {
+        return d;
     }
     match std::env::var_os(ENV_VAR) {
         Some(d) if !d.is_empty() => PathBuf::from(d),
@@ -48,13 +57,18 @@ pub fn dir() -> PathBuf {
     }
 }
 
-/// Loads and installs the prey when `kind` needs one (`tag-paper`); a no-op otherwise.
-/// Every verb that steps an env calls it first, so a missing prey is a clear error.
+/// Loads and installs the prey when `kind` needs one (`tag-paper`); a no-op otherwise,
+/// and when the prey of [`dir`] is installed already. Every verb that steps an env
+/// calls it first, so a missing prey is a clear error.
 pub fn ensure(kind: EnvKind) -> Result<(), String> {
-    if kind != EnvKind::TagPaper || prey::installed().is_some() {
+    if kind != EnvKind::TagPaper {
         return Ok(());
     }
     let dir = dir();
+    let mut loaded_from = locked(&LOADED_FROM);
+    if prey::installed().is_some() && loaded_from.as_deref() == Some(dir.as_path()) {
+        return Ok(());
+    }
     if !dir.join(nn::WEIGHTS_FILE).exists() {
         return Err(format!(
             "tag-paper needs the paper's prey, not found in {}: download {SOURCE_URL} and run \
@@ -64,6 +78,7 @@ pub fn ensure(kind: EnvKind) -> Result<(), String> {
     }
     let net = load(&dir)?;
     prey::install(net);
+    *loaded_from = Some(dir);
     Ok(())
 }
 

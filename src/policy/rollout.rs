@@ -58,6 +58,12 @@ pub fn pad_obs(spec: &EnvSpec, src: &[f32], dst: &mut [f32]) {
     }
 }
 
+/// The policy's own random stream for episode `episode` of stream `seed`: what a
+/// sampling policy draws from in that episode, apart from the env's streams.
+pub fn policy_rng(seed: u64, episode: u64) -> Rng {
+    Rng::stream(seed ^ POLICY_STREAM, episode)
+}
+
 /// Run `policy` for episodes `first_episode..first_episode + count` of stream `seed`,
 /// all at once as one batch. Episode e's reset and the policy's sampling depend only
 /// on (seed, e), so splitting a run into blocks never changes its episodes.
@@ -72,7 +78,7 @@ pub fn rollout(
     let spec = env.spec().clone();
     let (n, d) = (spec.num_agents(), spec.max_obs_dim());
     let mut rngs: Vec<Rng> = (first_episode..first_episode + count as u64)
-        .map(|e| Rng::stream(seed ^ POLICY_STREAM, e))
+        .map(|e| policy_rng(seed, e))
         .collect();
     let mut ep = Episodes {
         first_episode,

@@ -1,0 +1,35 @@
+"""mpeds from Python: the Multi-Agent Particle Environment, datasets of multi-agent
+trajectories, preferences and reward models, on a Rust core.
+
+>>> import mpeds, numpy as np
+>>> env = mpeds.VecEnv("spread", num_envs=64, seed=0)
+>>> obs = env.reset()                        # (64, 3, 18) float32
+>>> actions = np.zeros((64, 3), dtype=np.int64)
+>>> obs, rewards, dones, infos = env.step(actions)
+
+``mpeds.Policy.load(dir)`` acts like the Rust policies, ``mpeds.evaluate(policy,
+env)`` is ``mpeds eval`` for them and for any callable; ``mpeds.Dataset(dir)`` opens a dataset (its tables as pyarrow tables or Arrow
+streams, its episodes as numpy batches); ``mpeds.cli([...])`` runs any verb of the
+``mpeds`` command in process; ``mpeds.pettingzoo.parallel_env(env)`` is a PettingZoo
+``ParallelEnv``. Guide: docs/python.md.
+"""
+
+from ._mpeds import Error, Policy, VecEnv, __version__, cli, env_spec, envs
+from .dataset import Dataset, TableStream
+from .evaluate import evaluate
+
+__all__ = [
+    "Dataset", "Error", "Policy", "TableStream", "VecEnv",
+    "cli", "env_spec", "envs", "evaluate", "__version__",
+]
+
+
+def _console() -> None:
+    """The ``mpeds`` command that ``pip install`` puts on the PATH."""
+    import signal
+    import sys
+
+    # As the native binary: Ctrl-C ends the process at once (every verb writes its
+    # outputs to a temporary path and renames them into place, so nothing is lost).
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    sys.exit(cli(sys.argv[1:]))

@@ -1,0 +1,135 @@
+"""The Rust extension of mpeds (re-exported by ``mpeds``)."""
+
+from os import PathLike
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+class Error(ValueError):
+    """An mpeds error: the one line the CLI prints (a file and what is wrong with it)."""
+
+def envs() -> List[str]:
+    """The env names ``VecEnv`` accepts: spread, reference, tag, tag-raw, tag-paper."""
+
+def env_spec(name: str) -> Dict[str, Any]:
+    """The spec of env ``name`` without building it: name, jaxmarl_id, agents,
+    obs_dims, max_obs_dim, num_actions, horizon."""
+
+def cli(args: Sequence[str]) -> int:
+    """Run one ``mpeds`` command line in this process (``args`` without the program
+    name) and return its exit code: 0, 1 when the verb failed (one line on stderr), 2
+    for a usage error. ``--help`` prints and returns 0; nothing ends the Python process.
+    The dataset's lineage records ``args``. The GIL is released while the verb runs;
+    Ctrl-C takes effect when it returns (the ``mpeds`` console script stops at once)."""
+
+class VecEnv:
+    """``num_envs`` environments stepped together on the Rust core, in parallel over
+    the cores for large batches, with the GIL released.
+
+    Env b starts episode b of the random stream ``seed`` (as ``mpeds generate --seed``
+    numbers them), so the same seed gives the same numbers as the CLI. An env whose
+    episode ends is reset at once (auto-reset, as JaxMARL's and mpeds' ``VecEnv``).
+
+    Observations are (num_envs, agents, max_obs_dim) float32, zero-padded where the
+    agents' widths differ (tag-raw's prey sees 14 of 16). ``reset`` and ``step``
+    return this object's own buffers, written again by the next call: copy what you
+    keep (``obs.copy()``).
+    """
+
+    def __init__(
+        self,
+        env: str,
+        num_envs: int,
+        seed: int = 0,
+        prey: Optional[Union[str, PathLike]] = None,
+    ) -> None:
+        """``env`` is one of ``mpeds.envs()``; ``prey`` the prey checkpoint
+        ``tag-paper`` runs against (default: $MPEDS_PREY, else
+        datasets/external/tag-paper-prey)."""
+    def reset(
+        self, seed: Optional[int] = None, *, first_episode: Optional[int] = None
+    ) -> npt.NDArray[np.float32]:
+        """Start every env on a new episode; returns the observations. With ``seed``,
+        env b starts episode b of that stream (``first_episode=k``: episode k + b);
+        without, the envs go on to episodes of the current stream none of them has
+        started."""
+    def step(
+        self, actions: npt.ArrayLike
+    ) -> Tuple[
+        npt.NDArray[np.float32],
+        npt.NDArray[np.float32],
+        npt.NDArray[np.bool_],
+        Dict[str, Any],
+    ]:
+        """Advance every env one step with integer ``actions`` (num_envs, agents).
+        Returns (obs, rewards (num_envs, agents), dones (num_envs,), infos);
+        ``infos["final_obs"]`` holds the terminal observation of the envs whose episode
+        ended (and were reset), ``infos["episode"]`` the episode each env is in now.
+        Wrong shapes, non-integer dtypes and actions out of range raise ValueError /
+        TypeError naming the expected and the given."""
+    @property
+    def episodes(self) -> npt.NDArray[np.uint64]:
+        """The episode each env is in now (the same array as ``infos["episode"]``)."""
+    @property
+    def env(self) -> str: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def agents(self) -> List[str]:
+        """The controlled agents, in JaxMARL order."""
+    @property
+    def obs_dims(self) -> List[int]:
+        """Each agent's observation width (the arrays pad to the widest)."""
+    @property
+    def max_obs_dim(self) -> int: ...
+    @property
+    def num_actions(self) -> int:
+        """Discrete actions per agent."""
+    @property
+    def horizon(self) -> int:
+        """Steps per episode (every episode is this long)."""
+    @property
+    def spec(self) -> Dict[str, Any]:
+        """The spec as a dict (as ``mpeds.env_spec(env)``)."""
+
+class Policy:
+    """A Rust policy as a batched actor (recurrent state and random streams inside)."""
+
+    @staticmethod
+    def load(policy: str, env: Optional[str] = None, sample: bool = False) -> "Policy":
+        """``random`` or ``heuristic`` (with ``env=``), or a checkpoint directory (vdn
+        train, vdn finetune, bc train), greedy unless ``sample=True`` (BC only)."""
+    def reset(self, num_envs: int, seed: int = 0) -> None:
+        """Start ``num_envs`` episodes: env b uses episode b's stream of ``seed``."""
+    def act(
+        self,
+        obs: npt.NDArray[np.float32],
+        episode: Optional[npt.NDArray[np.uint64]] = None,
+    ) -> npt.NDArray[np.int64]:
+        """Actions (num_envs, agents) for ``obs`` (num_envs, agents, max_obs_dim);
+        ``episode``: the VecEnv's episode numbers, so an env on a new episode starts it
+        afresh with that episode's stream."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def env(self) -> str: ...
+    @property
+    def sample(self) -> bool: ...
+
+def evaluate_policy(policy: Policy, episodes: int, seed: int) -> str:
+    """``mpeds eval --json`` of ``policy``: the EvalResult as JSON text."""
+
+def team_returns(env: str, per_agent: Sequence[Sequence[float]]) -> List[float]:
+    """Each episode's team return from its per-agent returns, by ``env``'s rule."""
+
+class DatasetCore:
+    """The Rust half of ``mpeds.Dataset``."""
+
+    def __init__(self, path: Union[str, PathLike]) -> None: ...
+    def manifest_json(self) -> str: ...
+    def has_pairs(self) -> bool: ...
+    def stream(self, table: str, columns: Optional[Sequence[str]] = None) -> Any:
+        """An ``arrow_array_stream`` PyCapsule of ``table``."""

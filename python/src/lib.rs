@@ -1,0 +1,98 @@
+//! `mpeds._mpeds`: the Rust core seen from Python. The Python package (python/mpeds/)
+//! re-exports what is here and adds what is plain Python.
+//!
+//! Every call that does real work releases the GIL (`Python::detach`), so Python threads
+//! step envs or run verbs side by side; every Rust error becomes `mpeds.Error` (a
+//! `ValueError`) with the CLI's one line, and a panic becomes `mpeds.Error` too rather
+//! than crossing into Python as a `PanicException`.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use mpeds::env::{EnvKind, EnvSpec, EPISODE_LEN};
+
+mod dataset;
+mod policy;
+mod vec_env;
+
+pyo3::create_exception!(
+    _mpeds,
+    Error,
+    PyValueError,
+    "An mpeds error: the one line the CLI prints (a file and what is wrong with it)."
+);
+
+pub(crate) fn error(msg: impl std::fmt::Display) -> PyErr {
+    Error::new_err(msg.to_string())
+}
+
+/// `f()` with a panic turned into `mpeds.Error`.
+pub(crate) fn guarded<T>(what: &str, f: impl FnOnce() -> T) -> PyResult<T> {
+    catch_unwind(AssertUnwindSafe(f)).map_err(|p| {
+        let msg = p
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "unknown panic".into());
+        error(format!("{what}: internal error (a bug in mpeds): {msg}"))
+    })
+}
+
+pub(crate) fn env_kind(name: &str) -> PyResult<EnvKind> {
+    name.parse::<EnvKind>().map_err(error)
+}
+
+/// The spec of an env as a dict: name, jaxmarl_id, agents, obs_dims, max_obs_dim,
+/// num_actions, horizon.
+pub(crate) fn spec_dict<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("name", spec.name)?;
+    d.set_item("jaxmarl_id", spec.jaxmarl_id)?;
+    d.set_item("agents", PyList::new(py, &spec.agents)?)?;
+    d.set_item("obs_dims", PyList::new(py, &spec.obs_dims)?)?;
+    d.set_item("max_obs_dim", spec.max_obs_dim())?;
+    d.set_item("num_actions", spec.num_actions)?;
+    d.set_item("horizon", EPISODE_LEN)?;
+    Ok(d)
+}
+
+/// The names `VecEnv` accepts, in the registry's order.
+#[pyfunction]
+fn envs() -> Vec<&'static str> {
+    EnvKind::ALL.iter().map(|k| k.name()).collect()
+}
+
+/// The spec of env `name` (a dict: name, jaxmarl_id, agents, obs_dims, max_obs_dim,
+/// num_actions, horizon), without building it.
+#[pyfunction]
+fn env_spec<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyDict>> {
+    let kind = env_kind(name)?;
+    spec_dict(py, kind.scenario().spec())
+}
+
+/// Runs one mpeds command line in this process, as the `mpeds` binary does, and
+/// returns its exit code (0, 1 when the verb failed, 2 for a usage error); errors are
+/// one line on stderr, as from the binary. The lineage records `args`, not
+/// `sys.argv`. `--help` prints and returns 0.
+#[pyfunction]
+fn cli(py: Python<'_>, args: Vec<String>) -> PyResult<i32> {
+    py.detach(|| guarded("mpeds.cli", || mpeds::cli::main(args)))
+}
+
+#[pymodule]
+fn _mpeds(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("Error", m.py().get_type::<Error>())?;
+    m.add_class::<vec_env::VecEnv>()?;
+    m.add_class::<dataset::DatasetCore>()?;
+    m.add_class::<policy::Policy>()?;
+    m.add_function(wrap_pyfunction!(policy::evaluate_policy, m)?)?;
+    m.add_function(wrap_pyfunction!(policy::team_returns, m)?)?;
+    m.add_function(wrap_pyfunction!(cli, m)?)?;
+    m.add_function(wrap_pyfunction!(envs, m)?)?;
+    m.add_function(wrap_pyfunction!(env_spec, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

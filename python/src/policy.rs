@@ -1,0 +1,221 @@
+//! `mpeds.Policy`: the Rust policies (random, heuristic, VDN and BC checkpoints) as a
+//! batched actor that keeps its recurrent state and per-episode random streams inside,
+//! and `evaluate_policy`, `mpeds eval` in process.
+
+use std::sync::Mutex;
+
+use numpy::{PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use mpeds::env::{EnvKind, EnvSpec};
+use mpeds::policy::rollout::policy_rng;
+use mpeds::rng::Rng;
+
+use crate::{env_kind, error, guarded};
+
+#[pyclass(module = "mpeds")]
+pub struct Policy {
+    kind: EnvKind,
+    spec: EnvSpec,
+    /// In a Mutex only to make the class Sync, as PyO3 asks; used through `&mut self`.
+    inner: Mutex<Box<dyn mpeds::policy::Policy>>,
+    sample: bool,
+    seed: u64,
+    rngs: Vec<Rng>,
+    /// The episode each env was in at the last `act`.
+    episodes: Vec<u64>,
+    starts: Vec<bool>,
+    actions: Vec<u8>,
+}
+
+impl Policy {
+    fn start(&mut self, num_envs: usize, seed: u64) {
+        self.seed = seed;
+        self.rngs = (0..num_envs as u64).map(|e| policy_rng(seed, e)).collect();
+        self.episodes = (0..num_envs as u64).collect();
+        self.starts = vec![true; num_envs];
+        self.actions = vec![0; num_envs * self.spec.num_agents()];
+    }
+}
+
+#[pymethods]
+impl Policy {
+    /// `policy` is `random`, `heuristic` (both need `env=`) or a checkpoint directory
+    /// (`vdn train`, `vdn finetune`, `bc train`; its card names the env). Greedy unless
+    /// `sample=True` (BC checkpoints: sample from the softmax).
+    #[staticmethod]
+    #[pyo3(signature = (policy, env = None, sample = false))]
+    fn load(py: Python<'_>, policy: &str, env: Option<&str>, sample: bool) -> PyResult<Self> {
+        let kind = match env {
+            Some(name) => env_kind(name)?,
+            None => {
+                let dir = std::path::Path::new(policy);
+                if !dir.is_dir() {
+                    return Err(PyValueError::new_err(format!(
+                        "Policy.load({policy:?}): give env= for the built-in policies (random, heuristic), or a checkpoint directory"
+                    )));
+                }
+                let card = mpeds::policy::read_card(dir).map_err(error)?;
+                let name = card["env"].as_str().ok_or_else(|| {
+                    error(format!(
+                        "{}: the card names no env",
+                        dir.join(mpeds::nn::CARD_FILE).display()
+                    ))
+                })?;
+                env_kind(name)?
+            }
+        };
+        mpeds::policy::prey::ensure(kind).map_err(error)?;
+        let inner = py
+            .detach(|| guarded("Policy.load", || mpeds::policy::load_with(policy, kind, sample)))?
+            .map_err(error)?;
+        let spec = kind.scenario().spec().clone();
+        let mut me = Policy {
+            kind,
+            spec,
+            inner: Mutex::new(inner),
+            sample,
+            seed: 0,
+            rngs: Vec::new(),
+            episodes: Vec::new(),
+            starts: Vec::new(),
+            actions: Vec::new(),
+        };
+        me.start(0, 0);
+        Ok(me)
+    }
+
+    /// Starts `num_envs` episodes afresh: env b's random stream is the one
+    /// `mpeds generate`/`eval` give episode b of stream `seed`.
+    #[pyo3(signature = (num_envs, seed = 0))]
+    fn reset(&mut self, num_envs: usize, seed: u64) {
+        self.start(num_envs, seed);
+    }
+
+    /// Actions for `obs` (num_envs, agents, max_obs_dim) float32, as a new int64
+    /// array (num_envs, agents). Pass `episode`, the VecEnv's `infos["episode"]`
+    /// (or `env.episodes`), so an env that moved on to a new episode starts it with a
+    /// fresh recurrent state and that episode's random stream; without it every env
+    /// stays in its episode.
+    #[pyo3(signature = (obs, episode = None))]
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        episode: Option<PyReadonlyArray1<'py, u64>>,
+    ) -> PyResult<Bound<'py, PyArray2<i64>>> {
+        let (n, d) = (self.spec.num_agents(), self.spec.max_obs_dim());
+        let obs = obs.cast::<PyArray3<f32>>().map_err(|_| {
+            PyValueError::new_err(format!(
+                "obs must be a float32 array (num_envs, {n}, {d}), as VecEnv returns"
+            ))
+        })?;
+        let shape = obs.shape().to_vec();
+        if shape.len() != 3 || shape[1] != n || shape[2] != d {
+            return Err(PyValueError::new_err(format!(
+                "obs must have shape (num_envs, {n}, {d}), got {shape:?}"
+            )));
+        }
+        if shape[0] != self.rngs.len() {
+            if self.rngs.is_empty() {
+                self.start(shape[0], self.seed);
+            } else {
+                return Err(PyValueError::new_err(format!(
+                    "obs has {} envs, the policy was reset for {}: call reset(num_envs, seed=)",
+                    shape[0],
+                    self.rngs.len()
+                )));
+            }
+        }
+        if let Some(ep) = episode {
+            let ep = ep.as_slice().map_err(error)?;
+            if ep.len() != self.rngs.len() {
+                return Err(PyValueError::new_err(format!(
+                    "episode must have {} entries, got {}",
+                    self.rngs.len(),
+                    ep.len()
+                )));
+            }
+            for (b, &e) in ep.iter().enumerate() {
+                if e != self.episodes[b] {
+                    self.episodes[b] = e;
+                    self.starts[b] = true;
+                    self.rngs[b] = policy_rng(self.seed, e);
+                }
+            }
+        }
+        let ro = obs.readonly();
+        let flat = ro.as_slice().map_err(|_| {
+            PyValueError::new_err("obs must be C-contiguous (np.ascontiguousarray(obs))")
+        })?;
+        let inner = self.inner.get_mut().expect("not poisoned");
+        let (starts, rngs, actions) = (&self.starts, &mut self.rngs, &mut self.actions);
+        py.detach(|| guarded("Policy.act", || inner.act(flat, starts, rngs, actions)))?;
+        self.starts.fill(false);
+        let out = PyArray2::<i64>::zeros(py, [self.rngs.len(), n], false);
+        {
+            let mut rw = out.readwrite();
+            for (o, &a) in rw.as_slice_mut().map_err(error)?.iter_mut().zip(&self.actions) {
+                *o = a as i64;
+            }
+        }
+        Ok(out)
+    }
+
+    /// The policy's name as datasets and `eval` record it.
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.lock().expect("not poisoned").name()
+    }
+    #[getter]
+    fn env(&self) -> &'static str {
+        self.kind.name()
+    }
+    #[getter]
+    fn sample(&self) -> bool {
+        self.sample
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Policy({:?}, env={:?})", self.name(), self.kind.name())
+    }
+}
+
+/// `mpeds eval` in process: `policy` over `episodes` test episodes of stream `seed`;
+/// the EvalResult as JSON text.
+#[pyfunction]
+pub fn evaluate_policy(py: Python<'_>, policy: &mut Policy, episodes: u64, seed: u64) -> PyResult<String> {
+    if episodes == 0 {
+        return Err(PyValueError::new_err("episodes must be at least 1"));
+    }
+    let (kind, sample) = (policy.kind, policy.sample);
+    let inner = policy.inner.get_mut().expect("not poisoned");
+    let r = py.detach(|| {
+        guarded("mpeds.evaluate", || {
+            mpeds::eval::eval_policy(kind, inner.as_mut(), episodes, seed, sample)
+        })
+    })?;
+    Ok(serde_json::to_string(&r).expect("an EvalResult serialises"))
+}
+
+/// Each episode's team return (tag: the adversaries'), from per-agent returns
+/// (episodes, agents): the rule `mpeds eval` applies.
+#[pyfunction]
+pub fn team_returns(env: &str, per_agent: Vec<Vec<f32>>) -> PyResult<Vec<f32>> {
+    let spec = env_kind(env)?.scenario().spec().clone();
+    per_agent
+        .iter()
+        .map(|row| {
+            if row.len() != spec.num_agents() {
+                Err(PyValueError::new_err(format!(
+                    "{env} has {} agents, a row has {}",
+                    spec.num_agents(),
+                    row.len()
+                )))
+            } else {
+                Ok(spec.team_return(row))
+            }
+        })
+        .collect()
+}

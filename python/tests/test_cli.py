@@ -1,0 +1,44 @@
+"""mpeds.cli: the binary's verbs in process, with its exit codes and one-line errors."""
+
+import json
+
+import mpeds
+
+
+def test_a_verb_runs_and_its_lineage_records_the_given_args(workdir):
+    args = ["generate", "--env", "spread", "--policy", "random", "--episodes", "4",
+            "--seed", "2", "-o", "d"]
+    assert mpeds.cli(args) == 0
+    manifest = json.loads((workdir / "d" / "manifest.json").read_text())
+    assert manifest["lineage"][-1]["args"] == args
+
+
+def test_help_returns_zero(capfd):
+    assert mpeds.cli(["--help"]) == 0
+    assert "generate" in capfd.readouterr().out
+    assert mpeds.cli(["filter", "--help"]) == 0
+    assert "--ratio" in capfd.readouterr().out
+
+
+def test_usage_error_is_one_line_and_exit_2(capfd):
+    assert mpeds.cli(["generate", "--no-such-flag"]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("mpeds: error: ")
+
+
+def test_verb_error_is_one_line_naming_the_file_and_exit_1(workdir, capfd):
+    assert mpeds.cli(["inspect", "missing-dir"]) == 1
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing-dir" in err[0]
+
+
+def test_console_script_matches(workdir):
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", "import mpeds; mpeds._console()", "env", "list", "--json"],
+        capture_output=True, text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "spread" in done.stdout
