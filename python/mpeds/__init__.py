@@ -7,20 +7,22 @@ trajectories, preferences and reward models, on a Rust core.
 >>> actions = np.zeros((64, 3), dtype=np.int64)
 >>> obs, rewards, dones, infos = env.step(actions)
 
-``mpeds.Policy.load(dir)`` acts like the Rust policies, ``mpeds.evaluate(policy,
-env)`` is ``mpeds eval`` for them and for any callable; ``mpeds.Dataset(dir)`` opens a dataset (its tables as pyarrow tables or Arrow
+``mpeds.Policy.load(dir)`` acts like the Rust policies; ``mpeds.evaluate(env, policy)``
+and ``mpeds.generate(env, policy, episodes, out)`` are ``mpeds eval`` and ``mpeds
+generate`` for them and for any Python policy; ``mpeds.RewardModel.load(dir)``
+predicts rewards as ``mpeds score`` does; ``mpeds.Dataset(dir)`` opens a dataset (its tables as pyarrow tables or Arrow
 streams, its episodes as numpy batches); ``mpeds.cli([...])`` runs any verb of the
 ``mpeds`` command in process; ``mpeds.pettingzoo.parallel_env(env)`` is a PettingZoo
 ``ParallelEnv``. Guide: docs/python.md.
 """
 
-from ._mpeds import Error, Policy, VecEnv, __version__, cli, env_spec, envs
+from ._mpeds import Error, Policy, RewardModel, VecEnv, __version__, cli, env_spec, envs
 from .dataset import Dataset, TableStream
-from .evaluate import evaluate
+from .evaluate import evaluate, generate
 
 __all__ = [
-    "Dataset", "Error", "Policy", "TableStream", "VecEnv",
-    "cli", "env_spec", "envs", "evaluate", "__version__",
+    "Dataset", "Error", "Policy", "RewardModel", "TableStream", "VecEnv",
+    "cli", "env_spec", "envs", "evaluate", "generate", "__version__",
 ]
 
 

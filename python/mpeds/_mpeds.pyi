@@ -119,11 +119,32 @@ class Policy:
     @property
     def sample(self) -> bool: ...
 
-def evaluate_policy(policy: Policy, episodes: int, seed: int) -> str:
-    """``mpeds eval --json`` of ``policy``: the EvalResult as JSON text."""
+def evaluate(env: Optional[str], policy: Any, episodes: int, seed: int) -> str:
+    """``mpeds eval --json`` of ``policy`` (see ``mpeds.evaluate``), as JSON text."""
 
-def team_returns(env: str, per_agent: Sequence[Sequence[float]]) -> List[float]:
-    """Each episode's team return from its per-agent returns, by ``env``'s rule."""
+def generate(
+    env: Optional[str], policy: Any, episodes: int, out: str, seed: int,
+    epsilon: float, source: Optional[str], force: bool,
+) -> str:
+    """``mpeds generate`` of ``policy`` (see ``mpeds.generate``); its summary as JSON text."""
+
+class RewardModel:
+    """A reward model from ``mpeds reward train`` (one network or an ensemble)."""
+
+    @staticmethod
+    def load(path: Union[str, PathLike]) -> "RewardModel": ...
+    def predict(
+        self, obs: npt.NDArray[np.float32], actions: npt.NDArray[np.uint8]
+    ) -> Dict[str, npt.NDArray[np.float32]]:
+        """Per-step rewards of whole episodes: ``obs`` (episodes, horizon, agents,
+        obs_dim) float32, ``actions`` (episodes, horizon, agents) uint8, as
+        ``Dataset.sequences`` gives them. Returns ``reward`` (episodes, horizon),
+        ``return`` (episodes,) and, for an ensemble, ``reward_std`` and ``return_std``:
+        the bits ``mpeds score`` writes."""
+    @property
+    def env(self) -> str: ...
+    @property
+    def ensemble(self) -> int: ...
 
 class DatasetCore:
     """The Rust half of ``mpeds.Dataset``."""

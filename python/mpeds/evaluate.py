@@ -1,81 +1,51 @@
-"""``mpeds.evaluate``: a policy's ground-truth test return, as ``mpeds eval`` computes it."""
+"""``mpeds.evaluate`` and ``mpeds.generate``: ``mpeds eval`` and ``mpeds generate`` for
+mpeds policies and for your own, through the same Rust rollout."""
 
 from __future__ import annotations
 
 import json
-from typing import Callable, Optional, Union
+import os
+from typing import Any, Optional
 
-import numpy as np
-
-from ._mpeds import Policy, VecEnv, evaluate_policy, team_returns
+from . import _mpeds
 
 # `mpeds eval`'s default: test episodes come from a stream no dataset is generated with.
 EVAL_SEED = 1_000_003
-BLOCK = 1024
 
 
-def evaluate(
-    policy: Union[Policy, Callable[[np.ndarray], np.ndarray]],
-    env: Optional[str] = None,
-    episodes: int = 1000,
-    seed: int = EVAL_SEED,
-) -> dict:
-    """Runs ``policy`` for ``episodes`` test episodes of stream ``seed`` and returns what
-    ``mpeds eval --json`` prints: ``return_mean``, ``return_std`` (the team return: the
-    mean over agents, tag's adversaries'), per-agent ``agents``, ``env``, ``episodes``,
-    ``policy``, ``sample``, ``seed``.
+def evaluate(env: Optional[str], policy: Any, episodes: int = 1000, seed: int = EVAL_SEED) -> dict:
+    """Runs ``policy`` in ``env`` for ``episodes`` test episodes of stream ``seed`` and
+    returns what ``mpeds eval --json`` prints: ``return_mean`` and ``return_std`` (the
+    team return: the mean over agents, tag's adversaries'), per-agent ``agents``,
+    ``env``, ``episodes``, ``policy``, ``sample``, ``seed``.
 
-    ``policy`` is an ``mpeds.Policy`` (evaluated in Rust, the same numbers as ``mpeds
-    eval``) or any callable from observations (num_envs, agents, max_obs_dim) float32 to
-    integer actions (num_envs, agents) — a PyTorch or JAX policy — called once per step
-    on blocks of up to 1024 episodes run side by side, each starting at t = 0.
+    ``policy`` is an ``mpeds.Policy`` (``env`` may then be None), any callable
+    ``f(obs) -> actions``, or an object with ``act(obs)`` and optionally
+    ``reset(num_envs)`` (called at the start of every block of episodes, for recurrent
+    policies). ``obs`` is (num_envs, agents, max_obs_dim) float32, the actions any
+    integer array-like (num_envs, agents): a NumPy array, a list, a CPU torch tensor.
+    Episodes run in blocks of up to 1,024 side by side, as in ``mpeds eval``, so the
+    same actions give the same numbers to the bit.
     """
-    if episodes < 1:
-        raise ValueError("episodes must be at least 1")
-    if isinstance(policy, Policy):
-        if env is not None and env != policy.env:
-            raise ValueError(f"the policy is for {policy.env}, not {env}")
-        return json.loads(evaluate_policy(policy, episodes, seed))
-    if env is None:
-        raise ValueError("evaluate(callable, env=...): name the env the callable acts in")
-    returns = []
-    done = 0
-    while done < episodes:
-        count = min(BLOCK, episodes - done)
-        vec = VecEnv(env, count, seed=seed)
-        obs = vec.reset(seed=seed, first_episode=done)
-        acc = np.zeros((count, len(vec.agents)), dtype=np.float32)
-        for _ in range(vec.horizon):
-            obs, rewards, _, _ = vec.step(np.asarray(policy(obs)))
-            acc += rewards  # in float32, step by step, as the Rust rollout sums
-        returns.append(acc.copy())
-        done += count
-    per_agent = np.concatenate(returns)
-    team = team_returns(env, per_agent.tolist())
-    mean, std = _mean_std(team)
-    return {
-        "agents": [
-            dict(zip(("agent", "mean", "std"), (a, *_mean_std(per_agent[:, i].tolist()))))
-            for i, a in enumerate(vec.agents)
-        ],
-        "env": env,
-        "episodes": episodes,
-        "policy": getattr(policy, "__name__", type(policy).__name__),
-        "return_mean": mean,
-        "return_std": std,
-        "sample": False,
-        "seed": seed,
-    }
+    return json.loads(_mpeds.evaluate(env, policy, episodes, seed))
 
 
-def _mean_std(xs) -> tuple:
-    """Mean and population std, summed in order as `mpeds eval` sums (the same bits)."""
-    n = max(len(xs), 1)
-    m = 0.0
-    for x in xs:
-        m += float(x)
-    m /= n
-    v = 0.0
-    for x in xs:
-        v += (float(x) - m) ** 2
-    return m, (v / n) ** 0.5
+def generate(
+    env: Optional[str],
+    policy: Any,
+    episodes: int,
+    out: "str | os.PathLike[str]",
+    seed: int = 0,
+    epsilon: float = 0.0,
+    source: Optional[str] = None,
+    force: bool = False,
+) -> dict:
+    """Writes ``episodes`` episodes of ``policy`` in ``env`` to the new dataset ``out``,
+    as ``mpeds generate`` does (``epsilon``: the chance each action is replaced by a
+    uniform one; ``source``: the episodes' source label, default the policy's name).
+    For an ``mpeds.Policy`` the tables are byte for byte those of ``mpeds generate
+    --policy P --seed S --epsilon E``; ``policy`` may also be a callable or an object as
+    for ``evaluate``. Returns the summary ``generate --json`` prints."""
+    return json.loads(
+        _mpeds.generate(env, policy, episodes, os.fspath(out), seed, epsilon, source, force)
+    )

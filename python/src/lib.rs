@@ -14,8 +14,10 @@ use pyo3::types::{PyDict, PyList};
 
 use mpeds::env::{EnvKind, EnvSpec, EPISODE_LEN};
 
+mod callable;
 mod dataset;
 mod policy;
+mod reward;
 mod vec_env;
 
 pyo3::create_exception!(
@@ -31,14 +33,17 @@ pub(crate) fn error(msg: impl std::fmt::Display) -> PyErr {
 
 /// `f()` with a panic turned into `mpeds.Error`.
 pub(crate) fn guarded<T>(what: &str, f: impl FnOnce() -> T) -> PyResult<T> {
-    catch_unwind(AssertUnwindSafe(f)).map_err(|p| {
-        let msg = p
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "unknown panic".into());
-        error(format!("{what}: internal error (a bug in mpeds): {msg}"))
-    })
+    catch_unwind(AssertUnwindSafe(f)).map_err(|p| panic_error(what, p))
+}
+
+/// A panic's payload as `mpeds.Error`: a bug in mpeds, said so.
+pub(crate) fn panic_error(what: &str, p: Box<dyn std::any::Any + Send>) -> PyErr {
+    let msg = p
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "unknown panic".into());
+    error(format!("{what}: internal error (a bug in mpeds): {msg}"))
 }
 
 pub(crate) fn env_kind(name: &str) -> PyResult<EnvKind> {
@@ -88,8 +93,10 @@ fn _mpeds(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<vec_env::VecEnv>()?;
     m.add_class::<dataset::DatasetCore>()?;
     m.add_class::<policy::Policy>()?;
-    m.add_function(wrap_pyfunction!(policy::evaluate_policy, m)?)?;
-    m.add_function(wrap_pyfunction!(policy::team_returns, m)?)?;
+    m.add_class::<reward::RewardModel>()?;
+    m.add_function(wrap_pyfunction!(policy::generate, m)?)?;
+    callable::quiet_policy_failures();
+    m.add_function(wrap_pyfunction!(policy::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(cli, m)?)?;
     m.add_function(wrap_pyfunction!(envs, m)?)?;
     m.add_function(wrap_pyfunction!(env_spec, m)?)?;

@@ -1,6 +1,7 @@
 //! `mpeds.Policy`: the Rust policies (random, heuristic, VDN and BC checkpoints) as a
 //! batched actor that keeps its recurrent state and per-episode random streams inside,
-//! and `evaluate_policy`, `mpeds eval` in process.
+//! and `evaluate` and `generate`, `mpeds eval` and `mpeds generate` in process, for
+//! these and for Python policies.
 
 use std::sync::Mutex;
 
@@ -12,10 +13,13 @@ use mpeds::env::{EnvKind, EnvSpec};
 use mpeds::policy::rollout::policy_rng;
 use mpeds::rng::Rng;
 
+use crate::callable::{run, CallablePolicy, Failure};
 use crate::{env_kind, error, guarded};
 
 #[pyclass(module = "mpeds")]
 pub struct Policy {
+    /// What `load` was given (`random`, `heuristic` or a directory).
+    given: String,
     kind: EnvKind,
     spec: EnvSpec,
     /// In a Mutex only to make the class Sync, as PyO3 asks; used through `&mut self`.
@@ -72,6 +76,7 @@ impl Policy {
             .map_err(error)?;
         let spec = kind.scenario().spec().clone();
         let mut me = Policy {
+            given: policy.to_string(),
             kind,
             spec,
             inner: Mutex::new(inner),
@@ -182,40 +187,118 @@ impl Policy {
     }
 }
 
-/// `mpeds eval` in process: `policy` over `episodes` test episodes of stream `seed`;
-/// the EvalResult as JSON text.
+/// The Rust policy `policy` stands for: an `mpeds.Policy` as loaded afresh (so the
+/// caller's recurrent state is untouched), or a Python callable/object. Returns the
+/// env, the policy, the name `--policy` would have, and the callable's error slot.
+fn resolve(
+    policy: &Bound<'_, PyAny>,
+    env: Option<&str>,
+    what: &str,
+) -> PyResult<(EnvKind, Box<dyn mpeds::policy::Policy>, String, Failure)> {
+    if let Ok(p) = policy.cast::<Policy>() {
+        let p = p.borrow();
+        if let Some(name) = env {
+            if env_kind(name)? != p.kind {
+                return Err(PyValueError::new_err(format!(
+                    "{what}: the policy is for {}, not {name}",
+                    p.kind.name()
+                )));
+            }
+        }
+        let inner = mpeds::policy::load_with(&p.given, p.kind, p.sample).map_err(error)?;
+        return Ok((p.kind, inner, p.given.clone(), Failure::default()));
+    }
+    let Some(name) = env else {
+        return Err(PyValueError::new_err(format!(
+            "{what}(env, policy): name the env a Python policy acts in"
+        )));
+    };
+    let kind = env_kind(name)?;
+    let label = policy
+        .getattr("__name__")
+        .or_else(|_| policy.get_type().getattr("__name__"))
+        .and_then(|n| n.extract::<String>())
+        .unwrap_or_else(|_| "python".into());
+    let (adapter, failure) = CallablePolicy::new(policy.clone().unbind(), label.clone(), kind.scenario().spec());
+    Ok((kind, Box::new(adapter), label, failure))
+}
+
+/// `mpeds eval` in process: the EvalResult of `policy` (an `mpeds.Policy`, or a
+/// Python callable/object acting in `env`) over `episodes` test episodes of stream
+/// `seed`, as JSON text.
 #[pyfunction]
-pub fn evaluate_policy(py: Python<'_>, policy: &mut Policy, episodes: u64, seed: u64) -> PyResult<String> {
+#[pyo3(signature = (env, policy, episodes, seed))]
+pub fn evaluate(
+    py: Python<'_>,
+    env: Option<&str>,
+    policy: &Bound<'_, PyAny>,
+    episodes: u64,
+    seed: u64,
+) -> PyResult<String> {
     if episodes == 0 {
         return Err(PyValueError::new_err("episodes must be at least 1"));
     }
-    let (kind, sample) = (policy.kind, policy.sample);
-    let inner = policy.inner.get_mut().expect("not poisoned");
+    let (kind, mut inner, _, failure) = resolve(policy, env, "mpeds.evaluate")?;
+    mpeds::policy::prey::ensure(kind).map_err(error)?;
+    let sample = policy.cast::<Policy>().is_ok_and(|p| p.borrow().sample);
     let r = py.detach(|| {
-        guarded("mpeds.evaluate", || {
+        run("mpeds.evaluate", &failure, || {
             mpeds::eval::eval_policy(kind, inner.as_mut(), episodes, seed, sample)
         })
     })?;
     Ok(serde_json::to_string(&r).expect("an EvalResult serialises"))
 }
 
-/// Each episode's team return (tag: the adversaries'), from per-agent returns
-/// (episodes, agents): the rule `mpeds eval` applies.
+/// `mpeds generate` in process: `episodes` episodes of `policy` into the new dataset
+/// `out`; the summary `generate --json` prints, as JSON text.
 #[pyfunction]
-pub fn team_returns(env: &str, per_agent: Vec<Vec<f32>>) -> PyResult<Vec<f32>> {
-    let spec = env_kind(env)?.scenario().spec().clone();
-    per_agent
-        .iter()
-        .map(|row| {
-            if row.len() != spec.num_agents() {
-                Err(PyValueError::new_err(format!(
-                    "{env} has {} agents, a row has {}",
-                    spec.num_agents(),
-                    row.len()
-                )))
-            } else {
-                Ok(spec.team_return(row))
-            }
-        })
-        .collect()
+#[pyo3(signature = (env, policy, episodes, out, seed, epsilon, source, force))]
+#[allow(clippy::too_many_arguments)]
+pub fn generate(
+    py: Python<'_>,
+    env: Option<&str>,
+    policy: &Bound<'_, PyAny>,
+    episodes: u64,
+    out: std::path::PathBuf,
+    seed: u64,
+    epsilon: f64,
+    source: Option<String>,
+    force: bool,
+) -> PyResult<String> {
+    if !(0.0..=1.0).contains(&epsilon) {
+        return Err(PyValueError::new_err(format!("epsilon must be in [0, 1], got {epsilon}")));
+    }
+    let (kind, inner, name, failure) = resolve(policy, env, "mpeds.generate")?;
+    mpeds::policy::prey::ensure(kind).map_err(error)?;
+    let spec = kind.scenario().spec().clone();
+    let mut noisy = mpeds::policy::EpsilonNoise::new(inner, &spec, epsilon, None);
+    let source = source.unwrap_or_else(|| name.clone());
+    let args = vec![
+        "mpeds.generate".to_string(),
+        format!("env={}", kind.name()),
+        format!("policy={name}"),
+        format!("episodes={episodes}"),
+        format!("out={}", out.display()),
+        format!("seed={seed}"),
+        format!("epsilon={epsilon}"),
+        format!("source={source}"),
+    ];
+    let cfg = mpeds::data::generate::GenerateConfig {
+        env: kind,
+        episodes,
+        seed,
+        source,
+        deviator: None,
+        args,
+        force,
+        shard: None,
+    };
+    let summary = py
+        .detach(|| {
+            run("mpeds.generate", &failure, || {
+                mpeds::data::generate::generate(&out, &cfg, &mut noisy, &mut |_| {})
+            })
+        })?
+        .map_err(error)?;
+    Ok(serde_json::to_string(&summary).expect("a summary serialises"))
 }

@@ -21,7 +21,6 @@ pub struct VecEnv {
     spec: EnvSpec,
     seed: u64,
     actions: Vec<u8>,
-    padded: Vec<f32>,
     obs: Py<PyArray3<f32>>,
     final_obs: Py<PyArray3<f32>>,
     rewards: Py<PyArray2<f32>>,
@@ -38,12 +37,9 @@ impl VecEnv {
 
     /// Copies the env's current observations into `self.obs`, padded.
     fn publish_obs(&mut self, py: Python<'_>) -> PyResult<()> {
-        pad_obs(&self.spec, self.env.obs(), &mut self.padded);
         let obs = self.obs.bind(py);
         let mut rw = obs.readwrite();
-        rw.as_slice_mut()
-            .map_err(error)?
-            .copy_from_slice(&self.padded);
+        pad_obs(&self.spec, self.env.obs(), rw.as_slice_mut().map_err(error)?);
         Ok(())
     }
 
@@ -126,9 +122,8 @@ impl VecEnv {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
         }
-        if prey.is_some() {
-            mpeds::policy::prey::set_dir(prey);
-        }
+        // As the CLI's --prey: this env's prey only, never a later one's.
+        mpeds::policy::prey::set_dir(prey);
         let spec = kind.scenario().spec().clone();
         let built = py.detach(|| Self::build(kind, num_envs, seed, 0))?;
         let (n, d) = (spec.num_agents(), spec.max_obs_dim());
@@ -143,7 +138,6 @@ impl VecEnv {
         let mut me = VecEnv {
             kind,
             env: built,
-            padded: vec![0.0; num_envs * n * d],
             actions: vec![0; num_envs * n],
             spec,
             seed,
@@ -218,10 +212,9 @@ impl VecEnv {
             rw.as_slice_mut().map_err(error)?.copy_from_slice(self.env.dones());
         }
         if self.env.dones().iter().any(|&d| d) {
-            pad_obs(&self.spec, self.env.terminal_obs(), &mut self.padded);
             let fin = self.final_obs.bind(py);
             let mut rw = fin.readwrite();
-            rw.as_slice_mut().map_err(error)?.copy_from_slice(&self.padded);
+            pad_obs(&self.spec, self.env.terminal_obs(), rw.as_slice_mut().map_err(error)?);
         }
         self.publish_episodes(py)?;
         pyo3::types::PyTuple::new(

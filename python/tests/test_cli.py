@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 import mpeds
 
 
@@ -42,3 +44,18 @@ def test_console_script_matches(workdir):
     )
     assert done.returncode == 0, done.stderr
     assert "spread" in done.stdout
+
+
+def test_prey_does_not_leak_from_one_call_to_the_next(workdir, capfd):
+    args = ["eval", "--env", "tag-paper", "--policy", "random", "--episodes", "1"]
+    assert mpeds.cli([*args, "--prey", "elsewhere"]) == 1
+    assert "elsewhere" in capfd.readouterr().err
+    code = mpeds.cli(args)
+    err = capfd.readouterr().err
+    assert "elsewhere" not in err
+    assert code == 0 or "tag-paper-prey" in err or "MPEDS_PREY" in err
+    with pytest.raises(mpeds.Error, match="elsewhere"):
+        mpeds.VecEnv("tag-paper", 1, prey="elsewhere")
+    with pytest.raises(mpeds.Error) as raised:
+        mpeds.VecEnv("tag-paper", 1)
+    assert "elsewhere" not in str(raised.value)

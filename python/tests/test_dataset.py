@@ -105,3 +105,20 @@ def test_sequences_shuffled_by_seed(dataset):
     assert a[0]["true_agent_reward"].shape == (3, 26, len(ds.spec["agents"]))
     with pytest.raises(ValueError, match="at least 1"):
         next(ds.sequences(0))
+
+
+def test_tables_arrive_without_a_copy(workdir):
+    """pyarrow allocates nothing for the table: its buffers are the ones Rust decoded."""
+    assert mpeds.cli(["generate", "--env", "spread", "--policy", "random", "--episodes",
+                      "300", "--seed", "0", "-o", "big"]) == 0
+    ds = mpeds.Dataset("big")
+    before = pa.total_allocated_bytes()
+    steps = ds.steps()
+    grown = pa.total_allocated_bytes() - before
+    assert steps.nbytes > 1_000_000
+    assert grown < steps.nbytes / 100, f"pyarrow allocated {grown} bytes for {steps.nbytes}"
+    # Reading the file with pyarrow itself allocates the table in pyarrow's pool.
+    before = pa.total_allocated_bytes()
+    copy = pq.read_table(workdir / "big/steps.parquet")
+    assert pa.total_allocated_bytes() - before > steps.nbytes / 2
+    del copy

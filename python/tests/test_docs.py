@@ -7,13 +7,25 @@ import pytest
 
 from conftest import ROOT
 
-BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
+# ```python runs; ```python torch runs where torch is installed; ```python no-run is shown only.
+BLOCK = re.compile(r"^```python( torch)?\n(.*?)^```", re.S | re.M)
+
+
+def has_torch() -> bool:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def blocks():
     for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
-        for k, code in enumerate(BLOCK.findall(path.read_text())):
-            yield pytest.param(code, id=f"{path.relative_to(ROOT)}#{k}")
+        for k, (torch, code) in enumerate(BLOCK.findall(path.read_text())):
+            marks = []
+            if torch and not has_torch():
+                marks = [pytest.mark.skip(reason="torch is not installed (pip install torch)")]
+            yield pytest.param(code, id=f"{path.relative_to(ROOT)}#{k}", marks=marks)
 
 
 @pytest.mark.parametrize("code", list(blocks()))

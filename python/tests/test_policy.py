@@ -1,4 +1,4 @@
-"""mpeds.Policy and mpeds.evaluate: the Rust policies from Python, the numbers of the CLI."""
+"""mpeds.Policy, evaluate and generate: the Rust policies and Python ones, the CLI's numbers."""
 
 import json
 
@@ -12,25 +12,89 @@ from conftest import ROOT
 EXPERT = ROOT / "datasets/policies/spread/expert"
 
 
-def cli_eval(capfd, *args):
-    assert mpeds.cli(["eval", *args, "--json"]) == 0
+def cli_json(capfd, *args):
+    capfd.readouterr()
+    assert mpeds.cli([*args, "--json"]) == 0
     return json.loads(capfd.readouterr().out.strip().splitlines()[-1])
 
 
 def test_evaluate_is_mpeds_eval(capfd):
     p = mpeds.Policy.load(str(EXPERT))
     assert p.env == "spread"
-    ours = mpeds.evaluate(p, episodes=64, seed=3)
-    assert ours == cli_eval(capfd, "--env", "spread", "--policy", str(EXPERT), "--episodes", "64", "--seed", "3")
+    ours = mpeds.evaluate("spread", p, episodes=64, seed=3)
+    assert ours == cli_json(capfd, "eval", "--env", "spread", "--policy", str(EXPERT),
+                            "--episodes", "64", "--seed", "3")
+    assert mpeds.evaluate(None, p, episodes=64, seed=3) == ours
 
 
 def test_a_callable_gives_the_same_numbers():
-    p = mpeds.Policy.load("heuristic", env="tag")
-    rust = mpeds.evaluate(p, episodes=40, seed=1)
+    rust = mpeds.evaluate("tag", mpeds.Policy.load("heuristic", env="tag"), episodes=1100, seed=1)
     q = mpeds.Policy.load("heuristic", env="tag")
-    python = mpeds.evaluate(lambda obs: q.act(obs), "tag", episodes=40, seed=1)
+
+    def heuristic(obs):
+        q.reset(obs.shape[0])
+        return q.act(obs)
+
+    python = mpeds.evaluate("tag", heuristic, episodes=1100, seed=1)
+    assert python["policy"] == "heuristic"
     for key in ("return_mean", "return_std", "agents", "episodes", "seed", "env"):
         assert python[key] == rust[key], key
+
+
+def test_an_object_with_reset_and_act_is_reset_per_block():
+    class Counting:
+        def __init__(self):
+            self.resets, self.calls = [], 0
+
+        def reset(self, num_envs):
+            self.resets.append(num_envs)
+
+        def act(self, obs):
+            self.calls += 1
+            return np.zeros(obs.shape[:2], dtype=np.int32)
+
+    c = Counting()
+    r = mpeds.evaluate("spread", c, episodes=1500, seed=0)
+    assert c.resets == [1024, 476] and c.calls == 2 * 26
+    assert r["policy"] == "Counting" and r["episodes"] == 1500
+
+
+def test_a_python_policys_error_is_raised_as_itself(workdir):
+    def broken(obs):
+        raise KeyError("no such layer")
+
+    with pytest.raises(KeyError, match="no such layer"):
+        mpeds.evaluate("spread", broken, episodes=4)
+    with pytest.raises(ValueError, match=r"shape \[4, 2\], expected \(4, 3\)"):
+        mpeds.evaluate("spread", lambda obs: np.zeros((4, 2), dtype=int), episodes=4)
+    with pytest.raises(ValueError, match="action 7 for env 0, agent 0: out of range 0..5"):
+        mpeds.evaluate("spread", lambda obs: np.full((4, 3), 7), episodes=4)
+    with pytest.raises(KeyError):
+        mpeds.generate("spread", broken, episodes=4, out="d")
+    assert not (workdir / "d").exists(), "a failed generate leaves nothing behind"
+
+
+def test_generate_writes_the_clis_bytes(workdir):
+    assert mpeds.cli(["generate", "--env", "spread", "--policy", str(EXPERT), "--episodes",
+                      "40", "--seed", "6", "--epsilon", "0.2", "-o", "cli"]) == 0
+    summary = mpeds.generate("spread", mpeds.Policy.load(str(EXPERT)), 40, "py", seed=6, epsilon=0.2,
+                             source=str(EXPERT))
+    assert summary["episodes"] == 40
+    for table in ("steps.parquet", "episodes.parquet"):
+        assert (workdir / "cli" / table).read_bytes() == (workdir / "py" / table).read_bytes(), table
+    assert mpeds.cli(["verify", "py"]) == 0
+    lineage = json.loads((workdir / "py/manifest.json").read_text())["lineage"]
+    assert lineage[-1]["args"][0] == "mpeds.generate"
+
+
+def test_generate_from_a_callable_records_its_source(workdir):
+    rng = np.random.default_rng(0)
+    mpeds.generate("reference", lambda obs: rng.integers(0, 50, size=obs.shape[:2]), 12, "d",
+                   source="my-jax-policy")
+    ds = mpeds.Dataset("d")
+    assert ds.manifest["composition"] == {"my-jax-policy": 12}
+    assert "source=my-jax-policy" in ds.manifest["lineage"][-1]["args"]
+    assert set(ds.episodes(["source"]).column("source").to_pylist()) == {"my-jax-policy"}
 
 
 def test_a_random_policy_draws_what_generate_recorded(workdir):
@@ -68,6 +132,8 @@ def test_bad_loads_and_calls_raise():
     with pytest.raises(ValueError, match="reset for 2"):
         p.act(np.zeros((3, 3, 18), dtype=np.float32))
     with pytest.raises(ValueError, match="name the env"):
-        mpeds.evaluate(lambda obs: obs, episodes=1)
+        mpeds.evaluate(None, lambda obs: obs, episodes=1)
     with pytest.raises(ValueError, match="not tag"):
-        mpeds.evaluate(p, "tag", episodes=1)
+        mpeds.evaluate("tag", p, episodes=1)
+    with pytest.raises(ValueError, match="epsilon must be in"):
+        mpeds.generate("spread", p, 1, "x", epsilon=2.0)

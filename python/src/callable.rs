@@ -1,0 +1,122 @@
+//! A Python policy — a callable `f(obs) -> actions`, or an object with `act(obs)` and
+//! optionally `reset(num_envs)` — as a Rust `Policy`, so `evaluate` and `generate` run
+//! it through the very rollout `mpeds eval` and `mpeds generate` use.
+
+use std::sync::{Arc, Mutex};
+
+use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+
+use mpeds::env::EnvSpec;
+use mpeds::rng::Rng;
+
+/// Raised out of `act` (which cannot return an error) when the Python policy failed;
+/// `guarded` turns it back into the Python error kept in `failure`.
+pub struct PolicyFailed;
+
+/// Where the Python policy's error waits while the rollout unwinds.
+pub type Failure = Arc<Mutex<Option<PyErr>>>;
+
+pub struct CallablePolicy {
+    obj: Py<PyAny>,
+    name: String,
+    agents: usize,
+    obs_dim: usize,
+    num_actions: usize,
+    failure: Failure,
+}
+
+impl CallablePolicy {
+    pub fn new(obj: Py<PyAny>, name: String, spec: &EnvSpec) -> (Self, Failure) {
+        let failure = Failure::default();
+        let policy = CallablePolicy {
+            obj,
+            name,
+            agents: spec.num_agents(),
+            obs_dim: spec.max_obs_dim(),
+            num_actions: spec.num_actions,
+            failure: failure.clone(),
+        };
+        (policy, failure)
+    }
+
+    fn call(&self, py: Python<'_>, obs: &[f32], starts: &[bool], out: &mut [u8]) -> PyResult<()> {
+        let b = starts.len();
+        let obj = self.obj.bind(py);
+        if starts.iter().all(|&s| s) && obj.hasattr("reset")? && obj.hasattr("act")? {
+            obj.call_method1("reset", (b,))?;
+        }
+        let arr = PyArray1::from_slice(py, obs).reshape([b, self.agents, self.obs_dim])?;
+        let result = if obj.hasattr("act")? {
+            obj.call_method1("act", (arr,))?
+        } else {
+            obj.call1((arr,))?
+        };
+        let np = py.import("numpy")?;
+        let actions = np.call_method1("asarray", (result,))?;
+        let actions = actions.call_method1("astype", ("int64",))?;
+        let actions = actions.cast_into::<numpy::PyArray2<i64>>().map_err(|_| {
+            pyo3::exceptions::PyValueError::new_err(format!(
+                "the policy must return integer actions of shape ({b}, {})",
+                self.agents
+            ))
+        })?;
+        let shape = actions.shape().to_vec();
+        if shape != [b, self.agents] {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "the policy returned actions of shape {shape:?}, expected ({b}, {})",
+                self.agents
+            )));
+        }
+        let ro = actions.readonly();
+        for (k, (slot, &a)) in out.iter_mut().zip(ro.as_array().iter()).enumerate() {
+            if a < 0 || a as usize >= self.num_actions {
+                return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                    "the policy returned action {a} for env {}, agent {}: out of range 0..{}",
+                    k / self.agents,
+                    k % self.agents,
+                    self.num_actions
+                )));
+            }
+            *slot = a as u8;
+        }
+        Ok(())
+    }
+}
+
+impl mpeds::policy::Policy for CallablePolicy {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn act(&mut self, obs: &[f32], starts: &[bool], _rngs: &mut [Rng], out: &mut [u8]) {
+        if let Err(e) = Python::attach(|py| self.call(py, obs, starts, out)) {
+            *self.failure.lock().expect("not poisoned") = Some(e);
+            std::panic::panic_any(PolicyFailed);
+        }
+    }
+}
+
+/// `f()`, with the Python policy's error raised as itself and any other panic as
+/// `mpeds.Error`.
+pub fn run<T>(what: &str, failure: &Failure, f: impl FnOnce() -> T) -> PyResult<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|p| {
+        if p.is::<PolicyFailed>() {
+            if let Some(e) = failure.lock().expect("not poisoned").take() {
+                return e;
+            }
+        }
+        crate::panic_error(what, p)
+    })
+}
+
+/// Keeps the default panic message off stderr for [`PolicyFailed`], which is not a
+/// bug but a Python exception on its way back.
+pub fn quiet_policy_failures() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !info.payload().is::<PolicyFailed>() {
+            previous(info)
+        }
+    }));
+}
