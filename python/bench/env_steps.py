@@ -9,8 +9,9 @@
 
     python python/bench/env_steps.py [--seconds 3] [--batches 1,64,1024,8192] [--json]
 
-Each figure is the median of three timed windows after a warm-up; the ratios are to
-the Rust loop measured in the same run.
+Each figure is the median of three timed windows after a warm-up; mpeds from Python
+and the Rust loop alternate in three rounds, and their ratio is the median of the
+rounds' ratios; the other ratios are to the Rust loop's median in the same run.
 """
 
 from __future__ import annotations
@@ -135,12 +136,19 @@ def main() -> None:
         print("bench: jaxmarl is not installed: JaxMARL not measured", file=sys.stderr)
     rows = []
     for b in [int(x) for x in args.batches.split(",")]:
-        native = rust(b, args.seconds)
+        # Rust and Python alternate in three rounds, so a slow spell of a shared machine
+        # hits both; the ratio is the median of the rounds' ratios.
+        natives, pys = [], []
+        for _ in range(3):
+            natives.append(rust(b, args.seconds / 3))
+            pys.append(vec_env(b, args.seconds / 3))
+        native, py = statistics.median(natives), statistics.median(pys)
+        ratio = statistics.median(p / n for p, n in zip(pys, natives))
         rows.append({"impl": "mpeds env bench (Rust)", "batch": b, "env_steps_per_s": native})
-        py = vec_env(b, args.seconds)
         rows.append({"impl": "mpeds.VecEnv (Python)", "batch": b, "env_steps_per_s": py,
-                     "of_native": py / native,
-                     "overhead_us_per_step": (1 / py - 1 / native) * b * 1e6})
+                     "of_native": ratio,
+                     "overhead_us_per_step": statistics.median(
+                         (1 / p - 1 / n) * b * 1e6 for p, n in zip(pys, natives))})
         if have_jax:
             jx = jaxmarl_scan(b, args.seconds)
             rows.append({"impl": "JaxMARL 0.2 scan (CPU)", "batch": b, "env_steps_per_s": jx,

@@ -23,7 +23,8 @@ def cli(args: Sequence[str]) -> int:
     name) and return its exit code: 0, 1 when the verb failed (one line on stderr), 2
     for a usage error. ``--help`` prints and returns 0; nothing ends the Python process.
     The dataset's lineage records ``args``. The GIL is released while the verb runs;
-    Ctrl-C takes effect when it returns (the ``mpeds`` console script stops at once)."""
+    Ctrl-C stops it at its next progress point, writes nothing and raises
+    KeyboardInterrupt (the ``mpeds`` console script stops at once)."""
 
 class VecEnv:
     """``num_envs`` environments stepped together on the Rust core, in parallel over

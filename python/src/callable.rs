@@ -110,13 +110,24 @@ pub fn run<T>(what: &str, failure: &Failure, f: impl FnOnce() -> T) -> PyResult<
     })
 }
 
-/// Keeps the default panic message off stderr for [`PolicyFailed`], which is not a
-/// bug but a Python exception on its way back.
+/// Keeps the default panic message off stderr for [`PolicyFailed`] and
+/// `mpeds::cli::Interrupted`: not bugs, but a Python exception and a Ctrl-C on their
+/// way back.
 pub fn quiet_policy_failures() {
     let previous = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
-        if !info.payload().is::<PolicyFailed>() {
+        let p = info.payload();
+        if !p.is::<PolicyFailed>() && !p.is::<mpeds::cli::Interrupted>() {
             previous(info)
         }
     }));
+}
+
+/// A progress point of a rollout running a Rust policy: a pending Ctrl-C (or any
+/// signal handler's exception) unwinds it, to be raised by [`run`].
+pub fn check_signals(failure: &Failure) {
+    if let Err(e) = Python::attach(|py| py.check_signals()) {
+        *failure.lock().expect("not poisoned") = Some(e);
+        std::panic::panic_any(PolicyFailed);
+    }
 }

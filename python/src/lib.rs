@@ -81,10 +81,38 @@ fn env_spec<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyDict>> {
 /// Runs one mpeds command line in this process, as the `mpeds` binary does, and
 /// returns its exit code (0, 1 when the verb failed, 2 for a usage error); errors are
 /// one line on stderr, as from the binary. The lineage records `args`, not
-/// `sys.argv`. `--help` prints and returns 0.
+/// `sys.argv`. `--help` prints and returns 0. Ctrl-C stops the verb at its next
+/// progress point (nothing is written) and raises KeyboardInterrupt.
 #[pyfunction]
 fn cli(py: Python<'_>, args: Vec<String>) -> PyResult<i32> {
-    py.detach(|| guarded("mpeds.cli", || mpeds::cli::main(args)))
+    // The verb runs on its own thread so this one can watch for Ctrl-C: Python sees
+    // signals only on the main thread, between bytecodes.
+    let (done_tx, done_rx) = std::sync::mpsc::channel();
+    let worker = std::thread::Builder::new()
+        .name("mpeds-cli".into())
+        .spawn(move || {
+            let code = catch_unwind(AssertUnwindSafe(|| mpeds::cli::main(args)));
+            let _ = done_tx.send(());
+            code
+        })
+        .map_err(|e| error(format!("mpeds.cli: cannot start the verb's thread: {e}")))?;
+    let tick = std::time::Duration::from_millis(50);
+    // A Receiver is not Sync; the lock only lets it cross into the detached closure.
+    let done_rx = std::sync::Mutex::new(done_rx);
+    while let Err(std::sync::mpsc::RecvTimeoutError::Timeout) =
+        py.detach(|| done_rx.lock().expect("not poisoned").recv_timeout(tick))
+    {
+        if let Err(interrupt) = py.check_signals() {
+            mpeds::cli::interrupt();
+            let _ = py.detach(|| worker.join());
+            return Err(interrupt);
+        }
+    }
+    let joined = py.detach(|| worker.join());
+    match joined {
+        Ok(Ok(code)) => Ok(code),
+        Ok(Err(p)) | Err(p) => Err(panic_error("mpeds.cli", p)),
+    }
 }
 
 #[pymodule]

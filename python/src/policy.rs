@@ -16,6 +16,11 @@ use mpeds::rng::Rng;
 use crate::callable::{run, CallablePolicy, Failure};
 use crate::{env_kind, error, guarded};
 
+/// A policy as `--policy` names it, loaded with `Policy.load(policy, env=None,
+/// sample=False)`: `random` or `heuristic` (with `env=`), or a checkpoint directory of
+/// `vdn train`, `vdn finetune` or `bc train`. A batched actor that keeps its recurrent
+/// state and each env's random stream inside: `reset(num_envs, seed=0)`, then
+/// `act(obs, episode=env.episodes)` once per step → int64 actions (num_envs, agents).
 #[pyclass(module = "mpeds")]
 pub struct Policy {
     /// What `load` was given (`random`, `heuristic` or a directory).
@@ -296,7 +301,9 @@ pub fn generate(
     let summary = py
         .detach(|| {
             run("mpeds.generate", &failure, || {
-                mpeds::data::generate::generate(&out, &cfg, &mut noisy, &mut |_| {})
+                mpeds::data::generate::generate(&out, &cfg, &mut noisy, &mut |_| {
+                    crate::callable::check_signals(&failure)
+                })
             })
         })?
         .map_err(error)?;

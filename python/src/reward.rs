@@ -12,6 +12,9 @@ use mpeds::env::EPISODE_LEN;
 
 use crate::{error, guarded};
 
+/// A reward model written by `mpeds reward train` (one network or an ensemble),
+/// loaded with `RewardModel.load(dir)`; `predict(obs, actions)` gives per-step rewards
+/// of whole episodes, the bits `mpeds score` writes.
 #[pyclass(module = "mpeds", frozen)]
 pub struct RewardModel {
     model: mpeds::reward::RewardModel,

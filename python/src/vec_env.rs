@@ -13,7 +13,18 @@ use mpeds::policy::rollout::pad_obs;
 
 use crate::{env_kind, error, guarded, spec_dict};
 
-/// A batch of `num_envs` environments stepped together on the Rust core.
+/// A batch of `num_envs` environments stepped together on the Rust core, in
+/// parallel over the cores for large batches, with the GIL released.
+///
+/// `env` is one of `mpeds.envs()`. Env b starts episode b of the random stream
+/// `seed`, as `mpeds generate --seed` numbers them, so the same seed gives the CLI's
+/// numbers. An env whose episode ends is reset within the same `step` (auto-reset).
+/// `prey`: the prey checkpoint `tag-paper` runs against (default: $MPEDS_PREY, else
+/// datasets/external/tag-paper-prey).
+///
+/// Observations are (num_envs, agents, max_obs_dim) float32, zero-padded where the
+/// agents' widths differ (`obs_dims`). `reset` and `step` return this object's own
+/// numpy buffers, written again in place by the next call: copy what you keep.
 #[pyclass(module = "mpeds")]
 pub struct VecEnv {
     kind: EnvKind,

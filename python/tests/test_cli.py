@@ -59,3 +59,33 @@ def test_prey_does_not_leak_from_one_call_to_the_next(workdir, capfd):
     with pytest.raises(mpeds.Error) as raised:
         mpeds.VecEnv("tag-paper", 1)
     assert "elsewhere" not in str(raised.value)
+
+
+def test_ctrl_c_stops_a_long_verb_and_writes_nothing(workdir):
+    import signal
+    import subprocess
+    import sys
+
+    script = (
+        "import mpeds, sys\n"
+        "print('started', flush=True)\n"
+        "mpeds.cli(['vdn', 'train', '--env', 'spread', '--timesteps', '1000000000',\n"
+        "           '--test-interval', '2000', '--test-episodes', '8', '-o', 'out'])\n"
+        "print('finished', flush=True)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=workdir,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "started"
+    import time
+
+    time.sleep(2.0)  # well inside the run: a billion env steps take hours
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise AssertionError("the verb did not stop on Ctrl-C")
+    assert "KeyboardInterrupt" in err, err
+    assert "finished" not in out
+    assert "mpeds: interrupted: nothing was written" in err
+    assert list(workdir.iterdir()) == [], "no output, no temporary directory left"

@@ -96,6 +96,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     // count (every epoch's) gives it.
     let bar = super::progress_bar(cfg.epochs as u64, "epochs");
     let summary = train_dataset(&a.dir, &cfg, &a.output, a.force, &mut |p| {
+        super::checkpoint();
         if let Some(b) = &bar {
             if p.epoch == 1 {
                 b.set_length(cfg.epochs_for(p.updates) as u64);

@@ -146,6 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let bar = super::progress_bar(cfg.episode_range().count() as u64, "episodes");
     let summary = generate(&args.output, &cfg, policy.as_mut(), &mut |done| {
+        super::checkpoint();
         if let Some(b) = &bar {
             b.set_position(done)
         }

@@ -263,8 +263,18 @@ where
         .map(|a| a.to_string_lossy().into_owned())
         .collect();
     let previous = COMMAND_LINE.with(|c| c.replace(words.clone()));
-    let result = run(cli);
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(cli)));
     COMMAND_LINE.with(|c| *c.borrow_mut() = previous);
+    let result = match result {
+        Ok(result) => result,
+        Err(p) if p.is::<Interrupted>() => {
+            INTERRUPT.store(false, std::sync::atomic::Ordering::SeqCst);
+            log_step(started, false, &words);
+            eprintln!("mpeds: interrupted: nothing was written");
+            return 130;
+        }
+        Err(p) => std::panic::resume_unwind(p),
+    };
     log_step(started, result.is_ok(), &words);
     match result {
         Ok(()) => 0,
@@ -272,6 +282,27 @@ where
             eprintln!("mpeds: error: {}", error_line(&e));
             1
         }
+    }
+}
+
+/// Set by a front end that runs verbs in process (the Python package, on Ctrl-C) to
+/// stop the verb running: each verb's progress points then unwind with
+/// [`Interrupted`], so its outputs, still under their temporary names, are removed and
+/// nothing is committed. The `mpeds` binary never sets it: Ctrl-C ends the process.
+static INTERRUPT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// The panic payload of an interrupted verb; [`main`] turns it into exit code 130.
+pub struct Interrupted;
+
+/// Asks the verb running in this process to stop at its next progress point.
+pub fn interrupt() {
+    INTERRUPT.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// A verb's progress point: unwinds with [`Interrupted`] once [`interrupt`] was called.
+pub fn checkpoint() {
+    if INTERRUPT.load(std::sync::atomic::Ordering::Relaxed) {
+        std::panic::panic_any(Interrupted);
     }
 }
 

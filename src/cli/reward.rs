@@ -206,6 +206,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         &args.output,
         args.force,
         &|k: usize, p: &Progress| {
+            super::checkpoint();
             let Some(b) = &bar else { return };
             let Ok(mut positions) = positions.lock() else {
                 return;

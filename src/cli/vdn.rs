@@ -236,6 +236,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     };
     let bar = super::progress_bar(a.timesteps, "env steps");
     let summary = train_dir(a.env, cfg, &a.save_at, &a.output, a.force, &mut |p| {
+        super::checkpoint();
         if let Some(b) = &bar {
             b.set_position(p.env_steps);
             b.set_message(format!("test return {:+.2}", p.test_return));
@@ -294,6 +295,7 @@ fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
         &a.output,
         a.force,
         &mut |u, l| {
+            super::checkpoint();
             if let Some(b) = &bar {
                 b.set_position(u);
                 b.set_message(format!("TD loss {l:.4}"));
