@@ -88,7 +88,7 @@ export MPEDS_STEP_LOG := $(abspath $(RUNS))/steps.tsv
 sd = $(shell echo $$(($(1) + 100 * $(2))))
 
 .DELETE_ON_ERROR:
-.PHONY: quick paper all report bin install clean-quick clean-paper active active-report clean-active times
+.PHONY: quick paper all report bin install test clean-quick clean-paper active active-report clean-active times
 
 # Build first (a no-op when up to date), so the runs never use a stale binary. The
 # build is the test command's (`cargo test --release` builds the same binary): a plain
@@ -109,6 +109,16 @@ bin:
 	$(BUILD)
 $(MPEDS_BIN):
 	$(BUILD)
+
+# The whole test suite: the Rust tests, then the Python package's, installed into a
+# virtual environment of its own ($(VENV)) from the same target directory. Not logged
+# as experiment steps: the tests run mpeds hundreds of times.
+VENV ?= $(or $(MPEDS_VENV),$(HOME)/.cache/mpeds/venv)
+test:
+	env -u MPEDS_STEP_LOG cargo test --release
+	[ -x $(VENV)/bin/python ] || python3 -m venv $(VENV)
+	env -u MPEDS_STEP_LOG $(VENV)/bin/pip install -q "./python[test]"
+	env -u MPEDS_STEP_LOG $(VENV)/bin/python -m pytest -q -rs python/tests
 
 # `mpeds` on the PATH without a second build: the binary `bin` makes, copied to
 # $(PREFIX)/bin (`cargo install --path .` would build again, polars included, in its own
