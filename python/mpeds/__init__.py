@@ -32,6 +32,9 @@ def _console() -> None:
     import sys
 
     # As the native binary: Ctrl-C ends the process at once (every verb writes its
-    # outputs to a temporary path and renames them into place, so nothing is lost).
+    # outputs to a temporary path and renames them into place, so nothing is lost), and
+    # so does a closed pipe (`mpeds inspect DIR | head`).
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    if hasattr(signal, "SIGPIPE"):
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     sys.exit(cli(sys.argv[1:]))

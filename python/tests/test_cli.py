@@ -89,3 +89,17 @@ def test_ctrl_c_stops_a_long_verb_and_writes_nothing(workdir):
     assert "finished" not in out
     assert "mpeds: interrupted: nothing was written" in err
     assert list(workdir.iterdir()) == [], "no output, no temporary directory left"
+
+
+def test_the_console_script_ends_quietly_on_a_closed_pipe():
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)  # `mpeds env list | head -0`
+    done = subprocess.run([sys.executable, "-c", "import mpeds; mpeds._console()", "env", "list"],
+                          stdout=write, stderr=subprocess.PIPE, text=True)
+    os.close(write)
+    assert "panicked" not in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert done.returncode == -13
