@@ -115,7 +115,7 @@ fn env_check_rejects_bad_recordings_with_one_line() {
     );
 
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["scenario"] = serde_json::json!("simple_push");
+    v["scenario"] = serde_json::json!("simple_crypto");
     let scen = dir.path().join("push.json");
     std::fs::write(&scen, v.to_string()).unwrap();
     fails(
@@ -206,7 +206,7 @@ fn demo_runs_on_a_small_budget() {
         .args(["demo", "--episodes", "64", "--json"])
         .env_remove("MPEDS_PREY")));
     let envs = v["envs"].as_array().unwrap();
-    assert_eq!(envs.len(), 5);
+    assert_eq!(envs.len(), mpeds::env::EnvKind::ALL.len());
     assert_eq!(envs[0]["env"], "spread");
     assert!(envs[0]["team_return"]["mean"].as_f64().unwrap() < 0.0);
 }

@@ -26,7 +26,7 @@ fn fixtures() -> Vec<PathBuf> {
 #[test]
 fn every_recording_replays_within_tolerance() {
     let files = fixtures();
-    assert_eq!(files.len(), 6, "expected 3 scenarios x (random, chase)");
+    assert_eq!(files.len(), 12, "expected 6 scenarios x (random, chase)");
     for f in files {
         let r = check_file(&f).unwrap();
         assert_eq!(r.episodes, 8);
@@ -124,16 +124,22 @@ fn random_policy_returns_match_jaxmarl() {
         (EnvKind::Spread, -27.6, 8.3),
         (EnvKind::Reference, -29.3, 10.7),
         (EnvKind::TagRaw, 4.49, 10.9),
+        (EnvKind::Simple, -41.81, 35.1),
+        (EnvKind::Push, -0.36, 18.21),
+        (EnvKind::Adversary, -29.59, 13.52),
     ] {
         let na = kind.scenario().spec().num_agents();
         let r = random_policy_returns(kind, 4096, 2024, 1024);
         let (m, s) = mean_std(r.iter().step_by(na).copied());
+        // Four standard errors of two samples of 4096 (σ√(2/n) for the mean,
+        // σ/√n for the std), at least the ±1 and ±0.6 the paper's envs always met.
+        let (mean_tol, std_tol) = ((4.0 * std * (2.0f64 / 4096.0).sqrt()).max(1.0), (4.0 * std / 64.0f64).max(0.6));
         assert!(
-            (m - mean).abs() <= 1.0,
+            (m - mean).abs() <= mean_tol,
             "{kind}: mean {m:.2} vs JaxMARL {mean}"
         );
         assert!(
-            (s - std).abs() <= 0.6,
+            (s - std).abs() <= std_tol,
             "{kind}: std {s:.2} vs JaxMARL {std}"
         );
     }

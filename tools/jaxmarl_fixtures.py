@@ -53,6 +53,9 @@ SCENARIOS = {
     "simple_spread": "MPE_simple_spread_v3",
     "simple_reference": "MPE_simple_reference_v3",
     "simple_tag": "MPE_simple_tag_v3",
+    "simple": "MPE_simple_v3",
+    "simple_push": "MPE_simple_push_v3",
+    "simple_adversary": "MPE_simple_adversary_v3",
 }
 
 FORMAT = "mpeds-jaxmarl-fixture/v1"
@@ -82,7 +85,8 @@ def state_to_json(st):
         "p_pos": flist(st.p_pos),
         "p_vel": flist(st.p_vel),
         "c": flist(st.c),
-        "goal": None if st.goal is None else [int(g) for g in np.asarray(st.goal)],
+        # reference: one goal per agent; push and adversary: one goal landmark.
+        "goal": None if st.goal is None else [int(g) for g in np.atleast_1d(np.asarray(st.goal))],
         "done": bool(st.done),
         "step": int(st.step),
     }
@@ -97,6 +101,9 @@ def chase_actions(scenario, st, rng, eps=0.2):
       simple_tag:       adversaries -> prey; prey -> obstacle 0
       simple_reference: agent i -> its own goal landmark goal[i], and utters
                         word goal[1-i] (the partner's goal); action = word*5 + move
+      simple:           the agent -> the landmark
+      simple_push:      adversary -> the agent (they collide); agent -> goal landmark
+      simple_adversary: every agent -> the goal landmark
     With probability eps an agent's move is uniformly random instead.
     """
     p = np.asarray(st.p_pos, dtype=np.float64)
@@ -114,6 +121,12 @@ def chase_actions(scenario, st, rng, eps=0.2):
     elif scenario == "simple_reference":
         g = np.asarray(st.goal)
         moves = [toward(i, p[2 + int(g[i])]) for i in range(2)]
+    elif scenario == "simple":
+        moves = [toward(0, p[1])]
+    elif scenario == "simple_push":
+        moves = [toward(0, p[1]), toward(1, p[2 + int(st.goal)])]
+    elif scenario == "simple_adversary":
+        moves = [toward(i, p[3 + int(st.goal)]) for i in range(3)]
     else:
         raise ValueError(scenario)
     moves = [int(rng.integers(0, 5)) if rng.random() < eps else m for m in moves]

@@ -12,7 +12,8 @@ class Error(ValueError):
     """An mpeds error: the one line the CLI prints (a file and what is wrong with it)."""
 
 def envs() -> List[str]:
-    """The env names ``VecEnv`` accepts: spread, reference, tag, tag-raw, tag-paper."""
+    """The env names ``VecEnv`` accepts: spread, reference, tag, tag-raw, tag-paper,
+    simple, push, adversary."""
 
 def env_spec(name: str) -> Dict[str, Any]:
     """The spec of env ``name`` without building it: name, jaxmarl_id, agents,

@@ -61,6 +61,9 @@ fn jaxmarl_random(kind: EnvKind) -> Option<(f64, f64)> {
         EnvKind::Spread => Some((-27.6, 8.3)),
         EnvKind::Reference => Some((-29.3, 10.7)),
         EnvKind::TagRaw => Some((4.49, 10.9)),
+        EnvKind::Simple => Some((-41.81, 35.1)),
+        EnvKind::Push => Some((-0.36, 18.21)),
+        EnvKind::Adversary => Some((-29.59, 13.52)),
         EnvKind::Tag | EnvKind::TagPaper => None,
     }
 }

@@ -3,10 +3,13 @@
 //! One physics core ([`world`]), one file per scenario, and a batched stepper
 //! ([`vec`]). Knows nothing of datasets or training.
 
+pub mod adversary;
 pub mod prey;
+pub mod push;
 pub mod reference;
 pub mod replay;
 pub mod scene;
+pub mod simple;
 pub mod spread;
 pub mod tag;
 pub mod vec;
@@ -127,15 +130,24 @@ pub enum EnvKind {
     /// The paper's cooperative tag: 3 adversaries against its learned prey, whose
     /// weights the user imports ([`prey::install`]).
     TagPaper,
+    /// JaxMARL's simple: one agent, one landmark.
+    Simple,
+    /// JaxMARL's simple_push: an agent and an adversary, competitive.
+    Push,
+    /// JaxMARL's simple_adversary: two agents and an adversary, competitive.
+    Adversary,
 }
 
 impl EnvKind {
-    pub const ALL: [EnvKind; 5] = [
+    pub const ALL: [EnvKind; 8] = [
         EnvKind::Spread,
         EnvKind::Reference,
         EnvKind::Tag,
         EnvKind::TagRaw,
         EnvKind::TagPaper,
+        EnvKind::Simple,
+        EnvKind::Push,
+        EnvKind::Adversary,
     ];
 
     /// Any form of tag (the same world, observations and actions).
@@ -150,6 +162,9 @@ impl EnvKind {
             EnvKind::Tag => "tag",
             EnvKind::TagRaw => "tag-raw",
             EnvKind::TagPaper => "tag-paper",
+            EnvKind::Simple => "simple",
+            EnvKind::Push => "push",
+            EnvKind::Adversary => "adversary",
         }
     }
 
@@ -160,6 +175,9 @@ impl EnvKind {
             EnvKind::Tag => Box::new(tag::Tag::cooperative()),
             EnvKind::TagRaw => Box::new(tag::Tag::raw()),
             EnvKind::TagPaper => Box::new(tag::Tag::paper(prey::installed())),
+            EnvKind::Simple => Box::new(simple::Simple::new()),
+            EnvKind::Push => Box::new(push::Push::new()),
+            EnvKind::Adversary => Box::new(adversary::Adversary::new()),
         }
     }
 
@@ -201,6 +219,24 @@ impl EnvKind {
                 seed,
                 first_episode,
             )),
+            EnvKind::Simple => Box::new(VecEnv::starting_at(
+                simple::Simple::new(),
+                batch,
+                seed,
+                first_episode,
+            )),
+            EnvKind::Push => Box::new(VecEnv::starting_at(
+                push::Push::new(),
+                batch,
+                seed,
+                first_episode,
+            )),
+            EnvKind::Adversary => Box::new(VecEnv::starting_at(
+                adversary::Adversary::new(),
+                batch,
+                seed,
+                first_episode,
+            )),
         }
     }
 
@@ -210,6 +246,9 @@ impl EnvKind {
             "simple_spread" => Some(EnvKind::Spread),
             "simple_reference" => Some(EnvKind::Reference),
             "simple_tag" => Some(EnvKind::TagRaw),
+            "simple" => Some(EnvKind::Simple),
+            "simple_push" => Some(EnvKind::Push),
+            "simple_adversary" => Some(EnvKind::Adversary),
             _ => None,
         }
     }
@@ -231,10 +270,12 @@ impl std::str::FromStr for EnvKind {
             "tag" => EnvKind::Tag,
             "tag-raw" | "simple_tag" | "MPE_simple_tag_v3" => EnvKind::TagRaw,
             "tag-paper" => EnvKind::TagPaper,
+            "simple" | "MPE_simple_v3" => EnvKind::Simple,
+            "push" | "simple_push" | "MPE_simple_push_v3" => EnvKind::Push,
+            "adversary" | "simple_adversary" | "MPE_simple_adversary_v3" => EnvKind::Adversary,
             _ => {
-                return Err(format!(
-                    "unknown env '{s}': expected one of spread, reference, tag, tag-raw, tag-paper"
-                ))
+                let names: Vec<&str> = EnvKind::ALL.iter().map(|k| k.name()).collect();
+                return Err(format!("unknown env '{s}': expected one of {}", names.join(", ")));
             }
         };
         Ok(kind)

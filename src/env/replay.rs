@@ -26,7 +26,7 @@ pub enum ReplayError {
     Json(PathBuf, serde_json::Error),
     #[error("{0}: unknown recording format {1:?}, expected \"{FORMAT}\"")]
     Format(PathBuf, String),
-    #[error("{0}: unknown scenario {1:?}, expected simple_spread, simple_reference or simple_tag")]
+    #[error("{0}: unknown scenario {1:?}, expected simple_spread, simple_reference, simple_tag, simple, simple_push or simple_adversary")]
     Scenario(PathBuf, String),
     #[error("{0}: malformed recording: {1}")]
     Malformed(PathBuf, String),
@@ -68,7 +68,8 @@ struct RecState {
     p_pos: Vec<[f32; 2]>,
     p_vel: Vec<[f32; 2]>,
     c: Vec<Vec<f32>>,
-    goal: Option<[u8; 2]>,
+    /// reference: each agent's goal; push, adversary: the one goal landmark.
+    goal: Option<Vec<u8>>,
     done: bool,
     step: u32,
 }
@@ -124,6 +125,16 @@ pub struct Report {
 impl Report {
     pub fn passed(&self) -> bool {
         self.mismatches.is_empty() && self.deviations.iter().all(Deviation::ok)
+    }
+}
+
+/// A recorded goal as the state holds it: up to two landmark indices, unused slots 0.
+fn goal_of(s: &RecState) -> Result<Option<[u8; 2]>, String> {
+    match s.goal.as_deref() {
+        None => Ok(None),
+        Some([g]) => Ok(Some([*g, 0])),
+        Some([a, b]) => Ok(Some([*a, *b])),
+        Some(other) => Err(format!("goal {other:?}: expected one or two landmark indices")),
     }
 }
 
@@ -234,7 +245,7 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
         TOL_FREE_RANDOM
     };
     let to_state = |s: &RecState, what: &str| {
-        w.state_from_arrays(&s.p_pos, &s.p_vel, &s.c, s.goal, s.step, s.done)
+        w.state_from_arrays(&s.p_pos, &s.p_vel, &s.c, goal_of(s)?, s.step, s.done)
             .map_err(|e| format!("{what}: {e}"))
     };
     let mut obs = vec![0.0f32; spec.obs_len()];
@@ -294,7 +305,7 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
                     s.done,
                     st.done_all,
                 );
-                if let Some(goal) = st.next_state.goal {
+                if let Some(goal) = goal_of(&st.next_state)? {
                     tr.exact(&format!("{mode} episode {e} t {t} goal"), s.goal, goal);
                 }
             }
@@ -344,7 +355,8 @@ fn compare_state(
     tr.see(mode, "p_pos", tol, e, t, &pos, &flat2(&rec.p_pos));
     tr.see(mode, "p_vel", tol, e, t, &vel, &flat2(&rec.p_vel));
     let mut c = vec![0.0f32; w.num_agents * w.dim_c];
-    for (i, row) in c.chunks_exact_mut(w.dim_c).enumerate() {
+    // simple has no comm channel at all (dim_c 0).
+    for (i, row) in c.chunks_exact_mut(w.dim_c.max(1)).enumerate() {
         w.comm_vector(s, i, row);
     }
     tr.see(mode, "c", tol, e, t, &c, &flat(&rec.c));

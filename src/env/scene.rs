@@ -64,6 +64,32 @@ pub(crate) fn hot(v: &[f32]) -> Option<usize> {
     (m > 0.0).then_some(i)
 }
 
+/// Positions in the frame whose origin is the landmarks' centroid, for scenarios that
+/// observe no absolute position (landmarks never move, so the frame is fixed).
+/// `landmarks_seen[i]` is agent i's observation of every landmark's offset from
+/// itself (x, y per landmark). Returns the agents' and the landmarks' positions.
+pub fn landmark_frame(landmarks_seen: &[&[f32]]) -> (Vec<[f32; 2]>, Vec<[f32; 2]>) {
+    let centroid = |o: &[f32]| {
+        let n = (o.len() / 2) as f32;
+        let (x, y) = o.chunks_exact(2).fold((0.0, 0.0), |(x, y), p| (x + p[0], y + p[1]));
+        [x / n, y / n]
+    };
+    let agents = landmarks_seen
+        .iter()
+        .map(|o| {
+            let c = centroid(o);
+            [-c[0], -c[1]]
+        })
+        .collect();
+    let first = landmarks_seen[0];
+    let c = centroid(first);
+    let landmarks = first
+        .chunks_exact(2)
+        .map(|p| [p[0] - c[0], p[1] - c[1]])
+        .collect();
+    (agents, landmarks)
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::super::{Scenario, State};
@@ -95,6 +121,28 @@ pub(crate) mod tests {
     pub fn assert_near(got: [f32; 2], want: [f32; 2], what: &str) {
         let err = (got[0] - want[0]).abs().max((got[1] - want[1]).abs());
         assert!(err < 1e-5, "{what}: decoded {got:?}, state {want:?}");
+    }
+
+    /// The scene of every state along random episodes holds the state's positions in
+    /// the landmarks' frame ([`super::landmark_frame`]).
+    pub fn assert_scene_in_landmark_frame(sc: &dyn Scenario, agents: usize) {
+        for seed in 0..5 {
+            for s in random_states(sc, seed) {
+                let scene = scene_of(sc, &s);
+                let n = sc.world().num_entities;
+                assert_eq!(scene.entities.len(), n);
+                let mut c = [0.0f32; 2];
+                for l in agents..n {
+                    c[0] += s.pos[l][0] / (n - agents) as f32;
+                    c[1] += s.pos[l][1] / (n - agents) as f32;
+                }
+                for (e, ent) in scene.entities.iter().enumerate() {
+                    let want = [s.pos[e][0] - c[0], s.pos[e][1] - c[1]];
+                    assert_near(ent.pos, want, &format!("entity {e}"));
+                    assert_eq!(ent.radius, sc.world().radius[e]);
+                }
+            }
+        }
     }
 
     #[test]

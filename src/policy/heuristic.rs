@@ -7,7 +7,10 @@
 //! - reference: say the partner's goal (its colour is observed), walk toward the
 //!   landmark the partner names;
 //! - tag, tag-raw: adversaries head for the prey; tag-raw's prey runs from the
-//!   nearest adversary and turns back before the boundary.
+//!   nearest adversary and turns back before the boundary;
+//! - simple: head for the landmark; push: the agent heads for its goal, the adversary
+//!   marks the agent; adversary: both agents head for the goal, the adversary follows
+//!   their midpoint.
 
 use crate::env::EnvKind;
 use crate::rng::Rng;
@@ -87,6 +90,18 @@ impl Policy for Heuristic {
                         };
                         mv + 5 * word
                     }
+                    // o = vel(2) landmark(2)
+                    EnvKind::Simple => toward(o[2], o[3], o[0], o[1]),
+                    // adversary o = vel(2) landmarks(4) agent(2): mark the agent;
+                    // agent o = vel(2) goal(2) ...: head for the goal
+                    EnvKind::Push if i == 0 => toward(o[6], o[7], o[0], o[1]),
+                    EnvKind::Push => toward(o[2], o[3], o[0], o[1]),
+                    // adversary o = landmarks(4) agents(4), no velocity: follow the
+                    // agents' midpoint; agents o = goal(2) ...: both head for the goal
+                    EnvKind::Adversary if i == 0 => {
+                        toward((o[4] + o[6]) / 2.0, (o[5] + o[7]) / 2.0, 0.0, 0.0)
+                    }
+                    EnvKind::Adversary => toward(o[0], o[1], 0.0, 0.0),
                     // adversary o = vel(2) pos(2) obstacles(4) others(6, prey last) prey vel(2)
                     k if k.is_tag() && i < 3 => {
                         toward(o[12] + 0.2 * o[14], o[13] + 0.2 * o[15], 0.0, 0.0)

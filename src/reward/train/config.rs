@@ -101,7 +101,10 @@ impl Config {
     pub fn for_env(env: EnvKind) -> Config {
         let (model, input, hidden, alpha) = match env {
             EnvKind::Spread => (ModelKind::Mlp, InputKind::Joint, 128, 1.0),
-            EnvKind::Reference => (ModelKind::Mlp, InputKind::Joint, 64, 1.0),
+            // Not tuned: the paper's settings for its cooperative envs.
+            EnvKind::Reference | EnvKind::Simple | EnvKind::Push | EnvKind::Adversary => {
+                (ModelKind::Mlp, InputKind::Joint, 64, 1.0)
+            }
             EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper => {
                 (ModelKind::Mlp, InputKind::PerAgent, 64, 0.0)
             }
