@@ -115,7 +115,7 @@ fn env_check_rejects_bad_recordings_with_one_line() {
     );
 
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["scenario"] = serde_json::json!("simple_crypto");
+    v["scenario"] = serde_json::json!("simple_world_comm");
     let scen = dir.path().join("push.json");
     std::fs::write(&scen, v.to_string()).unwrap();
     fails(

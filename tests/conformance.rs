@@ -26,7 +26,7 @@ fn fixtures() -> Vec<PathBuf> {
 #[test]
 fn every_recording_replays_within_tolerance() {
     let files = fixtures();
-    assert_eq!(files.len(), 12, "expected 6 scenarios x (random, chase)");
+    assert_eq!(files.len(), 14, "expected 7 scenarios x (random, chase)");
     for f in files {
         let r = check_file(&f).unwrap();
         assert_eq!(r.episodes, 8);
@@ -127,6 +127,7 @@ fn random_policy_returns_match_jaxmarl() {
         (EnvKind::Simple, -41.81, 35.1),
         (EnvKind::Push, -0.36, 18.21),
         (EnvKind::Adversary, -29.59, 13.52),
+        (EnvKind::Crypto, -1687354.5, 1147.2),
     ] {
         let na = kind.scenario().spec().num_agents();
         let r = random_policy_returns(kind, 4096, 2024, 1024);

@@ -56,6 +56,7 @@ SCENARIOS = {
     "simple": "MPE_simple_v3",
     "simple_push": "MPE_simple_push_v3",
     "simple_adversary": "MPE_simple_adversary_v3",
+    "simple_crypto": "MPE_simple_crypto_v3",
 }
 
 FORMAT = "mpeds-jaxmarl-fixture/v1"
@@ -85,12 +86,18 @@ def state_to_json(st):
         "p_pos": flist(st.p_pos),
         "p_vel": flist(st.p_vel),
         "c": flist(st.c),
-        # reference: one goal per agent; push and adversary: one goal landmark.
-        "goal": None if st.goal is None else [int(g) for g in np.atleast_1d(np.asarray(st.goal))],
+        # reference: one goal per agent; push and adversary: one goal landmark; crypto:
+        # the rows of OBS_COLOUR its goal colour and private key are.
+        "goal": crypto_goal(st) if hasattr(st, "goal_colour")
+        else None if st.goal is None else [int(g) for g in np.atleast_1d(np.asarray(st.goal))],
         "done": bool(st.done),
         "step": int(st.step),
     }
     return d
+
+
+def crypto_goal(st):
+    return [int(np.argmax(np.asarray(st.goal_colour))), int(np.argmax(np.asarray(st.private_key)))]
 
 
 def chase_actions(scenario, st, rng, eps=0.2):
@@ -104,6 +111,7 @@ def chase_actions(scenario, st, rng, eps=0.2):
       simple:           the agent -> the landmark
       simple_push:      adversary -> the agent (they collide); agent -> goal landmark
       simple_adversary: every agent -> the goal landmark
+      simple_crypto:    alice says the goal colour's index, bob the key's, eve word 0
     With probability eps an agent's move is uniformly random instead.
     """
     p = np.asarray(st.p_pos, dtype=np.float64)
@@ -127,6 +135,9 @@ def chase_actions(scenario, st, rng, eps=0.2):
         moves = [toward(0, p[1]), toward(1, p[2 + int(st.goal)])]
     elif scenario == "simple_adversary":
         moves = [toward(i, p[3 + int(st.goal)]) for i in range(3)]
+    elif scenario == "simple_crypto":
+        g, k = crypto_goal(st)
+        return [int(rng.integers(0, 4)) if rng.random() < eps else m for m in [0, g, k]]
     else:
         raise ValueError(scenario)
     moves = [int(rng.integers(0, 5)) if rng.random() < eps else m for m in moves]

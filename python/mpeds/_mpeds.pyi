@@ -13,7 +13,7 @@ class Error(ValueError):
 
 def envs() -> List[str]:
     """The env names ``VecEnv`` accepts: spread, reference, tag, tag-raw, tag-paper,
-    simple, push, adversary."""
+    simple, push, adversary, crypto."""
 
 def env_spec(name: str) -> Dict[str, Any]:
     """The spec of env ``name`` without building it: name, jaxmarl_id, agents,

@@ -10,12 +10,12 @@ import pytest
 import mpeds
 from conftest import needs_prey
 
-SIMULATED = ["spread", "reference", "tag", "tag-raw", "simple", "push", "adversary"]
+SIMULATED = ["spread", "reference", "tag", "tag-raw", "simple", "push", "adversary", "crypto"]
 
 
 def test_envs_lists_every_env():
     assert mpeds.envs() == ["spread", "reference", "tag", "tag-raw", "tag-paper",
-                            "simple", "push", "adversary"]
+                            "simple", "push", "adversary", "crypto"]
 
 
 @pytest.mark.parametrize("name", SIMULATED)
@@ -182,7 +182,7 @@ def test_threads_give_the_same_numbers_as_one():
         np.testing.assert_array_equal(together[k], alone[k])
 
 
-@pytest.mark.parametrize("name", ["spread", "reference", "tag-raw", "push", "adversary"])
+@pytest.mark.parametrize("name", ["spread", "reference", "tag-raw", "push", "adversary", "crypto"])
 def test_same_numbers_as_mpeds_generate(workdir, name):
     """Replaying a dataset's actions in VecEnv gives its observations and rewards bit for bit."""
     episodes, seed = 6, 5

@@ -64,6 +64,7 @@ fn jaxmarl_random(kind: EnvKind) -> Option<(f64, f64)> {
         EnvKind::Simple => Some((-41.81, 35.1)),
         EnvKind::Push => Some((-0.36, 18.21)),
         EnvKind::Adversary => Some((-29.59, 13.52)),
+        EnvKind::Crypto => Some((-1687354.5, 1147.2)),
         EnvKind::Tag | EnvKind::TagPaper => None,
     }
 }

@@ -4,6 +4,7 @@
 //! ([`vec`]). Knows nothing of datasets or training.
 
 pub mod adversary;
+pub mod crypto;
 pub mod prey;
 pub mod push;
 pub mod reference;
@@ -136,10 +137,12 @@ pub enum EnvKind {
     Push,
     /// JaxMARL's simple_adversary: two agents and an adversary, competitive.
     Adversary,
+    /// JaxMARL's simple_crypto: words only, competitive.
+    Crypto,
 }
 
 impl EnvKind {
-    pub const ALL: [EnvKind; 8] = [
+    pub const ALL: [EnvKind; 9] = [
         EnvKind::Spread,
         EnvKind::Reference,
         EnvKind::Tag,
@@ -148,6 +151,7 @@ impl EnvKind {
         EnvKind::Simple,
         EnvKind::Push,
         EnvKind::Adversary,
+        EnvKind::Crypto,
     ];
 
     /// Any form of tag (the same world, observations and actions).
@@ -165,6 +169,7 @@ impl EnvKind {
             EnvKind::Simple => "simple",
             EnvKind::Push => "push",
             EnvKind::Adversary => "adversary",
+            EnvKind::Crypto => "crypto",
         }
     }
 
@@ -178,6 +183,7 @@ impl EnvKind {
             EnvKind::Simple => Box::new(simple::Simple::new()),
             EnvKind::Push => Box::new(push::Push::new()),
             EnvKind::Adversary => Box::new(adversary::Adversary::new()),
+            EnvKind::Crypto => Box::new(crypto::Crypto::new()),
         }
     }
 
@@ -237,6 +243,12 @@ impl EnvKind {
                 seed,
                 first_episode,
             )),
+            EnvKind::Crypto => Box::new(VecEnv::starting_at(
+                crypto::Crypto::new(),
+                batch,
+                seed,
+                first_episode,
+            )),
         }
     }
 
@@ -249,6 +261,7 @@ impl EnvKind {
             "simple" => Some(EnvKind::Simple),
             "simple_push" => Some(EnvKind::Push),
             "simple_adversary" => Some(EnvKind::Adversary),
+            "simple_crypto" => Some(EnvKind::Crypto),
             _ => None,
         }
     }
@@ -273,6 +286,7 @@ impl std::str::FromStr for EnvKind {
             "simple" | "MPE_simple_v3" => EnvKind::Simple,
             "push" | "simple_push" | "MPE_simple_push_v3" => EnvKind::Push,
             "adversary" | "simple_adversary" | "MPE_simple_adversary_v3" => EnvKind::Adversary,
+            "crypto" | "simple_crypto" | "MPE_simple_crypto_v3" => EnvKind::Crypto,
             _ => {
                 let names: Vec<&str> = EnvKind::ALL.iter().map(|k| k.name()).collect();
                 return Err(format!("unknown env '{s}': expected one of {}", names.join(", ")));

@@ -26,7 +26,7 @@ pub enum ReplayError {
     Json(PathBuf, serde_json::Error),
     #[error("{0}: unknown recording format {1:?}, expected \"{FORMAT}\"")]
     Format(PathBuf, String),
-    #[error("{0}: unknown scenario {1:?}, expected simple_spread, simple_reference, simple_tag, simple, simple_push or simple_adversary")]
+    #[error("{0}: unknown scenario {1:?}, expected simple_spread, simple_reference, simple_tag, simple, simple_push, simple_adversary or simple_crypto")]
     Scenario(PathBuf, String),
     #[error("{0}: malformed recording: {1}")]
     Malformed(PathBuf, String),

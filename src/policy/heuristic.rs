@@ -10,7 +10,7 @@
 //!   nearest adversary and turns back before the boundary;
 //! - simple: head for the landmark; push: the agent heads for its goal, the adversary
 //!   marks the agent; adversary: both agents head for the goal, the adversary follows
-//!   their midpoint.
+//!   their midpoint; crypto: alice says the goal, bob and eve repeat her word.
 
 use crate::env::EnvKind;
 use crate::rng::Rng;
@@ -102,6 +102,11 @@ impl Policy for Heuristic {
                         toward((o[4] + o[6]) / 2.0, (o[5] + o[7]) / 2.0, 0.0, 0.0)
                     }
                     EnvKind::Adversary => toward(o[0], o[1], 0.0, 0.0),
+                    // alice o = goal colour(4) key(4): say the goal; bob o = key(4)
+                    // alice's word(4) and eve o = alice's word(4): repeat alice
+                    EnvKind::Crypto if i == 1 => argmax(&o[0..4]).unwrap_or(0) as u8,
+                    EnvKind::Crypto if i == 2 => argmax(&o[4..8]).unwrap_or(0) as u8,
+                    EnvKind::Crypto => argmax(&o[0..4]).unwrap_or(0) as u8,
                     // adversary o = vel(2) pos(2) obstacles(4) others(6, prey last) prey vel(2)
                     k if k.is_tag() && i < 3 => {
                         toward(o[12] + 0.2 * o[14], o[13] + 0.2 * o[15], 0.0, 0.0)

@@ -102,7 +102,11 @@ impl Config {
         let (model, input, hidden, alpha) = match env {
             EnvKind::Spread => (ModelKind::Mlp, InputKind::Joint, 128, 1.0),
             // Not tuned: the paper's settings for its cooperative envs.
-            EnvKind::Reference | EnvKind::Simple | EnvKind::Push | EnvKind::Adversary => {
+            EnvKind::Reference
+            | EnvKind::Simple
+            | EnvKind::Push
+            | EnvKind::Adversary
+            | EnvKind::Crypto => {
                 (ModelKind::Mlp, InputKind::Joint, 64, 1.0)
             }
             EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper => {
