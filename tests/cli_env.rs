@@ -243,5 +243,10 @@ fn a_closed_pipe_ends_the_program_quietly() {
         .expect("mpeds runs");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(out.status.signal(), Some(13), "ended by SIGPIPE, as coreutils are: {:?}", out.status);
+    assert_eq!(
+        out.status.signal(),
+        Some(13),
+        "ended by SIGPIPE, as coreutils are: {:?}",
+        out.status
+    );
 }

@@ -134,7 +134,10 @@ fn random_policy_returns_match_jaxmarl() {
         let (m, s) = mean_std(r.iter().step_by(na).copied());
         // Four standard errors of two samples of 4096 (σ√(2/n) for the mean,
         // σ/√n for the std), at least the ±1 and ±0.6 the paper's envs always met.
-        let (mean_tol, std_tol) = ((4.0 * std * (2.0f64 / 4096.0).sqrt()).max(1.0), (4.0 * std / 64.0f64).max(0.6));
+        let (mean_tol, std_tol) = (
+            (4.0 * std * (2.0f64 / 4096.0).sqrt()).max(1.0),
+            (4.0 * std / 64.0f64).max(0.6),
+        );
         assert!(
             (m - mean).abs() <= mean_tol,
             "{kind}: mean {m:.2} vs JaxMARL {mean}"

@@ -74,15 +74,19 @@ impl DatasetCore {
         let (batches, schema) = py
             .detach(|| {
                 guarded("mpeds.Dataset", || -> anyhow::Result<_> {
-                    let names: Option<Vec<&str>> =
-                        columns.as_ref().map(|c| c.iter().map(String::as_str).collect());
+                    let names: Option<Vec<&str>> = columns
+                        .as_ref()
+                        .map(|c| c.iter().map(String::as_str).collect());
                     let expected = match file {
                         EPISODES_FILE => schema::EPISODES,
                         STEPS_FILE => schema::STEPS,
                         _ => schema::PAIRS,
                     };
                     if let Some(names) = &names {
-                        if let Some(bad) = names.iter().find(|n| !expected.iter().any(|c| c.name == **n)) {
+                        if let Some(bad) = names
+                            .iter()
+                            .find(|n| !expected.iter().any(|c| c.name == **n))
+                        {
                             let known: Vec<&str> = expected.iter().map(|c| c.name).collect();
                             anyhow::bail!(
                                 "{}: no column {bad:?} (it has {})",
@@ -91,8 +95,9 @@ impl DatasetCore {
                             );
                         }
                     }
-                    let batches: Vec<RecordBatch> =
-                        ds.batches(file, names.as_deref())?.collect::<Result<_, _>>()?;
+                    let batches: Vec<RecordBatch> = ds
+                        .batches(file, names.as_deref())?
+                        .collect::<Result<_, _>>()?;
                     let schema = match batches.first() {
                         Some(b) => b.schema(),
                         None => {

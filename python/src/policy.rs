@@ -77,7 +77,11 @@ impl Policy {
         };
         mpeds::policy::prey::ensure(kind).map_err(error)?;
         let inner = py
-            .detach(|| guarded("Policy.load", || mpeds::policy::load_with(policy, kind, sample)))?
+            .detach(|| {
+                guarded("Policy.load", || {
+                    mpeds::policy::load_with(policy, kind, sample)
+                })
+            })?
             .map_err(error)?;
         let spec = kind.scenario().spec().clone();
         let mut me = Policy {
@@ -166,7 +170,12 @@ impl Policy {
         let out = PyArray2::<i64>::zeros(py, [self.rngs.len(), n], false);
         {
             let mut rw = out.readwrite();
-            for (o, &a) in rw.as_slice_mut().map_err(error)?.iter_mut().zip(&self.actions) {
+            for (o, &a) in rw
+                .as_slice_mut()
+                .map_err(error)?
+                .iter_mut()
+                .zip(&self.actions)
+            {
                 *o = a as i64;
             }
         }
@@ -224,7 +233,11 @@ fn resolve(
         .or_else(|_| policy.get_type().getattr("__name__"))
         .and_then(|n| n.extract::<String>())
         .unwrap_or_else(|_| "python".into());
-    let (adapter, failure) = CallablePolicy::new(policy.clone().unbind(), label.clone(), kind.scenario().spec());
+    let (adapter, failure) = CallablePolicy::new(
+        policy.clone().unbind(),
+        label.clone(),
+        kind.scenario().spec(),
+    );
     Ok((kind, Box::new(adapter), label, failure))
 }
 
@@ -271,7 +284,9 @@ pub fn generate(
     force: bool,
 ) -> PyResult<String> {
     if !(0.0..=1.0).contains(&epsilon) {
-        return Err(PyValueError::new_err(format!("epsilon must be in [0, 1], got {epsilon}")));
+        return Err(PyValueError::new_err(format!(
+            "epsilon must be in [0, 1], got {epsilon}"
+        )));
     }
     let (kind, inner, name, failure) = resolve(policy, env, "mpeds.generate")?;
     mpeds::policy::prey::ensure(kind).map_err(error)?;

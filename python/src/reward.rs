@@ -2,7 +2,9 @@
 //! ensemble) predicting per-step rewards for episodes given as numpy arrays, the bits
 //! `mpeds score` writes.
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray3, PyReadonlyArray4, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray3, PyReadonlyArray4, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -25,9 +27,13 @@ impl RewardModel {
     /// Loads a reward model directory written by `mpeds reward train`.
     #[staticmethod]
     fn load(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Self> {
-        py.detach(|| guarded("RewardModel.load", || mpeds::reward::RewardModel::load(&path)))?
-            .map(|model| RewardModel { model })
-            .map_err(error)
+        py.detach(|| {
+            guarded("RewardModel.load", || {
+                mpeds::reward::RewardModel::load(&path)
+            })
+        })?
+        .map(|model| RewardModel { model })
+        .map_err(error)
     }
 
     /// Per-step predicted rewards for whole episodes: `obs` (episodes, horizon,
@@ -58,7 +64,9 @@ impl RewardModel {
             )));
         }
         let contiguous = |what: &str| {
-            PyValueError::new_err(format!("{what} must be C-contiguous (np.ascontiguousarray)"))
+            PyValueError::new_err(format!(
+                "{what} must be C-contiguous (np.ascontiguousarray)"
+            ))
         };
         let data = StepTensors {
             episodes: e,
@@ -66,7 +74,10 @@ impl RewardModel {
             obs_dim: d,
             ids: (0..e as u32).collect(),
             obs: obs.as_slice().map_err(|_| contiguous("obs"))?.to_vec(),
-            actions: actions.as_slice().map_err(|_| contiguous("actions"))?.to_vec(),
+            actions: actions
+                .as_slice()
+                .map_err(|_| contiguous("actions"))?
+                .to_vec(),
             pred_reward: None,
         };
         let model = &self.model;

@@ -50,7 +50,11 @@ impl VecEnv {
     fn publish_obs(&mut self, py: Python<'_>) -> PyResult<()> {
         let obs = self.obs.bind(py);
         let mut rw = obs.readwrite();
-        pad_obs(&self.spec, self.env.obs(), rw.as_slice_mut().map_err(error)?);
+        pad_obs(
+            &self.spec,
+            self.env.obs(),
+            rw.as_slice_mut().map_err(error)?,
+        );
         Ok(())
     }
 
@@ -184,7 +188,9 @@ impl VecEnv {
             (_, Some(first)) => first,
             (Some(_), None) => 0,
             // Episodes are numbered k·n + b: start the next whole round.
-            (None, None) => (self.env.episodes().iter().max().copied().unwrap_or(0) / n as u64 + 1) * n as u64,
+            (None, None) => {
+                (self.env.episodes().iter().max().copied().unwrap_or(0) / n as u64 + 1) * n as u64
+            }
         };
         let (kind, seed) = (self.kind, self.seed);
         self.env = py.detach(|| Self::build(kind, n, seed, first))?;
@@ -215,17 +221,25 @@ impl VecEnv {
         {
             let rewards = self.rewards.bind(py);
             let mut rw = rewards.readwrite();
-            rw.as_slice_mut().map_err(error)?.copy_from_slice(self.env.rewards());
+            rw.as_slice_mut()
+                .map_err(error)?
+                .copy_from_slice(self.env.rewards());
         }
         {
             let dones = self.dones.bind(py);
             let mut rw = dones.readwrite();
-            rw.as_slice_mut().map_err(error)?.copy_from_slice(self.env.dones());
+            rw.as_slice_mut()
+                .map_err(error)?
+                .copy_from_slice(self.env.dones());
         }
         if self.env.dones().iter().any(|&d| d) {
             let fin = self.final_obs.bind(py);
             let mut rw = fin.readwrite();
-            pad_obs(&self.spec, self.env.terminal_obs(), rw.as_slice_mut().map_err(error)?);
+            pad_obs(
+                &self.spec,
+                self.env.terminal_obs(),
+                rw.as_slice_mut().map_err(error)?,
+            );
         }
         self.publish_episodes(py)?;
         pyo3::types::PyTuple::new(
@@ -303,4 +317,3 @@ impl VecEnv {
         Ok(())
     }
 }
-

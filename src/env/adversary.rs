@@ -36,7 +36,8 @@ impl Adversary {
                 num_actions: 5,
                 team: TeamReturn::MeanOverFirst(ADVERSARIES),
                 relative_positions: RelativePositions { from: 0, count: 4 },
-                summary: "2 agents guard a goal landmark the adversary must guess (adversary's return)",
+                summary:
+                    "2 agents guard a goal landmark the adversary must guess (adversary's return)",
             },
             world: world.finish(),
         }

@@ -43,7 +43,8 @@ impl Crypto {
                 num_actions: WORDS,
                 team: TeamReturn::MeanOverFirst(1),
                 relative_positions: RelativePositions { from: 0, count: 0 },
-                summary: "alice tells bob a colour in words eve overhears; a shared key (eve's return)",
+                summary:
+                    "alice tells bob a colour in words eve overhears; a shared key (eve's return)",
             },
             world: world.finish(),
         }
@@ -75,7 +76,10 @@ impl Scenario for Crypto {
     fn reset(&self, rng: &mut Rng) -> State {
         let mut s = self.world.uniform_reset(rng);
         // goal[0]: the goal colour's row, goal[1]: the private key's.
-        s.goal = [rng.below(LANDMARKS as u32) as u8, rng.below(LANDMARKS as u32) as u8];
+        s.goal = [
+            rng.below(LANDMARKS as u32) as u8,
+            rng.below(LANDMARKS as u32) as u8,
+        ];
         s
     }
 
@@ -113,7 +117,12 @@ impl Scenario for Crypto {
         let mut entities: Vec<Entity> = kinds
             .iter()
             .enumerate()
-            .map(|(i, &(kind, colour, pos))| Entity { kind, pos, radius: r[i], colour })
+            .map(|(i, &(kind, colour, pos))| Entity {
+                kind,
+                pos,
+                radius: r[i],
+                colour,
+            })
             .collect();
         for l in 0..LANDMARKS {
             entities.push(Entity {

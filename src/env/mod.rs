@@ -289,7 +289,10 @@ impl std::str::FromStr for EnvKind {
             "crypto" | "simple_crypto" | "MPE_simple_crypto_v3" => EnvKind::Crypto,
             _ => {
                 let names: Vec<&str> = EnvKind::ALL.iter().map(|k| k.name()).collect();
-                return Err(format!("unknown env '{s}': expected one of {}", names.join(", ")));
+                return Err(format!(
+                    "unknown env '{s}': expected one of {}",
+                    names.join(", ")
+                ));
             }
         };
         Ok(kind)

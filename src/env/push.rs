@@ -3,9 +3,7 @@
 //! scores by keeping the good agent away from it while staying near it itself.
 //! Competitive: the team return is the adversary's.
 
-use super::scene::{
-    landmark_frame, Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR,
-};
+use super::scene::{landmark_frame, Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR};
 use super::world::{dist, State, World};
 use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
 use crate::rng::Rng;
@@ -82,7 +80,8 @@ impl Scenario for Push {
 
     fn observe(&self, s: &State, obs: &mut [f32]) {
         let (adv, good) = obs.split_at_mut(ADV_OBS);
-        let rel = |from: usize, to: usize| [s.pos[to][0] - s.pos[from][0], s.pos[to][1] - s.pos[from][1]];
+        let rel =
+            |from: usize, to: usize| [s.pos[to][0] - s.pos[from][0], s.pos[to][1] - s.pos[from][1]];
         // adversary: own velocity, the landmarks, the good agent
         adv[0..2].copy_from_slice(&s.vel[ADVERSARY]);
         adv[2..4].copy_from_slice(&rel(ADVERSARY, AGENTS));

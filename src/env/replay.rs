@@ -134,7 +134,9 @@ fn goal_of(s: &RecState) -> Result<Option<[u8; 2]>, String> {
         None => Ok(None),
         Some([g]) => Ok(Some([*g, 0])),
         Some([a, b]) => Ok(Some([*a, *b])),
-        Some(other) => Err(format!("goal {other:?}: expected one or two landmark indices")),
+        Some(other) => Err(format!(
+            "goal {other:?}: expected one or two landmark indices"
+        )),
     }
 }
 

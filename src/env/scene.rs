@@ -71,7 +71,9 @@ pub(crate) fn hot(v: &[f32]) -> Option<usize> {
 pub fn landmark_frame(landmarks_seen: &[&[f32]]) -> (Vec<[f32; 2]>, Vec<[f32; 2]>) {
     let centroid = |o: &[f32]| {
         let n = (o.len() / 2) as f32;
-        let (x, y) = o.chunks_exact(2).fold((0.0, 0.0), |(x, y), p| (x + p[0], y + p[1]));
+        let (x, y) = o
+            .chunks_exact(2)
+            .fold((0.0, 0.0), |(x, y), p| (x + p[0], y + p[1]));
         [x / n, y / n]
     };
     let agents = landmarks_seen

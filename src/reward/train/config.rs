@@ -106,9 +106,7 @@ impl Config {
             | EnvKind::Simple
             | EnvKind::Push
             | EnvKind::Adversary
-            | EnvKind::Crypto => {
-                (ModelKind::Mlp, InputKind::Joint, 64, 1.0)
-            }
+            | EnvKind::Crypto => (ModelKind::Mlp, InputKind::Joint, 64, 1.0),
             EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper => {
                 (ModelKind::Mlp, InputKind::PerAgent, 64, 0.0)
             }
