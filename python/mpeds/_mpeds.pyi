@@ -19,6 +19,10 @@ def env_spec(name: str) -> Dict[str, Any]:
     """The spec of env ``name`` without building it: name, jaxmarl_id, agents,
     obs_dims, max_obs_dim, num_actions, horizon."""
 
+def scene(name: str, obs: Sequence[Sequence[float]]) -> List[Tuple[str, List[float], float, Tuple[int, int, int]]]:
+    """One step of env ``name`` as drawn: ``obs`` is one env's (agents, max_obs_dim)
+    observations; returns (kind, [x, y], radius, (r, g, b)) per entity."""
+
 def cli(args: Sequence[str]) -> int:
     """Run one ``mpeds`` command line in this process (``args`` without the program
     name) and return its exit code: 0, 1 when the verb failed (one line on stderr), 2

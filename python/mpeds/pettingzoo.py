@@ -21,7 +21,7 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from ._mpeds import VecEnv
+from ._mpeds import VecEnv, scene
 
 try:
     from gymnasium import spaces
@@ -37,14 +37,24 @@ __all__ = ["MpedsParallelEnv", "parallel_env"]
 class MpedsParallelEnv(ParallelEnv):
     """One mpeds environment behind PettingZoo's parallel API."""
 
-    metadata = {"name": "mpeds", "render_modes": [], "is_parallelizable": True}
+    metadata = {"name": "mpeds", "render_modes": ["rgb_array"], "is_parallelizable": True}
 
-    def __init__(self, env: str, seed: Optional[int] = None, prey: Optional[str] = None):
+    def __init__(
+        self,
+        env: str,
+        seed: Optional[int] = None,
+        prey: Optional[str] = None,
+        render_mode: Optional[str] = None,
+    ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r}: mpeds renders None or 'rgb_array'")
+        self._name = env
         self._seed = 0 if seed is None else int(seed)
         self._env = VecEnv(env, 1, seed=self._seed, prey=prey)
         self.possible_agents = list(self._env.agents)
         self.agents: list = []
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._last = None
         self._widths = dict(zip(self.possible_agents, self._env.obs_dims))
         self._started = False
         self._next = None
@@ -64,6 +74,7 @@ class MpedsParallelEnv(ParallelEnv):
         return self._env.horizon
 
     def _split(self, obs: np.ndarray) -> Dict[str, np.ndarray]:
+        self._last = obs[0].copy()
         return {a: obs[0, i, : self._widths[a]].copy() for i, a in enumerate(self.possible_agents)}
 
     def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
@@ -104,12 +115,35 @@ class MpedsParallelEnv(ParallelEnv):
         return observations, reward, terminations, truncations, info
 
     def render(self):
-        return None
+        """With ``render_mode="rgb_array"``: the current step as a (400, 400, 3) uint8
+        image, the entities the labelling page draws (positions in [-1.5, 1.5]²)."""
+        if self.render_mode is None or self._last is None:
+            return None
+        return rasterize(scene(self._name, self._last.tolist()))
 
     def close(self):
         pass
 
 
-def parallel_env(env: str, seed: Optional[int] = None, prey: Optional[str] = None) -> MpedsParallelEnv:
-    """A PettingZoo ``ParallelEnv`` of mpeds env ``env`` (one of ``mpeds.envs()``)."""
-    return MpedsParallelEnv(env, seed=seed, prey=prey)
+def rasterize(entities, size: int = 400, extent: float = 1.5) -> np.ndarray:
+    """The entities as filled circles on white, in the scene's order (agents, then
+    landmarks), world coordinates [-extent, extent]² with y up."""
+    img = np.full((size, size, 3), 255, dtype=np.uint8)
+    ys, xs = np.mgrid[0:size, 0:size]
+    # pixel centres in world coordinates, y up
+    wx = (xs + 0.5) / size * 2 * extent - extent
+    wy = extent - (ys + 0.5) / size * 2 * extent
+    for _kind, (x, y), r, colour in entities:
+        img[(wx - x) ** 2 + (wy - y) ** 2 <= r * r] = colour
+    return img
+
+
+def parallel_env(
+    env: str,
+    seed: Optional[int] = None,
+    prey: Optional[str] = None,
+    render_mode: Optional[str] = None,
+) -> MpedsParallelEnv:
+    """A PettingZoo ``ParallelEnv`` of mpeds env ``env`` (one of ``mpeds.envs()``);
+    ``render_mode="rgb_array"`` makes ``render()`` return the step as an image."""
+    return MpedsParallelEnv(env, seed=seed, prey=prey, render_mode=render_mode)

@@ -78,6 +78,38 @@ fn env_spec<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyDict>> {
     spec_dict(py, kind.scenario().spec())
 }
 
+/// What a person sees of one step of env `name`: `obs` is one env's observations as
+/// `VecEnv` returns them (agents, max_obs_dim), padding included. A list of entities
+/// (kind, [x, y], radius, (r, g, b)) as the labelling page draws them.
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn scene(
+    name: &str,
+    obs: Vec<Vec<f32>>,
+) -> PyResult<Vec<(&'static str, [f32; 2], f32, (u8, u8, u8))>> {
+    let kind = env_kind(name)?;
+    let sc = kind.scenario();
+    let spec = sc.spec();
+    let d = spec.max_obs_dim();
+    if obs.len() != spec.num_agents() || obs.iter().any(|row| row.len() != d) {
+        return Err(PyValueError::new_err(format!(
+            "obs must have shape ({}, {d}) for {name}",
+            spec.num_agents()
+        )));
+    }
+    let row: Vec<f32> = obs.concat();
+    let flat = mpeds::env::scene::unpad(&row, &spec.obs_dims, d);
+    Ok(sc
+        .scene(&flat)
+        .entities
+        .iter()
+        .map(|e| {
+            let [r, g, b] = e.colour;
+            (e.kind.name(), e.pos, e.radius, (r, g, b))
+        })
+        .collect())
+}
+
 /// Runs one mpeds command line in this process, as the `mpeds` binary does, and
 /// returns its exit code (0, 1 when the verb failed, 2 for a usage error); errors are
 /// one line on stderr, as from the binary. The lineage records `args`, not
@@ -128,6 +160,7 @@ fn _mpeds(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cli, m)?)?;
     m.add_function(wrap_pyfunction!(envs, m)?)?;
     m.add_function(wrap_pyfunction!(env_spec, m)?)?;
+    m.add_function(wrap_pyfunction!(scene, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -57,3 +57,23 @@ def test_episodes_follow_one_another_as_in_generate():
         np.testing.assert_array_equal(obs["agent_1"], vec[k, 1])
         while env.agents:
             env.step({a: 0 for a in env.agents})
+
+
+def test_rgb_array_draws_the_scene():
+    env = parallel_env("spread", render_mode="rgb_array")
+    assert parallel_env("spread").render() is None
+    obs, _ = env.reset(seed=2)
+    img = env.render()
+    assert img.shape == (400, 400, 3) and img.dtype == np.uint8
+    # agent_0 observes its own position at obs[2:4]: its pixel has the agent colour
+    x, y = obs["agent_0"][2:4]
+    col, row = int((x + 1.5) / 3 * 400), int((1.5 - y) / 3 * 400)
+    assert tuple(img[row, col]) == (115, 243, 115)
+    assert (img == 255).all(axis=2).mean() > 0.5, "mostly background"
+    with pytest.raises(ValueError, match="render_mode"):
+        parallel_env("spread", render_mode="human")
+    for name in mpeds.envs():
+        if name != "tag-paper":
+            e = parallel_env(name, render_mode="rgb_array")
+            e.reset(seed=0)
+            assert e.render().shape == (400, 400, 3), name
