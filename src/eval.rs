@@ -6,6 +6,10 @@ use serde::{Deserialize, Serialize};
 use crate::env::EnvKind;
 use crate::policy::{rollout::evaluate, Policy};
 
+/// The default stream of test episodes (`mpeds eval --seed`, `mpeds.evaluate`): one no
+/// dataset is generated with, so a policy is not tested on its training episodes.
+pub const TEST_SEED: u64 = 1_000_003;
+
 /// One agent's mean and standard deviation of its own return.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AgentReturn {

@@ -7,6 +7,8 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
+EVAL_SEED: int
+"""The default seed of test episodes (``mpeds eval --seed``)."""
 
 class Error(ValueError):
     """An mpeds error: the one line the CLI prints (a file and what is wrong with it)."""

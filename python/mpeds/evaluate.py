@@ -10,7 +10,7 @@ from typing import Any, Optional
 from . import _mpeds
 
 # `mpeds eval`'s default: test episodes come from a stream no dataset is generated with.
-EVAL_SEED = 1_000_003
+EVAL_SEED: int = _mpeds.EVAL_SEED
 
 
 def evaluate(env: Optional[str], policy: Any, episodes: int = 1000, seed: int = EVAL_SEED) -> dict:

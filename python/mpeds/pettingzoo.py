@@ -58,7 +58,6 @@ class MpedsParallelEnv(ParallelEnv):
         self._widths = dict(zip(self.possible_agents, self._env.obs_dims))
         self._started = False
         self._next = None
-        self._t = 0
         self.metadata = dict(self.metadata, name=f"mpeds_{env}")
 
     @functools.lru_cache(maxsize=None)
@@ -74,6 +73,7 @@ class MpedsParallelEnv(ParallelEnv):
         return self._env.horizon
 
     def _split(self, obs: np.ndarray) -> Dict[str, np.ndarray]:
+        """Each agent's own, unpadded observation; keeps the step for ``render``."""
         self._last = obs[0].copy()
         return {a: obs[0, i, : self._widths[a]].copy() for i, a in enumerate(self.possible_agents)}
 
@@ -90,7 +90,6 @@ class MpedsParallelEnv(ParallelEnv):
             obs = self._env.reset(seed=self._seed)
         self._started = True
         self._next = None
-        self._t = 0
         self.agents = list(self.possible_agents)
         return self._split(obs), {a: {} for a in self.agents}
 
@@ -102,7 +101,6 @@ class MpedsParallelEnv(ParallelEnv):
             raise ValueError(f"no action for {', '.join(missing)}")
         row = np.array([[int(actions[a]) for a in self.possible_agents]], dtype=np.int64)
         obs, rewards, dones, infos = self._env.step(row)
-        self._t += 1
         done = bool(dones[0])
         observations = self._split(infos["final_obs"] if done else obs)
         reward = {a: float(rewards[0, i]) for i, a in enumerate(self.possible_agents)}

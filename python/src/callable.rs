@@ -18,7 +18,11 @@ pub struct PolicyFailed;
 pub type Failure = Arc<Mutex<Option<PyErr>>>;
 
 pub struct CallablePolicy {
-    obj: Py<PyAny>,
+    /// What is called each step: the object's `act`, or the object itself.
+    act: Py<PyAny>,
+    /// The object's `reset(num_envs)`, called when a block of episodes starts (only
+    /// for objects with `act`: a plain callable's attributes are not a protocol).
+    reset: Option<Py<PyAny>>,
     name: String,
     agents: usize,
     obs_dim: usize,
@@ -27,10 +31,15 @@ pub struct CallablePolicy {
 }
 
 impl CallablePolicy {
-    pub fn new(obj: Py<PyAny>, name: String, spec: &EnvSpec) -> (Self, Failure) {
+    pub fn new(obj: &Bound<'_, PyAny>, name: String, spec: &EnvSpec) -> (Self, Failure) {
         let failure = Failure::default();
+        let (act, reset) = match obj.getattr("act") {
+            Ok(act) => (act.unbind(), obj.getattr("reset").ok().map(Bound::unbind)),
+            Err(_) => (obj.clone().unbind(), None),
+        };
         let policy = CallablePolicy {
-            obj,
+            act,
+            reset,
             name,
             agents: spec.num_agents(),
             obs_dim: spec.max_obs_dim(),
@@ -42,16 +51,11 @@ impl CallablePolicy {
 
     fn call(&self, py: Python<'_>, obs: &[f32], starts: &[bool], out: &mut [u8]) -> PyResult<()> {
         let b = starts.len();
-        let obj = self.obj.bind(py);
-        if starts.iter().all(|&s| s) && obj.hasattr("reset")? && obj.hasattr("act")? {
-            obj.call_method1("reset", (b,))?;
+        if let Some(reset) = self.reset.as_ref().filter(|_| starts.iter().all(|&s| s)) {
+            reset.call1(py, (b,))?;
         }
         let arr = PyArray1::from_slice(py, obs).reshape([b, self.agents, self.obs_dim])?;
-        let result = if obj.hasattr("act")? {
-            obj.call_method1("act", (arr,))?
-        } else {
-            obj.call1((arr,))?
-        };
+        let result = self.act.bind(py).call1((arr,))?;
         let np = py.import("numpy")?;
         let actions = np.call_method1("asarray", (result,))?;
         let actions = actions.call_method1("astype", ("int64",))?;

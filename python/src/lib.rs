@@ -162,5 +162,6 @@ fn _mpeds(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(env_spec, m)?)?;
     m.add_function(wrap_pyfunction!(scene, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("EVAL_SEED", mpeds::eval::TEST_SEED)?;
     Ok(())
 }

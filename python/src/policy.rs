@@ -233,11 +233,7 @@ fn resolve(
         .or_else(|_| policy.get_type().getattr("__name__"))
         .and_then(|n| n.extract::<String>())
         .unwrap_or_else(|_| "python".into());
-    let (adapter, failure) = CallablePolicy::new(
-        policy.clone().unbind(),
-        label.clone(),
-        kind.scenario().spec(),
-    );
+    let (adapter, failure) = CallablePolicy::new(policy, label.clone(), kind.scenario().spec());
     Ok((kind, Box::new(adapter), label, failure))
 }
 

@@ -30,7 +30,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
     episodes: u64,
     /// Seed of the test episodes (kept apart from generation seeds by default).
-    #[arg(long, default_value_t = 1_000_003)]
+    #[arg(long, default_value_t = crate::eval::TEST_SEED)]
     seed: u64,
     /// Sample a BC policy's actions from its softmax, with each episode's own stream,
     /// instead of acting greedily (argmax).

@@ -84,13 +84,14 @@ impl Scenario for Crypto {
     }
 
     fn step(&self, s: &mut State, actions: &[u8], rewards: &mut [f32]) {
-        let words: Vec<Option<u8>> = actions.iter().map(|&a| Some(a)).collect();
+        let words = [Some(actions[EVE]), Some(actions[ALICE]), Some(actions[BOB])];
         self.world.step(s, &[0; AGENTS], &words);
         // JaxMARL masks the rewards to 0 until someone has spoken; every action is a
         // word, so after any step everyone has.
         let spoken = (0..AGENTS).any(|i| s.word[i].is_some()) as u8 as f32;
-        let good = (self.miss(s, EVE) - self.miss(s, BOB)) * spoken;
-        rewards[EVE] = -self.miss(s, EVE) * spoken;
+        let (eve, bob) = (self.miss(s, EVE), self.miss(s, BOB));
+        let good = (eve - bob) * spoken;
+        rewards[EVE] = -eve * spoken;
         rewards[ALICE] = good;
         rewards[BOB] = good;
     }

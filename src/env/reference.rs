@@ -1,7 +1,7 @@
 //! simple_reference (`MPE_simple_reference_v3`): 2 agents, each knowing only the
 //! other's goal landmark, guide each other there by speaking one of 10 words.
 
-use super::scene::{hot, Entity, EntityKind, Scene, AGENT_COLOUR};
+use super::scene::{hot, landmark_frame, Entity, EntityKind, Scene, AGENT_COLOUR};
 use super::world::{dist, State, World};
 use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
 use crate::rng::Rng;
@@ -105,31 +105,25 @@ impl Scenario for Reference {
         // No absolute position is observed, only the landmarks relative to each agent:
         // draw in the frame whose origin is the landmarks' centroid (they never move).
         let agent = |i: usize| &obs[21 * i..21 * (i + 1)];
-        let centroid = |o: &[f32]| {
-            let (mut x, mut y) = (0.0, 0.0);
-            for l in 0..LANDMARKS {
-                x += o[2 + 2 * l];
-                y += o[3 + 2 * l];
-            }
-            [x / LANDMARKS as f32, y / LANDMARKS as f32]
-        };
+        let seen: Vec<&[f32]> = (0..AGENTS)
+            .map(|i| &agent(i)[2..2 + 2 * LANDMARKS])
+            .collect();
+        let (agents, landmarks) = landmark_frame(&seen);
         let r = &self.world.radius;
-        let mut entities: Vec<Entity> = (0..AGENTS)
-            .map(|i| {
-                let c = centroid(agent(i));
-                Entity {
-                    kind: EntityKind::Agent,
-                    pos: [-c[0], -c[1]],
-                    radius: r[i],
-                    colour: AGENT_COLOUR,
-                }
+        let mut entities: Vec<Entity> = agents
+            .into_iter()
+            .enumerate()
+            .map(|(i, pos)| Entity {
+                kind: EntityKind::Agent,
+                pos,
+                radius: r[i],
+                colour: AGENT_COLOUR,
             })
             .collect();
-        let (o, c) = (agent(0), centroid(agent(0)));
-        for l in 0..LANDMARKS {
+        for (l, pos) in landmarks.into_iter().enumerate() {
             entities.push(Entity {
                 kind: EntityKind::Landmark,
-                pos: [o[2 + 2 * l] - c[0], o[3 + 2 * l] - c[1]],
+                pos,
                 radius: r[AGENTS + l],
                 colour: LANDMARK_COLOURS[l],
             });
@@ -153,24 +147,16 @@ impl Scenario for Reference {
 
 #[cfg(test)]
 mod tests {
-    use super::super::scene::tests::{assert_near, random_states, scene_of};
+    use super::super::scene::tests::{assert_scene_in_landmark_frame, random_states, scene_of};
     use super::*;
 
     #[test]
     fn the_scene_holds_the_states_positions_in_the_landmarks_frame() {
         let sc = Reference::new();
+        assert_scene_in_landmark_frame(&sc, AGENTS);
         for seed in 0..5 {
             for s in random_states(&sc, seed) {
                 let scene = scene_of(&sc, &s);
-                let mut c = [0.0f32; 2];
-                for l in 0..LANDMARKS {
-                    c[0] += s.pos[AGENTS + l][0] / LANDMARKS as f32;
-                    c[1] += s.pos[AGENTS + l][1] / LANDMARKS as f32;
-                }
-                for (e, ent) in scene.entities.iter().enumerate() {
-                    let want = [s.pos[e][0] - c[0], s.pos[e][1] - c[1]];
-                    assert_near(ent.pos, want, &format!("entity {e}"));
-                }
                 assert_eq!(scene.goals, vec![s.goal[0], s.goal[1]]);
                 assert_eq!(scene.words, vec![s.word[0], s.word[1]]);
             }
