@@ -37,6 +37,7 @@ fn synthetic_steps(rng: &mut Rng) -> StepTensors {
     let rows = EPISODES * EPISODE_LEN;
     StepTensors {
         episodes: EPISODES,
+        horizon: EPISODE_LEN,
         agents: AGENTS,
         obs_dim: OBS,
         ids: (0..EPISODES as u32).collect(),
@@ -77,7 +78,7 @@ fn rm_step(c: &mut Criterion) {
         (InputKind::PerAgent, 23, "rm_step_256x26x3_2560_pairs"),
         (InputKind::Joint, 69, "rm_step_256x26x3_2560_pairs_joint"),
     ] {
-        let mut cfg = Config::for_env(EnvKind::Spread);
+        let mut cfg = Config::for_env(EnvKind::Spread.scenario().spec());
         cfg.input = input;
         let layout = InputLayout::new(&data, ACTIONS, cfg.input);
         assert_eq!(layout.input_width(), width);
@@ -94,7 +95,7 @@ fn rm_epoch(c: &mut Criterion) {
     const EPOCH_EPISODES: u64 = 2048;
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("spread");
-    let mut policy = mpeds::policy::load("heuristic", EnvKind::Spread).unwrap();
+    let mut policy = mpeds::policy::load("heuristic", EnvKind::Spread.scenario().spec()).unwrap();
     let gen = GenerateConfig {
         env: EnvKind::Spread,
         episodes: EPOCH_EPISODES,
@@ -131,7 +132,7 @@ fn rm_epoch(c: &mut Criterion) {
         .sample_size(10)
         .measurement_time(Duration::from_secs(8));
     for input in ["per-agent", "joint"] {
-        let mut cfg = Config::for_env(EnvKind::Spread);
+        let mut cfg = Config::for_env(EnvKind::Spread.scenario().spec());
         cfg.input = input.parse().unwrap();
         // One epoch's worth of updates as the whole budget: `fit` evaluates before the
         // first update (filling the partner cache) and after the last.

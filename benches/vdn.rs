@@ -21,7 +21,7 @@ fn vdn(c: &mut Criterion) {
     let spec = kind.scenario().spec().clone();
     let (n, d) = (spec.num_agents(), spec.max_obs_dim());
     let cfg = Config::default();
-    let mut replay = Replay::new(512, n, d);
+    let mut replay = Replay::new(512, n, d, EPISODE_LEN);
     let block = rollout(kind, &mut RandomPolicy::new(&spec), 0, 0, 512);
     for k in 0..512 {
         let per = EPISODE_LEN * n * d;
@@ -42,7 +42,7 @@ fn vdn(c: &mut Criterion) {
             shards,
             ..cfg.learner.clone()
         };
-        let mut learner = Learner::new(&learner_cfg, n, d, spec.num_actions, &mut Rng::new(1));
+        let mut learner = Learner::new(&learner_cfg, n, d, spec.num_actions(), EPISODE_LEN, &mut Rng::new(1));
         c.bench_function(name, |b| {
             b.iter(|| {
                 for p in picks.iter_mut() {
@@ -52,7 +52,7 @@ fn vdn(c: &mut Criterion) {
             })
         });
     }
-    let learner = Learner::new(&cfg.learner, n, d, spec.num_actions, &mut Rng::new(1));
+    let learner = Learner::new(&cfg.learner, n, d, spec.num_actions(), EPISODE_LEN, &mut Rng::new(1));
     let mut policy = QPolicy::new(learner.online.clone(), n, d, "bench");
     let obs = &block.obs[..64 * n * d];
     let mut rngs: Vec<Rng> = (0..64).map(Rng::new).collect();

@@ -11,7 +11,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::data::{atomic_write, DataError};
-use crate::env::EnvKind;
+use crate::env::{EnvSpec, SpecFile};
 use crate::nn::{self, NnError, Params};
 use crate::rng::Rng;
 
@@ -207,8 +207,12 @@ pub struct PolicyHeader {
     pub architecture: &'static str,
     /// Layer widths, input first.
     pub sizes: Vec<usize>,
-    pub env: &'static str,
-    pub agents: Vec<&'static str>,
+    pub env: String,
+    pub agents: Vec<String>,
+    /// A foreign env's whole spec (a built-in's name says it), so the checkpoint can be
+    /// loaded to act in that env from Python.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spec: Option<SpecFile>,
     pub obs_dim: usize,
     /// The verb and what it optimised.
     pub trainer: &'static str,
@@ -220,17 +224,17 @@ impl PolicyHeader {
         kind: &'static str,
         architecture: &'static str,
         sizes: Vec<usize>,
-        env: EnvKind,
+        spec: &EnvSpec,
         trainer: &'static str,
     ) -> PolicyHeader {
-        let spec = env.scenario().spec().clone();
         PolicyHeader {
             kind,
             architecture,
             sizes,
-            env: spec.name,
+            env: spec.name.clone(),
             obs_dim: spec.max_obs_dim(),
-            agents: spec.agents,
+            agents: spec.agents.clone(),
+            spec: SpecFile::of(spec),
             trainer,
             mpeds_version: env!("CARGO_PKG_VERSION"),
         }

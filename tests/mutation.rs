@@ -67,7 +67,11 @@ fn panics_the_mutation_runs_found_stay_fixed() {
             Verb::RewardTrain,
             "action 5 out of range 0..5",
         ),
-        (bad_action(4), Verb::BcTrain, "action 254 out of range 0..5"),
+        (
+            bad_action(4),
+            Verb::BcTrain,
+            "action 254 of agent agent_2 out of range 0..5",
+        ),
     ];
     for (i, (damage, verb, message)) in cases.iter().enumerate() {
         let o = harness::run_given(&fx, i as u64, damage, *verb);

@@ -151,7 +151,7 @@ fn objective_gradient_matches_finite_differences() {
         };
         let alpha = 0.8;
         let mut objective = Objective::default();
-        let loss = objective.evaluate(&rewards, k, &pairs, alpha, var_scale);
+        let loss = objective.evaluate(&rewards, (EPISODE_LEN, k), &pairs, alpha, var_scale);
         let analytic = objective.d_rewards.clone();
         // The value is what it says: Σ terms / weight + α (/Var) · smoothness.
         assert!(
@@ -159,7 +159,7 @@ fn objective_gradient_matches_finite_differences() {
         );
         let numeric = numeric_grad(&rewards, 1e-2, |r| {
             Objective::default()
-                .evaluate(r, k, &pairs, alpha, var_scale)
+                .evaluate(r, (EPISODE_LEN, k), &pairs, alpha, var_scale)
                 .total as f64
         });
         for (i, (&a, &n)) in analytic.iter().zip(&numeric).enumerate() {
@@ -182,6 +182,7 @@ fn synthetic_steps(
     let rows = episodes * EPISODE_LEN;
     StepTensors {
         episodes,
+        horizon: EPISODE_LEN,
         agents,
         obs_dim,
         ids: (0..episodes as u32).collect(),
@@ -204,7 +205,7 @@ fn full_objective_gradient_through_the_network_matches_finite_differences() {
         (ModelKind::Gru, InputKind::Joint, false),
         (ModelKind::Gru, InputKind::Joint, true),
     ] {
-        let mut cfg = Config::for_env(mpeds::env::EnvKind::Spread);
+        let mut cfg = Config::for_env(mpeds::env::EnvKind::Spread.scenario().spec());
         cfg.var_scale = var_scale;
         cfg.model = model;
         cfg.input = input;

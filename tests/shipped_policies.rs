@@ -15,7 +15,7 @@ use mpeds::policy::{load, rollout::evaluate};
 
 fn team_return(kind: EnvKind, policy: &str) -> f32 {
     let spec = kind.scenario().spec().clone();
-    let mut p = load(policy, kind).unwrap();
+    let mut p = load(policy, kind.scenario().spec()).unwrap();
     let r = evaluate(kind, p.as_mut(), 1000, 77);
     r.chunks_exact(spec.num_agents())
         .map(|row| spec.team_return(row))
@@ -83,7 +83,7 @@ fn shipped_tag_paper_checkpoints_load() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/policies/tag-paper");
     for name in ["expert", "rookie1", "rookie2", "rookie3", "trivial"] {
         let dir = root.join(name);
-        load(dir.to_str().unwrap(), EnvKind::TagPaper)
+        load(dir.to_str().unwrap(), EnvKind::TagPaper.scenario().spec())
             .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     }
 }

@@ -13,16 +13,19 @@ generate`` for them and for any Python policy; ``mpeds.RewardModel.load(dir)``
 predicts rewards as ``mpeds score`` does; ``mpeds.Dataset(dir)`` opens a dataset (its tables as pyarrow tables or Arrow
 streams, its episodes as numpy batches); ``mpeds.cli([...])`` runs any verb of the
 ``mpeds`` command in process; ``mpeds.pettingzoo.parallel_env(env)`` is a PettingZoo
-``ParallelEnv``. Guide: docs/python.md.
+``ParallelEnv``; ``mpeds.record(env, policy, episodes, out)`` writes a dataset from
+any PettingZoo ``ParallelEnv`` (MPE2, your own game), and ``mpeds.evaluate`` runs a
+policy in one. Guide: docs/python.md.
 """
 
 from ._mpeds import Error, Policy, RewardModel, VecEnv, __version__, cli, env_spec, envs
 from .dataset import Dataset, TableStream
 from .evaluate import evaluate, generate
+from .record import record, spec_of
 
 __all__ = [
     "Dataset", "Error", "Policy", "RewardModel", "TableStream", "VecEnv",
-    "cli", "env_spec", "envs", "evaluate", "generate", "__version__",
+    "cli", "env_spec", "envs", "evaluate", "generate", "record", "spec_of", "__version__",
 ]
 
 

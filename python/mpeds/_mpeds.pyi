@@ -107,9 +107,12 @@ class Policy:
     """A Rust policy as a batched actor (recurrent state and random streams inside)."""
 
     @staticmethod
-    def load(policy: str, env: Optional[str] = None, sample: bool = False) -> "Policy":
+    def load(
+        policy: str, env: Optional[str] = None, sample: bool = False, spec: Optional[str] = None
+    ) -> "Policy":
         """``random`` or ``heuristic`` (with ``env=``), or a checkpoint directory (vdn
-        train, vdn finetune, bc train), greedy unless ``sample=True`` (BC only)."""
+        train, vdn finetune, bc train), greedy unless ``sample=True`` (BC only);
+        ``spec``: a foreign env's spec as JSON text, in place of ``env``."""
     def reset(self, num_envs: int, seed: int = 0) -> None:
         """Start ``num_envs`` episodes: env b uses episode b's stream of ``seed``."""
     def act(
@@ -125,6 +128,8 @@ class Policy:
     @property
     def env(self) -> str: ...
     @property
+    def spec(self) -> Dict[str, Any]: ...
+    @property
     def sample(self) -> bool: ...
 
 def evaluate(env: Optional[str], policy: Any, episodes: int, seed: int) -> str:
@@ -135,6 +140,14 @@ def generate(
     epsilon: float, source: Optional[str], force: bool,
 ) -> str:
     """``mpeds generate`` of ``policy`` (see ``mpeds.generate``); its summary as JSON text."""
+
+def write_recorded(
+    out: str, spec: str, obs: npt.NDArray[np.float32], actions: npt.NDArray[np.uint8],
+    rewards: npt.NDArray[np.float32], final_obs: npt.NDArray[np.float32],
+    source: List[str], policy: List[str], seed: List[int], args: List[str], force: bool,
+) -> str:
+    """The dataset of episodes recorded in Python (see ``mpeds.record``); the import
+    summary as JSON text."""
 
 class RewardModel:
     """A reward model from ``mpeds reward train`` (one network or an ensemble)."""

@@ -13,7 +13,7 @@ from . import _mpeds
 EVAL_SEED: int = _mpeds.EVAL_SEED
 
 
-def evaluate(env: Optional[str], policy: Any, episodes: int = 1000, seed: int = EVAL_SEED) -> dict:
+def evaluate(env: Any, policy: Any, episodes: int = 1000, seed: int = EVAL_SEED, **spec: Any) -> dict:
     """Runs ``policy`` in ``env`` for ``episodes`` test episodes of stream ``seed`` and
     returns what ``mpeds eval --json`` prints: ``return_mean`` and ``return_std`` (the
     team return: the mean over agents, tag's adversaries'), per-agent ``agents``,
@@ -26,7 +26,19 @@ def evaluate(env: Optional[str], policy: Any, episodes: int = 1000, seed: int = 
     integer array-like (num_envs, agents): a NumPy array, a list, a CPU torch tensor.
     Episodes run in blocks of up to 1,024 side by side, as in ``mpeds eval``, so the
     same actions give the same numbers to the bit.
+
+    ``env`` may also be a PettingZoo ``ParallelEnv`` mpeds does not simulate (MPE2,
+    your own game; see ``mpeds.record``): episode k then starts with
+    ``env.reset(seed=seed + k)`` and runs one at a time, and ``policy`` may be a
+    checkpoint directory trained on that env's data or ``"random"`` as well. ``name=``
+    and ``team=`` are those of ``mpeds.record``.
     """
+    if env is not None and not isinstance(env, str):
+        from .record import evaluate_env
+
+        return evaluate_env(env, policy, episodes, seed, **spec)
+    if spec:
+        raise TypeError(f"evaluate: {', '.join(spec)} apply to PettingZoo envs only")
     return json.loads(_mpeds.evaluate(env, policy, episodes, seed))
 
 

@@ -26,7 +26,8 @@ pub struct CallablePolicy {
     name: String,
     agents: usize,
     obs_dim: usize,
-    num_actions: usize,
+    /// Each agent's action count.
+    actions: Vec<usize>,
     failure: Failure,
 }
 
@@ -43,7 +44,7 @@ impl CallablePolicy {
             name,
             agents: spec.num_agents(),
             obs_dim: spec.max_obs_dim(),
-            num_actions: spec.num_actions,
+            actions: spec.actions.clone(),
             failure: failure.clone(),
         };
         (policy, failure)
@@ -74,12 +75,12 @@ impl CallablePolicy {
         }
         let ro = actions.readonly();
         for (k, (slot, &a)) in out.iter_mut().zip(ro.as_array().iter()).enumerate() {
-            if a < 0 || a as usize >= self.num_actions {
+            let count = self.actions[k % self.agents];
+            if a < 0 || a as usize >= count {
                 return Err(pyo3::exceptions::PyValueError::new_err(format!(
-                    "the policy returned action {a} for env {}, agent {}: out of range 0..{}",
+                    "the policy returned action {a} for env {}, agent {}: out of range 0..{count}",
                     k / self.agents,
                     k % self.agents,
-                    self.num_actions
                 )));
             }
             *slot = a as u8;

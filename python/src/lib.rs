@@ -12,11 +12,12 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use mpeds::env::{EnvKind, EnvSpec, EPISODE_LEN};
+use mpeds::env::{EnvKind, EnvSpec, SpecFile};
 
 mod callable;
 mod dataset;
 mod policy;
+mod record;
 mod reward;
 mod vec_env;
 
@@ -51,17 +52,25 @@ pub(crate) fn env_kind(name: &str) -> PyResult<EnvKind> {
 }
 
 /// The spec of an env as a dict: name, jaxmarl_id, agents, obs_dims, max_obs_dim,
-/// num_actions, horizon.
+/// actions (per agent), num_actions (the most), horizon.
 pub(crate) fn spec_dict<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("name", spec.name)?;
-    d.set_item("jaxmarl_id", spec.jaxmarl_id)?;
+    d.set_item("name", &spec.name)?;
+    d.set_item("jaxmarl_id", &spec.jaxmarl_id)?;
     d.set_item("agents", PyList::new(py, &spec.agents)?)?;
     d.set_item("obs_dims", PyList::new(py, &spec.obs_dims)?)?;
     d.set_item("max_obs_dim", spec.max_obs_dim())?;
-    d.set_item("num_actions", spec.num_actions)?;
-    d.set_item("horizon", EPISODE_LEN)?;
+    d.set_item("actions", PyList::new(py, &spec.actions)?)?;
+    d.set_item("num_actions", spec.num_actions())?;
+    d.set_item("horizon", spec.horizon)?;
     Ok(d)
+}
+
+/// A foreign spec from its JSON text (the `SpecFile` fields), checked.
+pub(crate) fn foreign_spec(json: &str) -> PyResult<EnvSpec> {
+    let file: SpecFile =
+        serde_json::from_str(json).map_err(|e| error(format!("not an env spec: {e}")))?;
+    file.spec().map_err(error)
 }
 
 /// The names `VecEnv` accepts, in the registry's order.
@@ -157,6 +166,7 @@ fn _mpeds(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(policy::generate, m)?)?;
     callable::quiet_policy_failures();
     m.add_function(wrap_pyfunction!(policy::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(record::write_recorded, m)?)?;
     m.add_function(wrap_pyfunction!(cli, m)?)?;
     m.add_function(wrap_pyfunction!(envs, m)?)?;
     m.add_function(wrap_pyfunction!(env_spec, m)?)?;

@@ -14,7 +14,7 @@ use mpeds::policy::rollout::policy_rng;
 use mpeds::rng::Rng;
 
 use crate::callable::{run, CallablePolicy, Failure};
-use crate::{env_kind, error, guarded};
+use crate::{env_kind, error, foreign_spec, guarded};
 
 /// A policy as `--policy` names it, loaded with `Policy.load(policy, env=None,
 /// sample=False)`: `random` or `heuristic` (with `env=`), or a checkpoint directory of
@@ -25,7 +25,6 @@ use crate::{env_kind, error, guarded};
 pub struct Policy {
     /// What `load` was given (`random`, `heuristic` or a directory).
     given: String,
-    kind: EnvKind,
     spec: EnvSpec,
     /// In a Mutex only to make the class Sync, as PyO3 asks; used through `&mut self`.
     inner: Mutex<Box<dyn mpeds::policy::Policy>>,
@@ -52,41 +51,43 @@ impl Policy {
 impl Policy {
     /// `policy` is `random`, `heuristic` (both need `env=`) or a checkpoint directory
     /// (`vdn train`, `vdn finetune`, `bc train`; its card names the env). Greedy unless
-    /// `sample=True` (BC checkpoints: sample from the softmax).
+    /// `sample=True` (BC checkpoints: sample from the softmax). `spec` (JSON text of a
+    /// foreign spec, as `mpeds.pettingzoo.spec_of` makes) stands for `env` when the
+    /// env is not one of mpeds'.
     #[staticmethod]
-    #[pyo3(signature = (policy, env = None, sample = false))]
-    fn load(py: Python<'_>, policy: &str, env: Option<&str>, sample: bool) -> PyResult<Self> {
-        let kind = match env {
-            Some(name) => env_kind(name)?,
-            None => {
+    #[pyo3(signature = (policy, env = None, sample = false, spec = None))]
+    fn load(
+        py: Python<'_>,
+        policy: &str,
+        env: Option<&str>,
+        sample: bool,
+        spec: Option<&str>,
+    ) -> PyResult<Self> {
+        let spec = match (env, spec) {
+            (Some(name), _) => env_kind(name)?.scenario().spec().clone(),
+            (None, Some(json)) => foreign_spec(json)?,
+            (None, None) => {
                 let dir = std::path::Path::new(policy);
                 if !dir.is_dir() {
                     return Err(PyValueError::new_err(format!(
                         "Policy.load({policy:?}): give env= for the built-in policies (random, heuristic), or a checkpoint directory"
                     )));
                 }
-                let card = mpeds::policy::read_card(dir).map_err(error)?;
-                let name = card["env"].as_str().ok_or_else(|| {
-                    error(format!(
-                        "{}: the card names no env",
-                        dir.join(mpeds::nn::CARD_FILE).display()
-                    ))
-                })?;
-                env_kind(name)?
+                mpeds::policy::checkpoint_spec(dir).map_err(error)?
             }
         };
-        mpeds::policy::prey::ensure(kind).map_err(error)?;
+        if let Some(kind) = spec.kind {
+            mpeds::policy::prey::ensure(kind).map_err(error)?;
+        }
         let inner = py
             .detach(|| {
                 guarded("Policy.load", || {
-                    mpeds::policy::load_with(policy, kind, sample)
+                    mpeds::policy::load_with(policy, &spec, sample)
                 })
             })?
             .map_err(error)?;
-        let spec = kind.scenario().spec().clone();
         let mut me = Policy {
             given: policy.to_string(),
-            kind,
             spec,
             inner: Mutex::new(inner),
             sample,
@@ -188,8 +189,13 @@ impl Policy {
         self.inner.lock().expect("not poisoned").name()
     }
     #[getter]
-    fn env(&self) -> &'static str {
-        self.kind.name()
+    fn env(&self) -> String {
+        self.spec.name.clone()
+    }
+    /// The env's spec as a dict (as `mpeds.env_spec`).
+    #[getter]
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        crate::spec_dict(py, &self.spec)
     }
     #[getter]
     fn sample(&self) -> bool {
@@ -197,7 +203,7 @@ impl Policy {
     }
 
     fn __repr__(&self) -> String {
-        format!("Policy({:?}, env={:?})", self.name(), self.kind.name())
+        format!("Policy({:?}, env={:?})", self.name(), self.spec.name)
     }
 }
 
@@ -211,16 +217,17 @@ fn resolve(
 ) -> PyResult<(EnvKind, Box<dyn mpeds::policy::Policy>, String, Failure)> {
     if let Ok(p) = policy.cast::<Policy>() {
         let p = p.borrow();
+        let kind = p.spec.simulator().map_err(error)?;
         if let Some(name) = env {
-            if env_kind(name)? != p.kind {
+            if env_kind(name)? != kind {
                 return Err(PyValueError::new_err(format!(
                     "{what}: the policy is for {}, not {name}",
-                    p.kind.name()
+                    p.spec.name
                 )));
             }
         }
-        let inner = mpeds::policy::load_with(&p.given, p.kind, p.sample).map_err(error)?;
-        return Ok((p.kind, inner, p.given.clone(), Failure::default()));
+        let inner = mpeds::policy::load_with(&p.given, &p.spec, p.sample).map_err(error)?;
+        return Ok((kind, inner, p.given.clone(), Failure::default()));
     }
     let Some(name) = env else {
         return Err(PyValueError::new_err(format!(

@@ -10,7 +10,6 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use mpeds::data::tensor::StepTensors;
-use mpeds::env::EPISODE_LEN;
 
 use crate::{error, guarded};
 
@@ -49,18 +48,18 @@ impl RewardModel {
         actions: PyReadonlyArray3<'py, u8>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let layout = &self.model.card.layout;
-        let (n, d) = (layout.agents, layout.obs_dim);
+        let (n, d, h) = (layout.agents, layout.obs_dim, layout.horizon);
         let os = obs.shape().to_vec();
         let acts = actions.shape().to_vec();
         let e = os[0];
-        if os[1..] != [EPISODE_LEN, n, d] {
+        if os[1..] != [h, n, d] {
             return Err(PyValueError::new_err(format!(
-                "obs must have shape (episodes, {EPISODE_LEN}, {n}, {d}), got {os:?}"
+                "obs must have shape (episodes, {h}, {n}, {d}), got {os:?}"
             )));
         }
-        if acts != [e, EPISODE_LEN, n] {
+        if acts != [e, h, n] {
             return Err(PyValueError::new_err(format!(
-                "actions must have shape ({e}, {EPISODE_LEN}, {n}), got {acts:?}"
+                "actions must have shape ({e}, {h}, {n}), got {acts:?}"
             )));
         }
         let contiguous = |what: &str| {
@@ -70,6 +69,7 @@ impl RewardModel {
         };
         let data = StepTensors {
             episodes: e,
+            horizon: h,
             agents: n,
             obs_dim: d,
             ids: (0..e as u32).collect(),
@@ -86,7 +86,7 @@ impl RewardModel {
             .map_err(error)?;
         let out = PyDict::new(py);
         let grid = |v: Vec<f32>| -> PyResult<Bound<'py, PyArray2<f32>>> {
-            PyArray1::from_vec(py, v).reshape([e, EPISODE_LEN])
+            PyArray1::from_vec(py, v).reshape([e, h])
         };
         out.set_item("reward", grid(scores.per_step)?)?;
         out.set_item("return", PyArray1::from_vec(py, scores.returns))?;

@@ -8,7 +8,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use mpeds::env::{BatchEnv, EnvKind, EnvSpec, EPISODE_LEN};
+use mpeds::env::{BatchEnv, EnvKind, EnvSpec};
 use mpeds::policy::rollout::pad_obs;
 
 use crate::{env_kind, error, guarded, spec_dict};
@@ -90,16 +90,17 @@ impl VecEnv {
                 array.dtype()
             )));
         }
-        let num_actions = self.spec.num_actions;
+        let counts = &self.spec.actions;
         let out = &mut self.actions;
         macro_rules! copy_as {
             ($($t:ty),+) => {
                 $(if let Ok(typed) = array.as_any().cast::<PyArray2<$t>>() {
                     let ro = typed.readonly();
                     for (k, (slot, &v)) in out.iter_mut().zip(ro.as_array().iter()).enumerate() {
-                        if (v as i128) < 0 || (v as i128) >= num_actions as i128 {
+                        let count = counts[k % a];
+                        if (v as i128) < 0 || (v as i128) >= count as i128 {
                             return Err(PyValueError::new_err(format!(
-                                "action {v} of env {}, agent {} is out of range 0..{num_actions}",
+                                "action {v} of env {}, agent {} is out of range 0..{count}",
                                 k / a,
                                 k % a
                             )));
@@ -269,7 +270,7 @@ impl VecEnv {
     }
     /// The controlled agents, in JaxMARL order.
     #[getter]
-    fn agents(&self) -> Vec<&'static str> {
+    fn agents(&self) -> Vec<String> {
         self.spec.agents.clone()
     }
     /// Each agent's observation width (the arrays pad to the widest).
@@ -284,12 +285,12 @@ impl VecEnv {
     /// Discrete actions per agent.
     #[getter]
     fn num_actions(&self) -> usize {
-        self.spec.num_actions
+        self.spec.num_actions()
     }
     /// Steps per episode (every episode is this long).
     #[getter]
     fn horizon(&self) -> usize {
-        EPISODE_LEN
+        self.spec.horizon
     }
     /// The spec as a dict (as `mpeds.env_spec(env)`).
     #[getter]

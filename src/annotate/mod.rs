@@ -31,14 +31,14 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use arrow::array::{AsArray, FixedSizeListArray};
-use arrow::datatypes::{Float32Type, UInt32Type};
+use arrow::datatypes::{Float32Type, UInt32Type, UInt8Type};
 use serde_json::{json, Value};
 
 use crate::data::annotations::{read_journal, Answer, Choice, Journal};
 use crate::data::schema as col;
 use crate::data::{DataError, Dataset, EPISODES_FILE, STEPS_FILE};
 use crate::env::scene::{unpad, Scene};
-use crate::env::{EnvKind, Scenario};
+use crate::env::{EnvKind, EnvSpec, Scenario};
 use crate::rng::Rng;
 use http::{ReadError, Request, Response};
 
@@ -111,11 +111,11 @@ pub fn draw_queries(ids: &[u32], pairs: usize, seed: u64) -> Result<Vec<Query>, 
 /// final observation, each unpadded to the layout [`Scenario::observe`] writes.
 fn load_frames(
     ds: &Dataset,
-    sc: &dyn Scenario,
+    spec: &EnvSpec,
     wanted: &HashSet<u32>,
 ) -> Result<HashMap<u32, Vec<Vec<f32>>>> {
     let dims = ds.dims();
-    let obs_dims = &sc.spec().obs_dims;
+    let obs_dims = &spec.obs_dims;
     let row_len = dims.agents * dims.obs_dim;
     let mut frames: HashMap<u32, Vec<Vec<f32>>> = HashMap::new();
     let mut take = |ids: &[u32], obs: &FixedSizeListArray| {
@@ -144,6 +144,27 @@ fn load_frames(
     Ok(frames)
 }
 
+/// The wanted episodes' actions, `[T, agents]` each, in t order.
+fn load_actions(ds: &Dataset, wanted: &HashSet<u32>) -> Result<HashMap<u32, Vec<Vec<u8>>>> {
+    let n = ds.dims().agents;
+    let mut actions: HashMap<u32, Vec<Vec<u8>>> = HashMap::new();
+    for batch in ds.batches(STEPS_FILE, Some(&[col::EPISODE, col::ACTION]))? {
+        let batch = batch?;
+        let ids = batch.column(0).as_primitive::<UInt32Type>().values();
+        let values = batch.column(1).as_fixed_size_list().values().clone();
+        let values = values.as_primitive::<UInt8Type>().values();
+        for (r, id) in ids.iter().enumerate() {
+            if wanted.contains(id) {
+                actions
+                    .entry(*id)
+                    .or_default()
+                    .push(values[r * n..(r + 1) * n].to_vec());
+            }
+        }
+    }
+    Ok(actions)
+}
+
 pub fn now_ms() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -153,8 +174,10 @@ pub fn now_ms() -> i64 {
 /// Everything a request needs; the mutable part behind one lock, so answers are
 /// appended one at a time.
 struct App {
-    env: EnvKind,
-    scenario: Box<dyn Scenario>,
+    spec: EnvSpec,
+    /// The built-in env's scene decoder; `None` for a foreign spec, whose episodes
+    /// the page shows as action strips and observation sparklines.
+    scenario: Option<Box<dyn Scenario>>,
     annotator: String,
     token: Option<String>,
     /// Without a token (loopback), the Host header must name the loopback.
@@ -162,6 +185,8 @@ struct App {
     queries: Vec<Query>,
     by_id: HashMap<u32, usize>,
     frames: HashMap<u32, Vec<Vec<f32>>>,
+    /// Each wanted episode's `[T, agents]` actions (foreign specs only).
+    actions: HashMap<u32, Vec<Vec<u8>>>,
     progress: Mutex<Progress>,
     /// Held (locked) while the server runs.
     _lock: std::fs::File,
@@ -217,8 +242,8 @@ impl Server {
             ));
         }
         let ds = Dataset::open(&cfg.dir)?;
-        let env = ds.env();
-        let scenario = env.scenario();
+        let spec = ds.spec().clone();
+        let scenario = spec.kind.map(|k| k.scenario());
         let ids = ds.episode_ids()?;
         let queries = match &cfg.queries {
             Queries::Drawn { pairs, seed } => {
@@ -248,7 +273,12 @@ impl Server {
             .map(|q| given.contains(&(q.id, q.a, q.b)))
             .collect();
         let wanted: HashSet<u32> = queries.iter().flat_map(|q| [q.a, q.b]).collect();
-        let frames = load_frames(&ds, scenario.as_ref(), &wanted)?;
+        let frames = load_frames(&ds, &spec, &wanted)?;
+        let actions = if scenario.is_none() {
+            load_actions(&ds, &wanted)?
+        } else {
+            HashMap::new()
+        };
         let listener = TcpListener::bind(&addrs[..]).map_err(|e| {
             Error::Setup(format!("cannot listen on {}:{}: {e}", cfg.host, cfg.port))
         })?;
@@ -256,8 +286,9 @@ impl Server {
         Ok(Server {
             listener,
             app: Arc::new(App {
-                env,
+                spec,
                 scenario,
+                actions,
                 annotator: cfg.annotator.clone(),
                 token: cfg.token.clone(),
                 check_host: cfg.token.is_none(),
@@ -393,7 +424,8 @@ fn next(app: &App) -> Response {
     let (left, right) = (episode_json(app, q.a), episode_json(app, q.b));
     let first = app.frames.get(&q.a).and_then(|f| f.first());
     let entities: Vec<Value> = first
-        .map(|obs| app.scenario.scene(obs).entities)
+        .zip(app.scenario.as_ref())
+        .map(|(obs, sc)| sc.scene(obs).entities)
         .unwrap_or_default()
         .iter()
         .map(|e| {
@@ -411,7 +443,10 @@ fn next(app: &App) -> Response {
         &json!({
             "done": false,
             "query": q.id,
-            "env": app.env.name(),
+            "env": app.spec.name,
+            "agents": app.spec.agents,
+            "actions": app.spec.actions,
+            "obs_dims": app.spec.obs_dims,
             "annotator": app.annotator,
             "entities": entities,
             "left": left,
@@ -422,19 +457,28 @@ fn next(app: &App) -> Response {
 }
 
 /// One episode's frames: `pos` is per frame `[x0, y0, x1, y1, ...]` in entity order;
-/// reference adds each frame's words and the episode's goals.
+/// reference adds each frame's words and the episode's goals. A foreign spec's
+/// episode is `actions` `[T, agents]` and `obs` (each frame's observations, the
+/// agents' concatenated without padding), which the page draws as strips and
+/// sparklines.
 fn episode_json(app: &App, episode: u32) -> Value {
+    let Some(scenario) = app.scenario.as_ref() else {
+        return json!({
+            "actions": app.actions.get(&episode).cloned().unwrap_or_default(),
+            "obs": app.frames.get(&episode).cloned().unwrap_or_default(),
+        });
+    };
     let scenes: Vec<Scene> = app
         .frames
         .get(&episode)
-        .map(|f| f.iter().map(|obs| app.scenario.scene(obs)).collect())
+        .map(|f| f.iter().map(|obs| scenario.scene(obs)).collect())
         .unwrap_or_default();
     let pos: Vec<Vec<f32>> = scenes
         .iter()
         .map(|s| s.entities.iter().flat_map(|e| e.pos).collect())
         .collect();
     let mut out = json!({ "pos": pos });
-    if app.env == EnvKind::Reference {
+    if app.spec.kind == Some(EnvKind::Reference) {
         let words: Vec<&Vec<Option<u8>>> = scenes.iter().map(|s| &s.words).collect();
         out["words"] = json!(words);
         out["goals"] = json!(scenes.first().map(|s| s.goals.clone()).unwrap_or_default());

@@ -98,7 +98,7 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
             .map(|s| {
                 serde_json::json!({
                     "name": s.name, "jaxmarl_id": s.jaxmarl_id, "agents": s.agents,
-                    "obs_dims": s.obs_dims, "num_actions": s.num_actions,
+                    "obs_dims": s.obs_dims, "num_actions": s.num_actions(),
                     "episode_len": EPISODE_LEN, "summary": s.summary,
                 })
             })
@@ -123,7 +123,7 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
             s.jaxmarl_id,
             s.num_agents(),
             dims,
-            s.num_actions,
+            s.num_actions(),
             EPISODE_LEN,
             s.summary
         );

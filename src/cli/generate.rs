@@ -99,7 +99,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let kind = args.env;
     crate::policy::prey::ensure(kind).map_err(anyhow::Error::msg)?;
     let spec = kind.scenario().spec().clone();
-    let main = policy::load_with(&args.policy, kind, args.sample).map_err(anyhow::Error::msg)?;
+    let main = policy::load_with(&args.policy, &spec, args.sample).map_err(anyhow::Error::msg)?;
     let deviator = match &args.deviate {
         None => None,
         Some(d) => {
@@ -117,7 +117,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     spec.num_agents() - 1
                 );
             }
-            Some((agent, policy::load(p, kind).map_err(anyhow::Error::msg)?))
+            Some((agent, policy::load(p, &spec).map_err(anyhow::Error::msg)?))
         }
     };
     let exempt = deviator.as_ref().map(|(a, _)| *a);

@@ -6,7 +6,7 @@ use anyhow::bail;
 use clap::Args as ClapArgs;
 
 use crate::data::import::{from_edited, from_files, ForeignFiles, ImportSummary};
-use crate::env::EnvKind;
+use crate::env::{EnvKind, SpecFile};
 
 /// Make a dataset from tables written outside mpeds.
 ///
@@ -22,23 +22,34 @@ use crate::env::EnvKind;
 /// true_agent_reward or true_reward; final_obs from --episodes or a next_obs
 /// column): the episodes table (length, returns, source) is derived.
 ///
+/// --spec SPEC.json --steps FILE does the same for an env mpeds does not simulate
+/// (MPE2, a JaxMARL scenario, your own game): the spec names the agents, each one's
+/// observation width and action count, the horizon and the team-return rule
+/// (docs/environments.md). Every verb that does not simulate runs on the result.
+///
 /// Any Parquet codec and column types (List or FixedSizeList, any integer width,
 /// Utf8 or LargeUtf8) are read; what does not fit is refused with column and row.
 ///
 /// Examples:
 ///   mpeds import --from ds/spread/edited -o ds/spread/adopted
 ///   mpeds import --env spread --steps rollouts.parquet --source jaxmarl-ippo -o ds/spread/ippo
+///   mpeds import --spec world_comm.json --steps steps.parquet --episodes eps.parquet -o ds/wc
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
     /// A dataset directory (with its old manifest.json) whose tables were edited.
-    #[arg(long, conflicts_with_all = ["env", "steps", "episodes", "pairs", "source"])]
+    #[arg(long, conflicts_with_all = ["env", "spec", "steps", "episodes", "pairs", "source"])]
     from: Option<PathBuf>,
-    /// The env of trajectories from other code.
-    #[arg(long, requires = "steps")]
+    /// The env of trajectories from other code, one of mpeds' own.
+    #[arg(long, requires = "steps", conflicts_with = "spec")]
     env: Option<EnvKind>,
+    /// A foreign env's spec (JSON: name, agents, obs_dims, actions, horizon, and
+    /// optionally team, relative_positions, origin, summary), for trajectories of an
+    /// env mpeds does not simulate.
+    #[arg(long, requires = "steps")]
+    spec: Option<PathBuf>,
     /// Steps from other code: one row per (episode, t) (schemas/import.md).
-    #[arg(long, requires = "env")]
+    #[arg(long)]
     steps: Option<PathBuf>,
     /// Optional episodes from other code: episode, final_obs, source, policy, seed.
     #[arg(long, requires = "steps")]
@@ -63,11 +74,16 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cmd = super::command_line();
-    let s: ImportSummary = match (&args.from, args.env, &args.steps) {
+    let spec = match (args.env, &args.spec) {
+        (Some(env), _) => Some(env.scenario().spec().clone()),
+        (None, Some(path)) => Some(SpecFile::read(path).map_err(anyhow::Error::msg)?),
+        (None, None) => None,
+    };
+    let s: ImportSummary = match (&args.from, spec, &args.steps) {
         (Some(dir), _, _) => from_edited(dir, &args.output, &cmd, args.force)?,
-        (None, Some(env), Some(steps)) => {
+        (None, Some(spec), Some(steps)) => {
             let files = ForeignFiles {
-                env,
+                spec,
                 steps: steps.clone(),
                 episodes: args.episodes.clone(),
                 pairs: args.pairs.clone(),
@@ -75,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             };
             from_files(&files, &args.output, &cmd, args.force)?
         }
-        _ => bail!("give --from DIR (an edited dataset) or --env ENV --steps FILE (trajectories from other code)"),
+        _ => bail!("give --from DIR (an edited dataset), or --env ENV or --spec SPEC.json with --steps FILE (trajectories from other code)"),
     };
     if args.json {
         println!("{}", serde_json::to_string(&s)?);

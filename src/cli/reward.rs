@@ -139,7 +139,7 @@ pub fn run(cmd: RewardCommand) -> anyhow::Result<()> {
 
 fn train(args: TrainArgs) -> anyhow::Result<()> {
     let ds = Dataset::open(&args.dir)?;
-    let mut cfg = Config::for_env(ds.env());
+    let mut cfg = Config::for_env(ds.spec());
     if let Some(m) = args.arch {
         cfg.model = m;
     }

@@ -268,8 +268,7 @@ fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
 }
 
 fn finetune_cmd(a: FinetuneArgs) -> anyhow::Result<()> {
-    let kind = Dataset::open(&a.dir)?.env();
-    let defaults = offline::Config::for_env(kind);
+    let defaults = offline::Config::for_env(Dataset::open(&a.dir)?.spec());
     let cfg = offline::Config {
         updates: a.updates.unwrap_or(defaults.updates),
         beta: a.beta.unwrap_or(defaults.beta),

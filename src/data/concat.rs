@@ -25,7 +25,6 @@ use super::{
     DataError, Dataset, OutputDir, Result, TableWriter, EPISODES_FILE, EPISODES_ROW_GROUP,
     MANIFEST_FILE, STEPS_FILE, STEPS_ROW_GROUP,
 };
-use crate::env::EPISODE_LEN;
 
 pub struct ConcatConfig {
     pub inputs: Vec<PathBuf>,
@@ -168,7 +167,7 @@ pub fn concat(out: &Path, cfg: &ConcatConfig) -> Result<ConcatSummary> {
     let mut steps_w = Rechunk::new(
         TableWriter::create(&dir.file(STEPS_FILE), steps_schema.clone(), STEPS_ROW_GROUP)?,
         steps_schema,
-        BLOCK * EPISODE_LEN,
+        BLOCK * first.spec().horizon,
     );
     let mut next_id = 0u32;
     let mut parents = Vec::new();

@@ -11,7 +11,7 @@ use sha2::{Digest, Sha256};
 
 use super::schema::{Dims, READABLE_VERSIONS, SCHEMA_VERSION};
 use super::{atomic_write, At, DataError, Result};
-use crate::env::{EnvKind, EnvSpec, EPISODE_LEN};
+use crate::env::{EnvKind, EnvSpec, RelativePositions, TeamReturn};
 
 pub const FORMAT: &str = "mpeds-dataset";
 
@@ -50,21 +50,83 @@ pub struct EnvInfo {
     /// Each agent's own observation length; `obs` rows are padded to `obs_dim`.
     pub obs_dims: Vec<usize>,
     pub obs_dim: usize,
+    /// The most actions of any agent (`action` values of agent i are below
+    /// `actions[i]`).
     pub num_actions: usize,
     pub episode_len: usize,
+    /// A foreign spec's (absent for a built-in env, whose name defines the rest):
+    /// each agent's action count, the team-return rule, the relative positions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actions: Option<Vec<usize>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub team: Option<TeamReturn>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relative_positions: Option<RelativePositions>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub summary: Option<String>,
 }
 
 impl EnvInfo {
+    /// The record of `spec`. A built-in's is its name and sizes (as every dataset
+    /// mpeds wrote before foreign specs, so their manifests and hashes stand); a
+    /// foreign spec's holds everything.
     pub fn of(spec: &EnvSpec) -> EnvInfo {
+        let foreign = spec.kind.is_none();
         EnvInfo {
-            name: spec.name.into(),
-            jaxmarl_id: spec.jaxmarl_id.into(),
-            agents: spec.agents.iter().map(|a| a.to_string()).collect(),
+            name: spec.name.clone(),
+            jaxmarl_id: spec.jaxmarl_id.clone(),
+            agents: spec.agents.clone(),
             obs_dims: spec.obs_dims.clone(),
             obs_dim: spec.max_obs_dim(),
-            num_actions: spec.num_actions,
-            episode_len: EPISODE_LEN,
+            num_actions: spec.num_actions(),
+            episode_len: spec.horizon,
+            actions: foreign.then(|| spec.actions.clone()),
+            team: foreign.then_some(spec.team),
+            relative_positions: foreign.then_some(spec.relative_positions),
+            summary: foreign.then(|| spec.summary.clone()),
         }
+    }
+
+    /// The spec this record describes: mpeds' own for a built-in name (the record
+    /// must agree with it), else the foreign spec it spells out.
+    pub fn spec(&self) -> std::result::Result<EnvSpec, String> {
+        if let Ok(kind) = self.name.parse::<EnvKind>() {
+            let spec = kind.scenario().spec().clone();
+            if EnvInfo::of(&spec) != *self {
+                return Err(format!(
+                    "env description does not match mpeds' '{}'",
+                    self.name
+                ));
+            }
+            return Ok(spec);
+        }
+        let n = self.agents.len();
+        let spec = EnvSpec {
+            name: self.name.clone(),
+            jaxmarl_id: self.jaxmarl_id.clone(),
+            agents: self.agents.clone(),
+            obs_dims: self.obs_dims.clone(),
+            actions: self
+                .actions
+                .clone()
+                .unwrap_or_else(|| vec![self.num_actions; n]),
+            horizon: self.episode_len,
+            team: self.team.unwrap_or(TeamReturn::MeanOverAgents),
+            relative_positions: self
+                .relative_positions
+                .unwrap_or(RelativePositions { from: 0, count: 0 }),
+            summary: self.summary.clone().unwrap_or_default(),
+            kind: None,
+        };
+        spec.validate()
+            .map_err(|e| format!("env '{}': {e}", self.name))?;
+        if spec.max_obs_dim() != self.obs_dim || spec.num_actions() != self.num_actions {
+            return Err(format!(
+                "env '{}': obs_dim {} and num_actions {} are not the widest of obs_dims and actions",
+                self.name, self.obs_dim, self.num_actions
+            ));
+        }
+        Ok(spec)
     }
 }
 
@@ -183,23 +245,18 @@ impl Manifest {
         let m: Manifest = serde_json::from_value(value)
             .map_err(|e| DataError::new(path, format!("malformed manifest: {e}")))?;
         m.check_counts().map_err(|e| DataError::new(path, e))?;
-        let kind = m.env_kind().map_err(|e| DataError::new(path, e))?;
-        if EnvInfo::of(kind.scenario().spec()) != m.env {
-            return Err(DataError::new(
-                path,
-                format!("env description does not match mpeds' '{}'", m.env.name),
-            ));
-        }
+        m.env.spec().map_err(|e| DataError::new(path, e))?;
         Ok(m)
     }
 
-    /// The counts agree with the tables' rows and with 26 steps per episode (readers
-    /// size buffers from them).
+    /// The counts agree with the tables' rows and with the horizon's steps per
+    /// episode (readers size buffers from them).
     fn check_counts(&self) -> std::result::Result<(), String> {
         let c = &self.counts;
-        if c.steps != c.episodes.saturating_mul(EPISODE_LEN as u64) {
+        let len = self.env.episode_len;
+        if c.steps != c.episodes.saturating_mul(len as u64) {
             return Err(format!(
-                "counts disagree: {} steps for {} episodes of {EPISODE_LEN} steps",
+                "counts disagree: {} steps for {} episodes of {len} steps",
                 c.steps, c.episodes
             ));
         }
@@ -226,8 +283,9 @@ impl Manifest {
         atomic_write(path, text.as_bytes())
     }
 
-    pub fn env_kind(&self) -> std::result::Result<EnvKind, String> {
-        self.env.name.parse()
+    /// The env spec the manifest records (checked when it was read).
+    pub fn spec(&self) -> EnvSpec {
+        self.env.spec().expect("checked when the manifest was read")
     }
 
     pub fn dims(&self) -> Dims {

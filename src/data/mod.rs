@@ -37,7 +37,7 @@ use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
 
-use crate::env::EnvKind;
+use crate::env::{EnvKind, EnvSpec};
 pub use manifest::Manifest;
 use schema::Dims;
 
@@ -90,6 +90,7 @@ impl<T, E: Display> At<T> for std::result::Result<T, E> {
 pub struct Dataset {
     pub dir: PathBuf,
     pub manifest: Manifest,
+    spec: EnvSpec,
     /// False for [`Dataset::open_edited`]: the tables are read as they are.
     check_bytes: bool,
     /// Tables whose bytes were found to match the manifest (hashed once per process).
@@ -134,16 +135,23 @@ impl Dataset {
         }
         Ok(Dataset {
             dir: dir.to_path_buf(),
+            spec: manifest.spec(),
             manifest,
             check_bytes: false,
             checked: Arc::default(),
         })
     }
 
-    pub fn env(&self) -> EnvKind {
-        self.manifest
-            .env_kind()
-            .expect("checked when the manifest was read")
+    /// The env spec the manifest records.
+    pub fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+    /// The built-in simulator of the dataset's env, for the verbs that simulate;
+    /// a foreign spec's error names the dataset.
+    pub fn simulator(&self) -> Result<EnvKind> {
+        self.spec
+            .simulator()
+            .map_err(|e| DataError::new(self.dir.join(MANIFEST_FILE), e))
     }
     pub fn dims(&self) -> Dims {
         self.manifest.dims()

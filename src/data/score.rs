@@ -20,7 +20,6 @@ use super::{
     DataError, Dataset, Result, TableWriter, EPISODES_FILE, EPISODES_ROW_GROUP, MANIFEST_FILE,
     STEPS_FILE, STEPS_ROW_GROUP,
 };
-use crate::env::EPISODE_LEN;
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ScoreSummary {
@@ -98,7 +97,7 @@ struct Scored {
 
 impl Scored {
     fn push(&mut self, block: StepTensors, s: Scores) -> std::result::Result<(), String> {
-        if s.per_step.len() != block.episodes * EPISODE_LEN || s.returns.len() != block.episodes {
+        if s.per_step.len() != block.episodes * block.horizon || s.returns.len() != block.episodes {
             return Err("the model gave the wrong number of scores".into());
         }
         self.rewards.extend_from_slice(&s.per_step);
@@ -132,7 +131,8 @@ pub fn write_scores(
 
     let schema = col::arrow_schema(col::STEPS, dims);
     let mut writer = TableWriter::create(&temps.0[0], schema.clone(), STEPS_ROW_GROUP)?;
-    let mut pending = StepTensors::empty(dims.agents, dims.obs_dim, false);
+    let horizon = ds.spec().horizon;
+    let mut pending = StepTensors::empty(dims.agents, dims.obs_dim, horizon, false);
     let mut unwritten: VecDeque<RecordBatch> = VecDeque::new();
     let mut scored = Scored::default();
     let mut row = 0usize;
@@ -155,10 +155,10 @@ pub fn write_scores(
                 if t == 0 {
                     episode = e;
                 }
-                if t != r % EPISODE_LEN || e != episode {
+                if t != r % horizon || e != episode {
                     return Err(at_steps(format!(
                         "step row {r} is (episode {e}, t {t}), expected (episode {episode}, t {}); run `mpeds verify`",
-                        r % EPISODE_LEN
+                        r % horizon
                     )));
                 }
             }
@@ -166,10 +166,10 @@ pub fn write_scores(
             pending.append(batch).map_err(at_steps)?;
         }
         let last = batch.is_none();
-        if last && row % EPISODE_LEN != 0 {
+        if last && row % horizon != 0 {
             return Err(at_steps(format!(
-                "the last episode has {} of its {EPISODE_LEN} steps; run `mpeds verify`",
-                row % EPISODE_LEN
+                "the last episode has {} of its {horizon} steps; run `mpeds verify`",
+                row % horizon
             )));
         }
         while pending.episodes >= SCORE_BLOCK || (last && pending.episodes > 0) {
@@ -199,10 +199,10 @@ pub fn write_scores(
             break;
         }
     }
-    if row != episodes * EPISODE_LEN {
+    if row != episodes * horizon {
         return Err(at_steps(format!(
             "{row} step rows, expected {} of {episodes} episodes; run `mpeds verify`",
-            episodes * EPISODE_LEN
+            episodes * horizon
         )));
     }
     let n_steps = writer.finish()?;

@@ -9,27 +9,30 @@ use arrow::datatypes::{Float32Type, UInt32Type, UInt8Type};
 
 use super::schema as col;
 use super::{DataError, Dataset, Result, STEPS_FILE};
-use crate::env::EPISODE_LEN;
 
-/// `[episodes, 26, agents, obs_dim]` observations and `[episodes, 26, agents]` actions.
+/// `[episodes, horizon, agents, obs_dim]` observations and `[episodes, horizon, agents]`
+/// actions.
 #[derive(Debug, Clone)]
 pub struct StepTensors {
     pub episodes: usize,
+    /// Steps per episode (the spec's).
+    pub horizon: usize,
     pub agents: usize,
     pub obs_dim: usize,
     /// Episode ids in table order.
     pub ids: Vec<u32>,
     pub obs: Vec<f32>,
     pub actions: Vec<u8>,
-    /// `[episodes, 26]`, when asked for and the dataset is scored.
+    /// `[episodes, horizon]`, when asked for and the dataset is scored.
     pub pred_reward: Option<Vec<f32>>,
 }
 
 pub fn load_steps(ds: &Dataset, with_pred_reward: bool) -> Result<StepTensors> {
     let dims = ds.dims();
     let episodes = ds.manifest.counts.episodes as usize;
-    let rows = episodes * EPISODE_LEN;
-    let mut data = StepTensors::empty(dims.agents, dims.obs_dim, with_pred_reward);
+    let horizon = ds.spec().horizon;
+    let rows = episodes * horizon;
+    let mut data = StepTensors::empty(dims.agents, dims.obs_dim, horizon, with_pred_reward);
     data.reserve(episodes);
     let mut columns = vec![col::EPISODE, col::T, col::OBS, col::ACTION];
     if with_pred_reward {
@@ -50,9 +53,10 @@ pub fn load_steps(ds: &Dataset, with_pred_reward: bool) -> Result<StepTensors> {
 
 impl StepTensors {
     /// No steps yet; [`StepTensors::append`] fills it batch by batch.
-    pub fn empty(agents: usize, obs_dim: usize, with_pred_reward: bool) -> Self {
+    pub fn empty(agents: usize, obs_dim: usize, horizon: usize, with_pred_reward: bool) -> Self {
         StepTensors {
             episodes: 0,
+            horizon,
             agents,
             obs_dim,
             ids: Vec::new(),
@@ -63,7 +67,7 @@ impl StepTensors {
     }
 
     fn reserve(&mut self, episodes: usize) {
-        let rows = episodes * EPISODE_LEN;
+        let rows = episodes * self.horizon;
         self.ids.reserve(episodes);
         self.obs.reserve(rows * self.agents * self.obs_dim);
         self.actions.reserve(rows * self.agents);
@@ -113,7 +117,7 @@ impl StepTensors {
             }
             p.extend_from_slice(r.values());
         }
-        self.episodes = self.rows() / EPISODE_LEN;
+        self.episodes = self.rows() / self.horizon;
         Ok(())
     }
 
@@ -121,10 +125,11 @@ impl StepTensors {
     /// table can be worked through block by block.
     pub fn take_front(&mut self, episodes: usize) -> StepTensors {
         assert!(episodes <= self.episodes, "only whole episodes are taken");
-        let rows = episodes * EPISODE_LEN;
+        let rows = episodes * self.horizon;
         let per_row = self.agents * self.obs_dim;
         let front = StepTensors {
             episodes,
+            horizon: self.horizon,
             agents: self.agents,
             obs_dim: self.obs_dim,
             ids: self.ids.drain(..episodes).collect(),

@@ -13,7 +13,6 @@ use super::manifest::sha256_file;
 use super::pairs::PairRows;
 use super::schema as col;
 use super::{DataError, Dataset, Result, EPISODES_FILE, PAIRS_FILE, STEPS_FILE};
-use crate::env::EPISODE_LEN;
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct VerifyReport {
@@ -36,6 +35,7 @@ fn close(a: f32, b: f32) -> bool {
 
 pub fn verify(ds: &Dataset) -> Result<VerifyReport> {
     let m = &ds.manifest;
+    let horizon = ds.spec().horizon;
     // Hashes first: a corrupt file is named as such before any decoding error.
     for (name, info) in &m.tables {
         let path = ds.path(name);
@@ -91,11 +91,11 @@ pub fn verify(ds: &Dataset) -> Result<VerifyReport> {
             .as_string::<i32>();
         for i in 0..batch.num_rows() {
             let e = ids.value(i);
-            if lens.value(i) as usize != EPISODE_LEN {
+            if lens.value(i) as usize != horizon {
                 return bad(
                     &eps_path,
                     format!(
-                        "episode {e} has length {}, expected {EPISODE_LEN}",
+                        "episode {e} has length {}, expected {horizon}",
                         lens.value(i)
                     ),
                 );
@@ -138,10 +138,10 @@ pub fn verify(ds: &Dataset) -> Result<VerifyReport> {
     // Close the episode whose rows just ended: 26 steps, the right sum, in order.
     let finish = |cur: Option<(u32, u16, f32)>, seen: &mut usize| -> Result<()> {
         if let Some((e, next_t, sum)) = cur {
-            if next_t as usize != EPISODE_LEN {
+            if next_t as usize != horizon {
                 return bad(
                     &steps_path,
-                    format!("episode {e} has {next_t} steps, expected {EPISODE_LEN}"),
+                    format!("episode {e} has {next_t} steps, expected {horizon}"),
                 );
             }
             let r = returns[&e];

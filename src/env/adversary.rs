@@ -7,7 +7,7 @@ use super::scene::{
     landmark_frame, Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR, OBS_COLOUR,
 };
 use super::world::{dist, State, World};
-use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
+use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 use crate::rng::Rng;
 
 const ADVERSARIES: usize = 1;
@@ -28,17 +28,16 @@ impl Adversary {
             world.radius[e] = 0.08;
         }
         Adversary {
-            spec: EnvSpec {
-                name: "adversary",
-                jaxmarl_id: "MPE_simple_adversary_v3",
-                agents: vec!["adversary_0", "agent_0", "agent_1"],
-                obs_dims: vec![ADV_OBS, GOOD_OBS, GOOD_OBS],
-                num_actions: 5,
-                team: TeamReturn::MeanOverFirst(ADVERSARIES),
-                relative_positions: RelativePositions { from: 0, count: 4 },
-                summary:
-                    "2 agents guard a goal landmark the adversary must guess (adversary's return)",
-            },
+            spec: EnvSpec::builtin(
+                EnvKind::Adversary,
+                "MPE_simple_adversary_v3",
+                &["adversary_0", "agent_0", "agent_1"],
+                vec![ADV_OBS, GOOD_OBS, GOOD_OBS],
+                5,
+                TeamReturn::MeanOverFirst(ADVERSARIES),
+                RelativePositions { from: 0, count: 4 },
+                "2 agents guard a goal landmark the adversary must guess (adversary's return)",
+            ),
             world: world.finish(),
         }
     }

@@ -6,7 +6,7 @@
 
 use super::scene::{Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR, OBS_COLOUR};
 use super::world::{State, World};
-use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
+use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 use crate::rng::Rng;
 
 const EVE: usize = 0;
@@ -35,17 +35,16 @@ impl Crypto {
         }
         world.dim_c = WORDS;
         Crypto {
-            spec: EnvSpec {
-                name: "crypto",
-                jaxmarl_id: "MPE_simple_crypto_v3",
-                agents: vec!["eve_0", "alice_0", "bob_0"],
-                obs_dims: vec![WORDS, 2 * WORDS, 2 * WORDS],
-                num_actions: WORDS,
-                team: TeamReturn::MeanOverFirst(1),
-                relative_positions: RelativePositions { from: 0, count: 0 },
-                summary:
-                    "alice tells bob a colour in words eve overhears; a shared key (eve's return)",
-            },
+            spec: EnvSpec::builtin(
+                EnvKind::Crypto,
+                "MPE_simple_crypto_v3",
+                &["eve_0", "alice_0", "bob_0"],
+                vec![WORDS, 2 * WORDS, 2 * WORDS],
+                WORDS,
+                TeamReturn::MeanOverFirst(1),
+                RelativePositions { from: 0, count: 0 },
+                "alice tells bob a colour in words eve overhears; a shared key (eve's return)",
+            ),
             world: world.finish(),
         }
     }

@@ -11,84 +11,16 @@ pub mod reference;
 pub mod replay;
 pub mod scene;
 pub mod simple;
+pub mod spec;
 pub mod spread;
 pub mod tag;
 pub mod vec;
 pub mod world;
 
 use crate::rng::Rng;
+pub use spec::{check_actions, EnvSpec, RelativePositions, SpecFile, TeamReturn};
 pub use vec::{BatchEnv, VecEnv};
 pub use world::{State, World, EPISODE_LEN};
-
-/// What a user (or a dataset) needs to know about an environment.
-#[derive(Clone, Debug)]
-pub struct EnvSpec {
-    /// mpeds' short name: `spread`, `reference`, `tag`, `tag-raw`.
-    pub name: &'static str,
-    /// The JaxMARL registry id whose semantics this follows.
-    pub jaxmarl_id: &'static str,
-    /// The controlled agents, in JaxMARL order.
-    pub agents: Vec<&'static str>,
-    /// Observation length of each controlled agent.
-    pub obs_dims: Vec<usize>,
-    /// Discrete actions per agent (the same for every agent here).
-    pub num_actions: usize,
-    /// How the per-agent returns become the one episode return the paper reports.
-    pub team: TeamReturn,
-    /// Where every agent's observation holds positions relative to that agent.
-    pub relative_positions: RelativePositions,
-    pub summary: &'static str,
-}
-
-/// `count` 2-D positions relative to the observing agent, in slots `from..from + 2·count`
-/// of every controlled agent's observation (landmarks, then the other agents). MPE's
-/// rewards are functions of these distances (coverage, collisions, contact), so the
-/// reward model can take their lengths as input (`reward train --distances`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct RelativePositions {
-    pub from: usize,
-    pub count: usize,
-}
-
-/// Refuses recorded actions outside `0..num_actions` (damaged or foreign data: the
-/// tables' reader checks types, not values), before a one-hot encoding or a logit
-/// lookup indexes with them. The trainers and the reward model's scoring call it.
-pub fn check_actions(actions: &[u8], num_actions: usize) -> Result<(), String> {
-    match actions.iter().find(|&&a| a as usize >= num_actions) {
-        Some(&a) => Err(format!("action {a} out of range 0..{num_actions}")),
-        None => Ok(()),
-    }
-}
-
-impl EnvSpec {
-    pub fn num_agents(&self) -> usize {
-        self.agents.len()
-    }
-    /// Floats in one env's observation: all controlled agents, concatenated.
-    pub fn obs_len(&self) -> usize {
-        self.obs_dims.iter().sum()
-    }
-    /// The widest agent observation (a rectangular [agents, obs] layout pads to it).
-    pub fn max_obs_dim(&self) -> usize {
-        self.obs_dims.iter().copied().max().unwrap_or(0)
-    }
-    /// The episode return (docs/mpe.md §7.1): per-agent returns → one number.
-    pub fn team_return(&self, per_agent: &[f32]) -> f32 {
-        let n = match self.team {
-            TeamReturn::MeanOverAgents => per_agent.len(),
-            TeamReturn::MeanOverFirst(n) => n,
-        };
-        per_agent[..n].iter().sum::<f32>() / n as f32
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TeamReturn {
-    /// spread, reference: the mean over all agents.
-    MeanOverAgents,
-    /// tag: the adversaries' (identical) return, the first n agents.
-    MeanOverFirst(usize),
-}
 
 /// A scenario: reset, observations and rewards over the shared [`World`].
 pub trait Scenario: Send + Sync {
@@ -290,7 +222,7 @@ impl std::str::FromStr for EnvKind {
             _ => {
                 let names: Vec<&str> = EnvKind::ALL.iter().map(|k| k.name()).collect();
                 return Err(format!(
-                    "unknown env '{s}': expected one of {}",
+                    "unknown env '{s}': expected one of {} (an env mpeds does not simulate runs from Python: mpeds.record, mpeds.evaluate)",
                     names.join(", ")
                 ));
             }

@@ -5,7 +5,7 @@
 
 use super::scene::{landmark_frame, Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR};
 use super::world::{dist, State, World};
-use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
+use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 use crate::rng::Rng;
 
 const ADVERSARY: usize = 0;
@@ -31,16 +31,16 @@ impl Push {
             world.collide[e] = true;
         }
         Push {
-            spec: EnvSpec {
-                name: "push",
-                jaxmarl_id: "MPE_simple_push_v3",
-                agents: vec!["adversary_0", "agent_0"],
-                obs_dims: vec![ADV_OBS, GOOD_OBS],
-                num_actions: 5,
-                team: TeamReturn::MeanOverFirst(1),
-                relative_positions: RelativePositions { from: 2, count: 3 },
-                summary: "an agent reaches its goal landmark; an adversary pushes it away (adversary's return)",
-            },
+            spec: EnvSpec::builtin(
+                EnvKind::Push,
+                "MPE_simple_push_v3",
+                &["adversary_0", "agent_0"],
+                vec![ADV_OBS, GOOD_OBS],
+                5,
+                TeamReturn::MeanOverFirst(1),
+                RelativePositions { from: 2, count: 3 },
+                "an agent reaches its goal landmark; an adversary pushes it away (adversary's return)",
+            ),
             world: world.finish(),
         }
     }

@@ -3,7 +3,7 @@
 
 use super::scene::{hot, landmark_frame, Entity, EntityKind, Scene, AGENT_COLOUR};
 use super::world::{dist, State, World};
-use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
+use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 use crate::rng::Rng;
 
 const AGENTS: usize = 2;
@@ -28,17 +28,16 @@ impl Reference {
         world.dim_c = DIM_C;
         world.silent = [false; super::world::MAX_AGENTS];
         Reference {
-            spec: EnvSpec {
-                name: "reference",
-                jaxmarl_id: "MPE_simple_reference_v3",
-                agents: vec!["agent_0", "agent_1"],
-                obs_dims: vec![21; AGENTS],
-                num_actions: 50,
-                team: TeamReturn::MeanOverAgents,
-                relative_positions: RelativePositions { from: 2, count: 3 },
-                summary:
-                    "2 agents reach goals only the other knows; 50 actions = 5 moves x 10 words",
-            },
+            spec: EnvSpec::builtin(
+                EnvKind::Reference,
+                "MPE_simple_reference_v3",
+                &["agent_0", "agent_1"],
+                vec![21; AGENTS],
+                50,
+                TeamReturn::MeanOverAgents,
+                RelativePositions { from: 2, count: 3 },
+                "2 agents reach goals only the other knows; 50 actions = 5 moves x 10 words",
+            ),
             world: world.finish(),
         }
     }

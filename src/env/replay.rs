@@ -112,7 +112,7 @@ impl Deviation {
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Report {
     pub file: PathBuf,
-    pub env: &'static str,
+    pub env: String,
     pub policy: String,
     pub seed: Option<u64>,
     pub episodes: usize,
@@ -229,11 +229,11 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
     let na = spec.num_agents();
     if rec.agents.len() != na
         || rec.obs_dim != spec.obs_dims
-        || rec.action_n.iter().any(|&n| n != spec.num_actions)
+        || rec.action_n.iter().any(|&n| n != spec.num_actions())
     {
         return Err(format!(
             "agents {:?} / obs_dim {:?} / action_n {:?} do not describe {} (agents {:?}, obs_dim {:?}, {} actions)",
-            rec.agents, rec.obs_dim, rec.action_n, spec.name, spec.agents, spec.obs_dims, spec.num_actions
+            rec.agents, rec.obs_dim, rec.action_n, spec.name, spec.agents, spec.obs_dims, spec.num_actions()
         ));
     }
     let mut tr = Tracker {
@@ -269,11 +269,11 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
         let mut prev = start;
         let mut free = start;
         for (t, st) in ep.steps.iter().enumerate() {
-            if st.actions.len() != na || st.actions.iter().any(|&a| a as usize >= spec.num_actions)
+            if st.actions.len() != na || st.actions.iter().any(|&a| a as usize >= spec.num_actions())
             {
                 return Err(format!(
                     "episode {e} t {t}: actions {:?} are not {na} values in 0..{}",
-                    st.actions, spec.num_actions
+                    st.actions, spec.num_actions()
                 ));
             }
             let actions: Vec<u8> = st.actions.iter().map(|&a| a as u8).collect();
@@ -331,7 +331,7 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
     }
     Ok(Report {
         file: path.into(),
-        env: spec.name,
+        env: spec.name.clone(),
         policy: rec.policy.clone(),
         seed: rec.seed,
         episodes: rec.episodes.len(),

@@ -106,7 +106,7 @@ pub(crate) mod tests {
         let mut out = vec![s];
         for _ in 0..25 {
             let actions: Vec<u8> = (0..n)
-                .map(|_| rng.below(sc.spec().num_actions as u32) as u8)
+                .map(|_| rng.below(sc.spec().num_actions() as u32) as u8)
                 .collect();
             sc.step(&mut s, &actions, &mut rewards);
             out.push(s);

@@ -3,7 +3,7 @@
 
 use super::scene::{landmark_frame, Entity, EntityKind, Scene, AGENT_COLOUR, OBS_COLOUR};
 use super::world::{State, World};
-use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
+use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 
 const AGENTS: usize = 1;
 const LANDMARKS: usize = 1;
@@ -19,16 +19,16 @@ impl Simple {
         let mut world = World::new(AGENTS, LANDMARKS);
         world.dim_c = 0;
         Simple {
-            spec: EnvSpec {
-                name: "simple",
-                jaxmarl_id: "MPE_simple_v3",
-                agents: vec!["agent_0"],
-                obs_dims: vec![OBS],
-                num_actions: 5,
-                team: TeamReturn::MeanOverAgents,
-                relative_positions: RelativePositions { from: 2, count: 1 },
-                summary: "1 agent reaches 1 landmark; reward −squared distance",
-            },
+            spec: EnvSpec::builtin(
+                EnvKind::Simple,
+                "MPE_simple_v3",
+                &["agent_0"],
+                vec![OBS],
+                5,
+                TeamReturn::MeanOverAgents,
+                RelativePositions { from: 2, count: 1 },
+                "1 agent reaches 1 landmark; reward −squared distance",
+            ),
             world: world.finish(),
         }
     }

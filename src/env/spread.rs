@@ -2,7 +2,7 @@
 
 use super::scene::{Entity, EntityKind, Scene, AGENT_COLOUR, OBS_COLOUR};
 use super::world::{dist, State, World};
-use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
+use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 
 const AGENTS: usize = 3;
 const LANDMARKS: usize = 3;
@@ -24,16 +24,16 @@ impl Spread {
             world.radius[e] = 0.05;
         }
         Spread {
-            spec: EnvSpec {
-                name: "spread",
-                jaxmarl_id: "MPE_simple_spread_v3",
-                agents: vec!["agent_0", "agent_1", "agent_2"],
-                obs_dims: vec![18; AGENTS],
-                num_actions: 5,
-                team: TeamReturn::MeanOverAgents,
-                relative_positions: RelativePositions { from: 4, count: 5 },
-                summary: "3 agents cover 3 landmarks; shared distance reward, collision penalty",
-            },
+            spec: EnvSpec::builtin(
+                EnvKind::Spread,
+                "MPE_simple_spread_v3",
+                &["agent_0", "agent_1", "agent_2"],
+                vec![18; AGENTS],
+                5,
+                TeamReturn::MeanOverAgents,
+                RelativePositions { from: 4, count: 5 },
+                "3 agents cover 3 landmarks; shared distance reward, collision penalty",
+            ),
             world: world.finish(),
         }
     }

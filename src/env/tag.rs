@@ -12,7 +12,7 @@
 use super::prey::{PreyNet, PREY_INPUT};
 use super::scene::{Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR, OBS_COLOUR};
 use super::world::{dist, move_direction, State, World};
-use super::{EnvSpec, RelativePositions, Scenario, TeamReturn};
+use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 use std::sync::Arc;
 
 const ADVERSARIES: usize = 3;
@@ -61,16 +61,16 @@ impl Tag {
     /// The 4-agent JaxMARL game.
     pub fn raw() -> Tag {
         Tag {
-            spec: EnvSpec {
-                name: "tag-raw",
-                jaxmarl_id: "MPE_simple_tag_v3",
-                agents: vec!["adversary_0", "adversary_1", "adversary_2", "agent_0"],
-                obs_dims: vec![16, 16, 16, 14],
-                num_actions: 5,
-                team: TeamReturn::MeanOverFirst(ADVERSARIES),
-                relative_positions: RelativePositions { from: 4, count: 5 },
-                summary: "JaxMARL's 4-agent tag: 3 adversaries and the prey, all controlled",
-            },
+            spec: EnvSpec::builtin(
+                EnvKind::TagRaw,
+                "MPE_simple_tag_v3",
+                &["adversary_0", "adversary_1", "adversary_2", "agent_0"],
+                vec![16, 16, 16, 14],
+                5,
+                TeamReturn::MeanOverFirst(ADVERSARIES),
+                RelativePositions { from: 4, count: 5 },
+                "JaxMARL's 4-agent tag: 3 adversaries and the prey, all controlled",
+            ),
             world: Self::world(),
             prey: Prey::Controlled,
         }
@@ -79,7 +79,7 @@ impl Tag {
     /// Cooperative tag: 3 adversaries against the scripted evader.
     pub fn cooperative() -> Tag {
         Self::controlling_adversaries(
-            "tag",
+            EnvKind::Tag,
             "cooperative tag: 3 adversaries chase a scripted evader (+10 per hit)",
             Prey::Scripted,
         )
@@ -89,25 +89,25 @@ impl Tag {
     /// not imported yet; such an env describes itself but cannot step).
     pub fn paper(prey: Option<Arc<PreyNet>>) -> Tag {
         Self::controlling_adversaries(
-            "tag-paper",
+            EnvKind::TagPaper,
             "cooperative tag: 3 adversaries chase the paper's learned prey (+10 per hit; needs `mpeds prey import`)",
             Prey::Learned(prey),
         )
     }
 
     /// A form in which only the adversaries are controlled.
-    fn controlling_adversaries(name: &'static str, summary: &'static str, prey: Prey) -> Tag {
+    fn controlling_adversaries(kind: EnvKind, summary: &str, prey: Prey) -> Tag {
         Tag {
-            spec: EnvSpec {
-                name,
-                jaxmarl_id: "MPE_simple_tag_v3",
-                agents: vec!["adversary_0", "adversary_1", "adversary_2"],
-                obs_dims: vec![16; ADVERSARIES],
-                num_actions: 5,
-                team: TeamReturn::MeanOverAgents,
-                relative_positions: RelativePositions { from: 4, count: 5 },
+            spec: EnvSpec::builtin(
+                kind,
+                "MPE_simple_tag_v3",
+                &["adversary_0", "adversary_1", "adversary_2"],
+                vec![16; ADVERSARIES],
+                5,
+                TeamReturn::MeanOverAgents,
+                RelativePositions { from: 4, count: 5 },
                 summary,
-            },
+            ),
             world: Self::world(),
             prey,
         }

@@ -153,7 +153,7 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
             self.states.len(),
             spec.num_agents(),
             spec.obs_len(),
-            spec.num_actions,
+            spec.num_actions(),
         );
         if actions.len() != batch * na {
             return Err(StepError::WrongLength {
@@ -245,7 +245,7 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
 
     fn random_actions(&mut self, out: &mut [u8]) {
         let spec = self.scenario.spec();
-        let (na, n) = (spec.num_agents(), spec.num_actions as u32);
+        let (na, n) = (spec.num_agents(), spec.num_actions() as u32);
         let fill = |rngs: &mut [Rng], out: &mut [u8]| {
             for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(na)) {
                 for a in row {

@@ -388,6 +388,25 @@ impl Params for Mlp {
     }
 }
 
+/// As [`argmax_rows`] over the first `counts[row % counts.len()]` values of each row:
+/// the greedy action of agents with fewer actions than the padded width (row r is
+/// agent r mod agents).
+pub fn argmax_rows_within(values: ArrayView2<f32>, counts: &[usize], out: &mut [usize]) {
+    assert_eq!(values.nrows(), out.len(), "argmax_rows_within output length");
+    for (r, (row, best)) in values.rows().into_iter().zip(out.iter_mut()).enumerate() {
+        let count = counts[r % counts.len()];
+        let mut best_index = 0;
+        let mut best_value = f32::NEG_INFINITY;
+        for (j, &v) in row.iter().take(count).enumerate() {
+            if v > best_value {
+                best_value = v;
+                best_index = j;
+            }
+        }
+        *best = best_index;
+    }
+}
+
 /// Index of the largest value in each row (the first one on ties, like `argmax` in
 /// PyTorch and JAX), written into `out[row]`.
 pub fn argmax_rows(values: ArrayView2<f32>, out: &mut [usize]) {

@@ -78,7 +78,7 @@ pub use linear::{relu_backward_inplace, relu_inplace, Linear};
 pub use loss::{
     bradley_terry, log_sigmoid, mse, softmax_cross_entropy, softplus, step_smoothness, variance,
 };
-pub use mlp::{argmax_rows, Mlp, MlpTape, MlpWorkspace};
+pub use mlp::{argmax_rows, argmax_rows_within, Mlp, MlpTape, MlpWorkspace};
 pub use optim::{Adam, LrSchedule};
 pub use shard::{shard_ranges, Shards};
 

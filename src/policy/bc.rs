@@ -7,8 +7,8 @@ use std::path::Path;
 use ndarray::Array2;
 
 use super::Policy;
-use crate::env::EnvKind;
-use crate::nn::{self, argmax_rows, GruNet, GruNetState};
+use crate::env::EnvSpec;
+use crate::nn::{self, argmax_rows_within, GruNet, GruNetState};
 use crate::rng::Rng;
 
 /// The `kind` a BC checkpoint's card carries.
@@ -20,6 +20,9 @@ pub struct BcPolicy {
     pub sample: bool,
     agents: usize,
     obs_dim: usize,
+    /// Each agent's action count (all the net's outputs unless the spec says fewer):
+    /// the argmax and the softmax never reach past it.
+    actions: Vec<usize>,
     name: String,
     /// One GRU row per (env, agent), rebuilt when the batch size changes.
     state: GruNetState,
@@ -43,6 +46,7 @@ impl BcPolicy {
         );
         BcPolicy {
             state: net.state(0),
+            actions: vec![net.outputs(); agents],
             net,
             sample,
             agents,
@@ -56,10 +60,9 @@ impl BcPolicy {
 
     /// Loads a checkpoint directory written by `mpeds bc train`, checking its kind,
     /// env and sizes.
-    pub fn load(dir: &Path, kind: EnvKind, sample: bool) -> Result<BcPolicy, String> {
+    pub fn load(dir: &Path, spec: &EnvSpec, sample: bool) -> Result<BcPolicy, String> {
         let card_path = dir.join(nn::CARD_FILE);
-        let (_, sizes) = super::read_checkpoint_card(dir, kind, CARD_KIND, "BC")?;
-        let spec = kind.scenario().spec().clone();
+        let (_, sizes) = super::read_checkpoint_card(dir, spec, CARD_KIND, "BC")?;
         let (agents, obs_dim) = (spec.num_agents(), spec.max_obs_dim());
         let &[inputs, embed, hidden, ref head @ .., outputs] = sizes.as_slice() else {
             return Err(format!(
@@ -67,24 +70,31 @@ impl BcPolicy {
                 card_path.display()
             ));
         };
-        if inputs != obs_dim + agents || outputs != spec.num_actions {
+        if inputs != obs_dim + agents || outputs != spec.num_actions() {
             return Err(format!(
                 "{}: network sizes {sizes:?} do not fit {}",
                 card_path.display(),
-                kind.name()
+                spec.name
             ));
         }
         let head: Vec<usize> = head.iter().copied().chain([outputs]).collect();
         let mut net = GruNet::new(inputs, embed, hidden, &head, &mut Rng::new(0));
         nn::load(dir, &mut net).map_err(|e| e.to_string())?;
         let mode = if sample { "sampled" } else { "greedy" };
-        Ok(BcPolicy::new(
+        let mut policy = BcPolicy::new(
             net,
             agents,
             obs_dim,
             sample,
             format!("{} ({mode})", dir.display()),
-        ))
+        );
+        policy.actions = spec.actions.clone();
+        Ok(policy)
+    }
+
+    /// Agent i's action count.
+    pub fn actions_of(&self, agent: usize) -> usize {
+        self.actions[agent]
     }
 }
 
@@ -163,22 +173,24 @@ impl Policy for BcPolicy {
     fn act(&mut self, obs: &[f32], starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
         let (n, rows, sample) = (self.agents, out.len(), self.sample);
         let mut greedy = std::mem::take(&mut self.greedy);
+        let counts = std::mem::take(&mut self.actions);
         let logits = self.step_logits(obs, starts);
         if sample {
             for (b, rng) in rngs.iter_mut().enumerate().take(rows / n) {
                 for i in 0..n {
                     let row = logits.row(b * n + i);
-                    let row = row.as_slice().expect("contiguous rows");
+                    let row = &row.as_slice().expect("contiguous rows")[..counts[i]];
                     out[b * n + i] = sample_softmax(row, rng.unit_f32()) as u8;
                 }
             }
         } else {
             greedy.resize(rows, 0);
-            argmax_rows(logits, &mut greedy);
+            argmax_rows_within(logits, &counts, &mut greedy);
             for (o, &g) in out.iter_mut().zip(&greedy) {
                 *o = g as u8;
             }
         }
+        self.actions = counts;
         self.greedy = greedy;
     }
 }
@@ -189,27 +201,28 @@ mod tests {
 
     #[test]
     fn support_masks_refuse_more_actions_than_bits() {
-        for kind in EnvKind::ALL {
-            let actions = kind.scenario().spec().num_actions;
+        for kind in crate::env::EnvKind::ALL {
+            let actions = kind.scenario().spec().num_actions();
             assert!(check_support_actions(actions).is_ok(), "{}", kind.name());
         }
         let (agents, obs_dim) = (2, 3);
-        let obs = vec![0.5f32; crate::env::EPISODE_LEN * agents * obs_dim];
-        let recorded = vec![63u8; crate::env::EPISODE_LEN * agents];
+        let horizon = crate::env::EPISODE_LEN;
+        let obs = vec![0.5f32; horizon * agents * obs_dim];
+        let recorded = vec![63u8; horizon * agents];
         let policy = |actions: usize| {
             let net = GruNet::new(obs_dim + agents, 4, 4, &[actions], &mut Rng::new(0));
             BcPolicy::new(net, agents, obs_dim, false, "test")
         };
         // 64 actions fill the mask (threshold 0 allows every action) ...
         let (log_probs, masks) = policy(64)
-            .log_probs_and_support(&obs, &recorded, 0.0)
+            .log_probs_and_support(&obs, &recorded, horizon, 0.0)
             .unwrap();
         assert_eq!(log_probs.len(), recorded.len());
         assert!(masks.iter().all(|&m| m == u64::MAX));
         assert!(crate::policy::q::Support::new(policy(64), 0.5).is_ok());
         // ... 65 do not fit: a one-line error, not a shift overflow.
         let err = policy(65)
-            .log_probs_and_support(&obs, &recorded, 0.0)
+            .log_probs_and_support(&obs, &recorded, horizon, 0.0)
             .unwrap_err();
         assert_eq!(
             err,
@@ -242,11 +255,14 @@ impl BcPolicy {
         &self,
         obs: &[f32],
         actions: &[u8],
+        horizon: usize,
         threshold: f32,
     ) -> Result<(Vec<f32>, Vec<u64>), String> {
         check_support_actions(self.net.outputs())?;
         let ln_tau = threshold.ln();
-        let scored = self.over_episodes(obs, actions.len(), |row, logits| {
+        let n = self.agents;
+        let scored = self.over_episodes(obs, actions.len(), horizon, |row, logits| {
+            let logits = logits.slice(ndarray::s![..self.actions[row % n]]);
             let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
             let log_z = max + logits.iter().map(|&v| (v - max).exp()).sum::<f32>().ln();
             (
@@ -257,35 +273,35 @@ impl BcPolicy {
         Ok(scored.into_iter().unzip())
     }
 
-    /// `f(row, logits)` for every (episode, t, agent) row of `obs` `[E, 26, agents,
-    /// obs_dim]` (`rows` = E·26·agents), in that order. Chunks of episodes run in
+    /// `f(row, logits)` for every (episode, t, agent) row of `obs` `[E, horizon, agents,
+    /// obs_dim]` (`rows` = E·horizon·agents), in that order. Chunks of episodes run in
     /// parallel; each value depends only on its own episode, so the result is
     /// thread-count independent.
     fn over_episodes<T: Copy + Default + Send>(
         &self,
         obs: &[f32],
         rows: usize,
+        horizon: usize,
         f: impl Fn(usize, ndarray::ArrayView1<f32>) -> T + Sync,
     ) -> Vec<T> {
-        use crate::env::EPISODE_LEN;
         use rayon::prelude::*;
         let (n, d) = (self.agents, self.obs_dim);
-        let episodes = rows / (EPISODE_LEN * n);
-        assert_eq!(obs.len(), episodes * EPISODE_LEN * n * d, "obs/rows shapes");
+        let episodes = rows / (horizon * n);
+        assert_eq!(obs.len(), episodes * horizon * n * d, "obs/rows shapes");
         const CHUNK: usize = 128;
         let mut out = vec![T::default(); rows];
-        out.par_chunks_mut(CHUNK * EPISODE_LEN * n)
+        out.par_chunks_mut(CHUNK * horizon * n)
             .enumerate()
             .for_each(|(c, out)| {
                 let first = c * CHUNK;
-                let count = out.len() / (EPISODE_LEN * n);
+                let count = out.len() / (horizon * n);
                 let rows = count * n;
                 let mut state = self.net.state(rows);
                 let mut input = Array2::<f32>::zeros((rows, d + n));
                 let mut step_obs = vec![0.0f32; rows * d];
-                for t in 0..EPISODE_LEN {
+                for t in 0..horizon {
                     for e in 0..count {
-                        let src = ((first + e) * EPISODE_LEN + t) * n * d;
+                        let src = ((first + e) * horizon + t) * n * d;
                         step_obs[e * n * d..(e + 1) * n * d]
                             .copy_from_slice(&obs[src..src + n * d]);
                     }
@@ -298,8 +314,8 @@ impl BcPolicy {
                     let logits = self.net.step(input.view(), &mut state);
                     for e in 0..count {
                         for i in 0..n {
-                            let local = (e * EPISODE_LEN + t) * n + i;
-                            let row = ((first + e) * EPISODE_LEN + t) * n + i;
+                            let local = (e * horizon + t) * n + i;
+                            let row = ((first + e) * horizon + t) * n + i;
                             out[local] = f(row, logits.row(e * n + i));
                         }
                     }

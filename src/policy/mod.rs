@@ -11,7 +11,7 @@ pub mod prey;
 pub mod q;
 pub mod rollout;
 
-use crate::env::{EnvKind, EnvSpec};
+use crate::env::EnvSpec;
 use crate::rng::Rng;
 
 /// Acts for a batch of envs at once (batched inference is what makes networks fast).
@@ -28,17 +28,20 @@ pub trait Policy: Send {
 /// policy so; the experiment's trivial source is the weak checkpoint
 /// `datasets/policies/ENV/trivial` instead, as in the reference code's data.
 pub struct RandomPolicy {
-    agents: usize,
-    num_actions: u32,
+    /// Each agent's action count.
+    actions: Vec<u32>,
 }
 
 impl RandomPolicy {
     pub fn new(spec: &EnvSpec) -> Self {
         RandomPolicy {
-            agents: spec.num_agents(),
-            num_actions: spec.num_actions as u32,
+            actions: action_counts(spec),
         }
     }
+}
+
+fn action_counts(spec: &EnvSpec) -> Vec<u32> {
+    spec.actions.iter().map(|&a| a as u32).collect()
 }
 
 impl Policy for RandomPolicy {
@@ -46,9 +49,9 @@ impl Policy for RandomPolicy {
         "random".into()
     }
     fn act(&mut self, _obs: &[f32], _starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
-        for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(self.agents)) {
-            for a in row {
-                *a = rng.below(self.num_actions) as u8;
+        for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(self.actions.len())) {
+            for (a, &count) in row.iter_mut().zip(&self.actions) {
+                *a = rng.below(count) as u8;
             }
         }
     }
@@ -61,8 +64,8 @@ pub struct EpsilonNoise<P> {
     pub inner: P,
     pub epsilon: f64,
     pub exempt: Option<usize>,
-    agents: usize,
-    num_actions: u32,
+    /// Each agent's action count.
+    actions: Vec<u32>,
 }
 
 impl<P: Policy> EpsilonNoise<P> {
@@ -71,8 +74,7 @@ impl<P: Policy> EpsilonNoise<P> {
             inner,
             epsilon,
             exempt,
-            agents: spec.num_agents(),
-            num_actions: spec.num_actions as u32,
+            actions: action_counts(spec),
         }
     }
 }
@@ -87,10 +89,10 @@ impl<P: Policy> Policy for EpsilonNoise<P> {
             return;
         }
         // Compare 53-bit uniforms with ε exactly as f64.
-        for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(self.agents)) {
+        for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(self.actions.len())) {
             for (i, a) in row.iter_mut().enumerate() {
                 let u = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
-                let r = rng.below(self.num_actions) as u8;
+                let r = rng.below(self.actions[i]) as u8;
                 if u < self.epsilon && self.exempt != Some(i) {
                     *a = r;
                 }
@@ -148,27 +150,33 @@ impl Policy for Unilateral {
     }
 }
 
-/// The built-in policies by name: `random` or `heuristic`.
-pub fn builtin(name: &str, kind: EnvKind) -> Option<Box<dyn Policy>> {
-    let spec = kind.scenario().spec().clone();
+/// The built-in policies by name: `random` (any spec) or `heuristic` (the built-in
+/// envs; for a foreign spec it is an error).
+pub fn builtin(name: &str, env: &EnvSpec) -> Option<Result<Box<dyn Policy>, String>> {
     match name {
-        "random" => Some(Box::new(RandomPolicy::new(&spec))),
-        "heuristic" => Some(Box::new(heuristic::Heuristic::new(kind))),
+        "random" => Some(Ok(Box::new(RandomPolicy::new(env)))),
+        "heuristic" => Some(match env.kind {
+            Some(kind) => Ok(Box::new(heuristic::Heuristic::new(kind))),
+            None => Err(format!(
+                "policy 'heuristic' is scripted for mpeds' own envs, not the foreign spec '{}'",
+                env.name
+            )),
+        }),
         _ => None,
     }
 }
 
 /// Resolve `--policy`: a built-in name or a checkpoint directory (greedy).
-pub fn load(spec: &str, kind: EnvKind) -> Result<Box<dyn Policy>, String> {
-    load_with(spec, kind, false)
+pub fn load(spec: &str, env: &EnvSpec) -> Result<Box<dyn Policy>, String> {
+    load_with(spec, env, false)
 }
 
 /// Resolve `--policy`, choosing the checkpoint type by its card's `kind` (`vdn-q`,
 /// `bc-gru`). `sample`: a BC checkpoint samples from its softmax instead of taking the
 /// argmax; asking that of a Q-network checkpoint is an error; built-ins act as always.
-pub fn load_with(spec: &str, kind: EnvKind, sample: bool) -> Result<Box<dyn Policy>, String> {
-    if let Some(p) = builtin(spec, kind) {
-        return Ok(p);
+pub fn load_with(spec: &str, env: &EnvSpec, sample: bool) -> Result<Box<dyn Policy>, String> {
+    if let Some(p) = builtin(spec, env) {
+        return p;
     }
     let path = std::path::Path::new(spec);
     if !path.is_dir() {
@@ -183,8 +191,8 @@ pub fn load_with(spec: &str, kind: EnvKind, sample: bool) -> Result<Box<dyn Poli
             q::CARD_KIND,
             bc::CARD_KIND
         )),
-        Some(q::CARD_KIND) => Ok(Box::new(q::QPolicy::load(path, kind)?)),
-        Some(bc::CARD_KIND) => Ok(Box::new(bc::BcPolicy::load(path, kind, sample)?)),
+        Some(q::CARD_KIND) => Ok(Box::new(q::QPolicy::load(path, env)?)),
+        Some(bc::CARD_KIND) => Ok(Box::new(bc::BcPolicy::load(path, env, sample)?)),
         other => Err(format!(
             "{}: unknown checkpoint kind {} (expected {} or {})",
             path.join(crate::nn::CARD_FILE).display(),
@@ -193,6 +201,26 @@ pub fn load_with(spec: &str, kind: EnvKind, sample: bool) -> Result<Box<dyn Poli
             bc::CARD_KIND
         )),
     }
+}
+
+/// The env a checkpoint directory was trained for: a built-in's spec, or the foreign
+/// spec its card carries.
+pub fn checkpoint_spec(dir: &std::path::Path) -> Result<EnvSpec, String> {
+    let card_path = dir.join(crate::nn::CARD_FILE);
+    let card = read_card(dir)?;
+    let name = card["env"]
+        .as_str()
+        .ok_or_else(|| format!("{}: the card names no env", card_path.display()))?;
+    if let Ok(kind) = name.parse::<crate::env::EnvKind>() {
+        return Ok(kind.scenario().spec().clone());
+    }
+    let file: crate::env::SpecFile = serde_json::from_value(card["spec"].clone()).map_err(|e| {
+        format!(
+            "{}: env '{name}' is not one of mpeds' and the card has no valid spec: {e}",
+            card_path.display()
+        )
+    })?;
+    file.spec().map_err(|e| format!("{}: {e}", card_path.display()))
 }
 
 /// A checkpoint directory's card (`card.json`) as JSON.
@@ -207,7 +235,7 @@ pub fn read_card(dir: &std::path::Path) -> Result<serde_json::Value, String> {
 /// `what` in errors) and trained for `kind`.
 pub fn read_checkpoint_card(
     dir: &std::path::Path,
-    kind: EnvKind,
+    env: &EnvSpec,
     card_kind: &str,
     what: &str,
 ) -> Result<(serde_json::Value, Vec<usize>), String> {
@@ -220,12 +248,12 @@ pub fn read_checkpoint_card(
             card["kind"]
         ));
     }
-    if card["env"] != kind.name() {
+    if card["env"] != env.name.as_str() {
         return Err(format!(
             "{}: trained for env {}, not {}",
             card_path.display(),
             card["env"],
-            kind.name()
+            env.name
         ));
     }
     let sizes: Vec<usize> = serde_json::from_value(card["sizes"].clone())

@@ -8,8 +8,8 @@ use ndarray::Array2;
 
 use super::bc::{check_support_actions, support_bits, BcPolicy};
 use super::Policy;
-use crate::env::EnvKind;
-use crate::nn::{self, argmax_rows, Mlp, MlpWorkspace};
+use crate::env::EnvSpec;
+use crate::nn::{self, argmax_rows_within, Mlp, MlpWorkspace};
 use crate::rng::Rng;
 
 /// The `kind` a Q-network checkpoint's card carries.
@@ -57,10 +57,13 @@ pub struct QPolicy {
     greedy: Vec<usize>,
     /// Restricts the argmax when set (fine-tuned checkpoints).
     pub support: Option<Support>,
+    /// Each agent's action count (the argmax never reaches past it).
+    pub actions: Vec<usize>,
 }
 
 impl QPolicy {
     pub fn new(net: Mlp, agents: usize, obs_dim: usize, name: impl Into<String>) -> Self {
+        let net_outputs = net.outputs();
         assert_eq!(
             net.inputs(),
             obs_dim + agents,
@@ -75,26 +78,27 @@ impl QPolicy {
             workspace: MlpWorkspace::default(),
             greedy: Vec::new(),
             support: None,
+            actions: vec![net_outputs; agents],
         }
     }
 
     /// Load a checkpoint directory written by `mpeds vdn train`, checking it is a Q
     /// network for `kind`.
-    pub fn load(dir: &Path, kind: EnvKind) -> Result<QPolicy, String> {
+    pub fn load(dir: &Path, spec: &EnvSpec) -> Result<QPolicy, String> {
         let card_path = dir.join(nn::CARD_FILE);
-        let (card, sizes) = super::read_checkpoint_card(dir, kind, CARD_KIND, "Q-network")?;
-        let spec = kind.scenario().spec().clone();
+        let (card, sizes) = super::read_checkpoint_card(dir, spec, CARD_KIND, "Q-network")?;
         let (agents, obs_dim) = (spec.num_agents(), spec.max_obs_dim());
-        if sizes.first() != Some(&(obs_dim + agents)) || sizes.last() != Some(&spec.num_actions) {
+        if sizes.first() != Some(&(obs_dim + agents)) || sizes.last() != Some(&spec.num_actions()) {
             return Err(format!(
                 "{}: network sizes {sizes:?} do not fit {}",
                 card_path.display(),
-                kind.name()
+                spec.name
             ));
         }
         let mut net = Mlp::new(&sizes, &mut Rng::new(0));
         nn::load(dir, &mut net).map_err(|e| e.to_string())?;
         let mut policy = QPolicy::new(net, agents, obs_dim, dir.display().to_string());
+        policy.actions = spec.actions.clone();
         if let Some(support) = card.get("support").filter(|v| !v.is_null()) {
             let threshold = support["threshold"].as_f64().ok_or_else(|| {
                 format!(
@@ -102,7 +106,7 @@ impl QPolicy {
                     card_path.display()
                 )
             })? as f32;
-            let bc = BcPolicy::load(&dir.join(SUPPORT_DIR), kind, false)?;
+            let bc = BcPolicy::load(&dir.join(SUPPORT_DIR), spec, false)?;
             policy.support = Some(Support::new(bc, threshold)?);
         }
         Ok(policy)
@@ -131,13 +135,23 @@ impl Policy for QPolicy {
         if let Some(mut support) = self.support.take() {
             let ln_tau = support.threshold.ln();
             let logits = support.policy.step_logits(obs, starts);
+            let counts = std::mem::take(&mut self.actions);
             let q = self.q_values(obs);
-            for ((g, q_row), logit_row) in greedy.iter_mut().zip(q.rows()).zip(logits.rows()) {
-                *g = masked_argmax(q_row, support_bits(logit_row, ln_tau));
+            for (r, ((g, q_row), logit_row)) in
+                greedy.iter_mut().zip(q.rows()).zip(logits.rows()).enumerate()
+            {
+                let within = ndarray::s![..counts[r % counts.len()]];
+                *g = masked_argmax(
+                    q_row.slice(within),
+                    support_bits(logit_row.slice(within), ln_tau),
+                );
             }
+            self.actions = counts;
             self.support = Some(support);
         } else {
-            argmax_rows(self.q_values(obs), &mut greedy);
+            let counts = std::mem::take(&mut self.actions);
+            argmax_rows_within(self.q_values(obs), &counts, &mut greedy);
+            self.actions = counts;
         }
         for (o, &g) in out.iter_mut().zip(&greedy) {
             *o = g as u8;

@@ -11,7 +11,6 @@
 //! the statistics pool the agents. Action one-hots are left as they are.
 
 use crate::data::tensor::StepTensors;
-use crate::env::EPISODE_LEN;
 use crate::nn::Linear;
 use crate::reward::{InputKind, InputLayout, RewardNet};
 
@@ -29,13 +28,13 @@ impl InputNorm {
     /// Statistics over every step of the `episodes` of `data` (in f64, in episode order:
     /// the same numbers whatever the thread count).
     pub fn fit(data: &StepTensors, episodes: &[u32], input: InputKind) -> InputNorm {
-        let (n, d) = (data.agents, data.obs_dim);
+        let (n, d, h) = (data.agents, data.obs_dim, data.horizon);
         let pooled = input == InputKind::PerAgent;
         let columns = if pooled { d } else { n * d };
         let (mut sum, mut sq) = (vec![0.0f64; columns], vec![0.0f64; columns]);
         for &e in episodes {
-            let at = e as usize * EPISODE_LEN * n * d;
-            for step in data.obs[at..at + EPISODE_LEN * n * d].chunks_exact(n * d) {
+            let at = e as usize * h * n * d;
+            for step in data.obs[at..at + h * n * d].chunks_exact(n * d) {
                 for (i, &v) in step.iter().enumerate() {
                     let c = if pooled { i % d } else { i };
                     sum[c] += v as f64;
@@ -43,7 +42,7 @@ impl InputNorm {
                 }
             }
         }
-        let count = (episodes.len() * EPISODE_LEN * if pooled { n } else { 1 }).max(1) as f64;
+        let count = (episodes.len() * h * if pooled { n } else { 1 }).max(1) as f64;
         let (mut mean, mut scale) = (Vec::with_capacity(n * d), Vec::with_capacity(n * d));
         for i in 0..n * d {
             let c = if pooled { i % d } else { i };
@@ -112,6 +111,7 @@ fn fold_column(layer: &mut Linear, column: usize, mean: f32, scale: f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::EPISODE_LEN;
     use crate::reward::{predict, ModelKind};
     use crate::rng::Rng;
 
@@ -120,6 +120,7 @@ mod tests {
         let rows = episodes * EPISODE_LEN * agents;
         StepTensors {
             episodes,
+            horizon: EPISODE_LEN,
             agents,
             obs_dim,
             ids: (0..episodes as u32).collect(),

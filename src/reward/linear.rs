@@ -18,7 +18,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::pairs::Pairs;
 use crate::data::tensor::StepTensors;
-use crate::env::EPISODE_LEN;
 use crate::nn::Mlp;
 use crate::reward::{InputLayout, RewardNet};
 use crate::rng::Rng;
@@ -48,7 +47,7 @@ pub fn episode_features(layout: &InputLayout, data: &StepTensors) -> Array2<f64>
     let mut step = vec![0.0f32; layout.agents * layout.block_width()];
     let mut phi = Array2::<f64>::zeros((data.episodes, width));
     for (e, mut row) in phi.outer_iter_mut().enumerate() {
-        for t in 0..EPISODE_LEN {
+        for t in 0..layout.horizon {
             layout.write_step(data, e, t, &mut step);
             // A per-agent layout's row is one block wide: the agents' blocks add up.
             for (c, &v) in step.iter().enumerate() {

@@ -89,6 +89,18 @@ pub struct InputLayout {
     /// written before it existed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub distances: Option<RelativePositions>,
+    /// Steps per episode (left out of the card at JaxMARL's 26, as in cards written
+    /// before foreign specs).
+    #[serde(default = "jaxmarl_horizon", skip_serializing_if = "is_jaxmarl_horizon")]
+    pub horizon: usize,
+}
+
+fn jaxmarl_horizon() -> usize {
+    EPISODE_LEN
+}
+
+fn is_jaxmarl_horizon(h: &usize) -> bool {
+    *h == EPISODE_LEN
 }
 
 /// Serde helpers of fields that default to true (left out of a file when true).
@@ -109,6 +121,7 @@ impl InputLayout {
             input,
             actions: true,
             distances: None,
+            horizon: data.horizon,
         }
     }
 
@@ -122,6 +135,9 @@ impl InputLayout {
 
     /// Why the layout cannot read its own observations: distances outside them.
     pub fn check(&self) -> Result<(), String> {
+        if self.horizon == 0 {
+            return Err("horizon 0: episodes need at least one step".into());
+        }
         match self.distances {
             Some(p) if p.from + 2 * p.count > self.obs_dim => Err(format!(
                 "distances of {} positions from slot {} reach past obs_dim {}",
@@ -146,14 +162,14 @@ impl InputLayout {
 
     /// Rewards per episode, `T · outputs_per_step`.
     pub fn per_episode(&self) -> usize {
-        EPISODE_LEN * self.outputs_per_step()
+        self.horizon * self.outputs_per_step()
     }
 
     /// Every agent's block of step `t` of episode `e`: its observation, the lengths of
     /// its relative positions, its action one-hot.
     pub(crate) fn write_step(&self, data: &StepTensors, e: usize, t: usize, dst: &mut [f32]) {
         let (n, d, f) = (self.agents, self.obs_dim, self.block_width());
-        let step = e * EPISODE_LEN + t;
+        let step = e * self.horizon + t;
         let obs = &data.obs[step * n * d..(step + 1) * n * d];
         let actions = &data.actions[step * n..(step + 1) * n];
         for (i, block) in dst.chunks_exact_mut(f).enumerate() {
@@ -181,10 +197,11 @@ impl InputLayout {
         out: &mut Vec<f32>,
     ) {
         let per_step = self.agents * self.block_width();
-        out.resize(episodes.len() * EPISODE_LEN * per_step, 0.0);
+        let h = self.horizon;
+        out.resize(episodes.len() * h * per_step, 0.0);
         for (k, &e) in episodes.iter().enumerate() {
-            for t in 0..EPISODE_LEN {
-                let at = (k * EPISODE_LEN + t) * per_step;
+            for t in 0..h {
+                let at = (k * h + t) * per_step;
                 self.write_step(data, e as usize, t, &mut out[at..at + per_step]);
             }
         }
@@ -199,8 +216,8 @@ impl InputLayout {
     ) {
         let per_step = self.agents * self.block_width();
         let batch = episodes.len();
-        out.resize(batch * EPISODE_LEN * per_step, 0.0);
-        for t in 0..EPISODE_LEN {
+        out.resize(batch * self.horizon * per_step, 0.0);
+        for t in 0..self.horizon {
             for (k, &e) in episodes.iter().enumerate() {
                 let at = (t * batch + k) * per_step;
                 self.write_step(data, e as usize, t, &mut out[at..at + per_step]);
@@ -247,13 +264,19 @@ impl Params for RewardNet {
     }
 }
 
-/// Σ_t (Σ_k r) per episode of rewards laid out `[episode, t, k]`: the one summation
-/// order used for training, evaluation and `score`, so they agree to the bit.
-pub fn episode_returns(rewards: &[f32], outputs_per_step: usize, out: &mut Vec<f32>) {
+/// Σ_t (Σ_k r) per episode of rewards laid out `[episode, t, k]` (`horizon` steps):
+/// the one summation order used for training, evaluation and `score`, so they agree
+/// to the bit.
+pub fn episode_returns(
+    rewards: &[f32],
+    horizon: usize,
+    outputs_per_step: usize,
+    out: &mut Vec<f32>,
+) {
     out.clear();
     out.extend(
         rewards
-            .chunks_exact(EPISODE_LEN * outputs_per_step)
+            .chunks_exact(horizon * outputs_per_step)
             .map(|episode| {
                 episode
                     .chunks_exact(outputs_per_step)
@@ -263,21 +286,31 @@ pub fn episode_returns(rewards: &[f32], outputs_per_step: usize, out: &mut Vec<f
     );
 }
 
-/// Rows `t·(E·k) + e·k + i` → `(e·T + t)·k + i`.
-pub(crate) fn time_major_to_episode_major(src: &[f32], episodes: usize, k: usize, dst: &mut [f32]) {
-    for t in 0..EPISODE_LEN {
+/// Rows `t·(E·k) + e·k + i` → `(e·T + t)·k + i`, `T` = `horizon`.
+pub(crate) fn time_major_to_episode_major(
+    src: &[f32],
+    (episodes, horizon): (usize, usize),
+    k: usize,
+    dst: &mut [f32],
+) {
+    for t in 0..horizon {
         for e in 0..episodes {
             let from = (t * episodes + e) * k;
-            let to = (e * EPISODE_LEN + t) * k;
+            let to = (e * horizon + t) * k;
             dst[to..to + k].copy_from_slice(&src[from..from + k]);
         }
     }
 }
 
-pub(crate) fn episode_major_to_time_major(src: &[f32], episodes: usize, k: usize, dst: &mut [f32]) {
+pub(crate) fn episode_major_to_time_major(
+    src: &[f32],
+    (episodes, horizon): (usize, usize),
+    k: usize,
+    dst: &mut [f32],
+) {
     for e in 0..episodes {
-        for t in 0..EPISODE_LEN {
-            let from = (e * EPISODE_LEN + t) * k;
+        for t in 0..horizon {
+            let from = (e * horizon + t) * k;
             let to = (t * episodes + e) * k;
             dst[to..to + k].copy_from_slice(&src[from..from + k]);
         }
@@ -330,7 +363,7 @@ fn infer_chunk(
             let batch = episodes.len() * k;
             let mut state = gru.state(batch);
             let mut time_major = vec![0.0f32; rows];
-            for t in 0..EPISODE_LEN {
+            for t in 0..layout.horizon {
                 let x = ArrayView2::from_shape(
                     (batch, width),
                     &input[t * batch * width..(t + 1) * batch * width],
@@ -340,7 +373,7 @@ fn infer_chunk(
                 time_major[t * batch..(t + 1) * batch]
                     .copy_from_slice(y.as_slice().expect("contiguous output"));
             }
-            time_major_to_episode_major(&time_major, episodes.len(), k, out);
+            time_major_to_episode_major(&time_major, (episodes.len(), layout.horizon), k, out);
         }
     }
 }
@@ -544,7 +577,7 @@ impl RewardModel {
             .iter()
             .map(|rewards| {
                 let mut returns = Vec::new();
-                episode_returns(rewards, layout.outputs_per_step(), &mut returns);
+                episode_returns(rewards, layout.horizon, layout.outputs_per_step(), &mut returns);
                 returns
             })
             .collect())
@@ -561,7 +594,7 @@ impl RewardModel {
         let mean = member_mean(&rewards);
         let per_step = per_step_sums(&mean, k);
         let mut returns = Vec::new();
-        episode_returns(&mean, k, &mut returns);
+        episode_returns(&mean, layout.horizon, k, &mut returns);
         if rewards.len() == 1 {
             return Ok(Scores {
                 per_step,
@@ -575,7 +608,7 @@ impl RewardModel {
             .iter()
             .map(|r| {
                 let mut out = Vec::new();
-                episode_returns(r, k, &mut out);
+                episode_returns(r, layout.horizon, k, &mut out);
                 out
             })
             .collect();
@@ -613,6 +646,18 @@ impl RewardModel {
             .into());
         }
         let layout = &self.card.layout;
+        if layout.horizon != env.episode_len {
+            return Err(DataError::new(
+                &card_path,
+                format!(
+                    "model expects episodes of {} steps; {} has {}",
+                    layout.horizon,
+                    ds.dir.display(),
+                    env.episode_len
+                ),
+            )
+            .into());
+        }
         if layout.agents != env.agents.len()
             || layout.obs_dim != env.obs_dim
             || layout.num_actions != env.num_actions
@@ -663,6 +708,7 @@ mod tests {
             input: InputKind::Joint,
             actions: true,
             distances: None,
+            horizon: EPISODE_LEN,
         };
         let nets: Vec<RewardNet> = (0..3)
             .map(|k| RewardNet::new(ModelKind::Mlp, &layout, 4, &mut Rng::new(k)))
@@ -693,6 +739,7 @@ mod tests {
         let obs_of = |i: usize| [9.0, 3.0 * (i + 1) as f32, 4.0 * (i + 1) as f32, -1.0];
         let data = StepTensors {
             episodes: 1,
+            horizon: EPISODE_LEN,
             agents: 2,
             obs_dim: 4,
             ids: vec![0],
@@ -742,8 +789,8 @@ mod tests {
         let src: Vec<f32> = (0..e * EPISODE_LEN * k).map(|i| i as f32).collect();
         let mut tm = vec![0.0; src.len()];
         let mut back = vec![0.0; src.len()];
-        episode_major_to_time_major(&src, e, k, &mut tm);
-        time_major_to_episode_major(&tm, e, k, &mut back);
+        episode_major_to_time_major(&src, (e, EPISODE_LEN), k, &mut tm);
+        time_major_to_episode_major(&tm, (e, EPISODE_LEN), k, &mut back);
         assert_eq!(src, back);
         // episode 1, t 2, output 1 sits at row t·(E·k) + e·k + i of the time-major copy
         assert_eq!(tm[2 * e * k + k + 1], src[(EPISODE_LEN + 2) * k + 1]);

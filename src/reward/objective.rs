@@ -17,7 +17,6 @@ use ndarray::{ArrayView2, ArrayView3};
 use serde::Serialize;
 
 use crate::data::tensor::StepTensors;
-use crate::env::EPISODE_LEN;
 use crate::nn::{
     bradley_terry, shard_ranges, step_smoothness, variance, Adam, GruNetTape, LrSchedule, MlpTape,
     Params, Shards,
@@ -84,19 +83,20 @@ pub struct Objective {
 }
 
 impl Objective {
-    /// L on rewards `[episode, t, k]` (k = `outputs_per_step`): the preference loss of
-    /// `pairs` on the returns plus the smoothness term, and its gradient.
+    /// L on rewards `[episode, t, k]` (`horizon` steps, k = `outputs_per_step`): the
+    /// preference loss of `pairs` on the returns plus the smoothness term, and its
+    /// gradient.
     pub fn evaluate(
         &mut self,
         rewards: &[f32],
-        outputs_per_step: usize,
+        (horizon, outputs_per_step): (usize, usize),
         pairs: &BatchPairs,
         alpha: f32,
         var_scale: bool,
     ) -> StepLoss {
-        let per_episode = EPISODE_LEN * outputs_per_step;
+        let per_episode = horizon * outputs_per_step;
         let episodes = rewards.len() / per_episode;
-        episode_returns(rewards, outputs_per_step, &mut self.returns);
+        episode_returns(rewards, horizon, outputs_per_step, &mut self.returns);
         self.extended.clear();
         self.extended.extend_from_slice(&self.returns);
         self.extended.extend_from_slice(&pairs.constants);
@@ -118,7 +118,7 @@ impl Objective {
         };
         self.d_smooth.resize(rewards.len(), 0.0);
         let smoothness =
-            step_smoothness(rewards, EPISODE_LEN, outputs_per_step, &mut self.d_smooth);
+            step_smoothness(rewards, horizon, outputs_per_step, &mut self.d_smooth);
         // α·S/Var(r̂) is differentiated through Var too: the term is then invariant to the
         // rewards' scale, and shrinking the rewards does not make it stronger (with Var
         // held constant that feedback collapses the rewards to a constant).
@@ -251,7 +251,7 @@ impl Learner {
         }
         let loss = self.objective.evaluate(
             &self.rewards,
-            self.layout.outputs_per_step(),
+            (self.layout.horizon, self.layout.outputs_per_step()),
             pairs,
             self.alpha,
             self.var_scale,
@@ -324,12 +324,12 @@ fn forward_train(
         RewardNet::Gru(gru) => {
             layout.encode_time_major(data, episodes, &mut shard.input);
             let batch = episodes.len() * k;
-            let x = ArrayView3::from_shape((EPISODE_LEN, batch, width), &shard.input)
+            let x = ArrayView3::from_shape((layout.horizon, batch, width), &shard.input)
                 .expect("input shape");
             gru.forward_train(x, &mut shard.gru);
             let out = shard.gru.output_rows();
             let out = out.as_slice().expect("contiguous output");
-            time_major_to_episode_major(out, episodes.len(), k, &mut shard.rewards);
+            time_major_to_episode_major(out, (episodes.len(), layout.horizon), k, &mut shard.rewards);
         }
     }
 }
@@ -348,7 +348,7 @@ fn backward(net: &RewardNet, layout: &InputLayout, d_rewards: &[f32], shard: &mu
         }
         (RewardNet::Gru(gru), RewardNet::Gru(grads)) => {
             let episodes = rows / layout.per_episode();
-            episode_major_to_time_major(d_rewards, episodes, k, &mut shard.d_out);
+            episode_major_to_time_major(d_rewards, (episodes, layout.horizon), k, &mut shard.d_out);
             let d = ArrayView2::from_shape((rows, 1), &shard.d_out).expect("d_out shape");
             gru.backward_rows(&mut shard.gru, d, grads);
         }
@@ -359,6 +359,7 @@ fn backward(net: &RewardNet, layout: &InputLayout, d_rewards: &[f32], shard: &mu
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::EPISODE_LEN;
     use crate::reward::{InputKind, ModelKind};
     use crate::rng::Rng;
 
@@ -366,6 +367,7 @@ mod tests {
     fn a_minibatch_smaller_than_the_shard_count_still_steps() {
         let data = StepTensors {
             episodes: 2,
+            horizon: EPISODE_LEN,
             agents: 2,
             obs_dim: 3,
             ids: vec![0, 1],

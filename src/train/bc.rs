@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::data::manifest::{dataset_parent, Parent};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset, OutputDir};
-use crate::env::{check_actions, EnvKind, EPISODE_LEN};
+use crate::env::EnvSpec;
 use crate::nn::{
     shard_ranges, softmax_cross_entropy, Adam, GruNet, GruNetTape, LrSchedule, NnError, Params,
     Shards,
@@ -165,6 +165,8 @@ pub struct BcShard {
     targets: Vec<usize>,
     tape: GruNetTape,
     d_logits: Array2<f32>,
+    /// The logits with each agent's padded actions at −∞ (heterogeneous specs only).
+    masked: Array2<f32>,
     pub grads: GruNet,
 }
 
@@ -178,6 +180,11 @@ pub struct Learner {
     agents: usize,
     obs_dim: usize,
     actions: usize,
+    /// Steps per episode.
+    horizon: usize,
+    /// Each agent's action count, when some agent has fewer than `actions`: the loss
+    /// and the accuracy then see only each agent's own actions.
+    counts: Option<Vec<usize>>,
 }
 
 /// Loss and accuracy sums of one pass (loss already divided by the pass's row count).
@@ -198,6 +205,7 @@ impl Learner {
             targets: Vec::new(),
             tape: GruNetTape::default(),
             d_logits: Array2::zeros((0, 0)),
+            masked: Array2::zeros((0, 0)),
             grads: net.zeros_like(),
         });
         Learner {
@@ -208,17 +216,30 @@ impl Learner {
             agents,
             obs_dim,
             actions,
+            horizon: crate::env::EPISODE_LEN,
+            counts: None,
         }
     }
 
+    /// Episodes of `horizon` steps in which agent i has `counts[i]` of the actions.
+    pub fn with_episodes(mut self, horizon: usize, counts: &[usize]) -> Self {
+        self.horizon = horizon;
+        self.counts = counts
+            .iter()
+            .any(|&c| c != self.actions)
+            .then(|| counts.to_vec());
+        self
+    }
+
     /// Forward (and, with `train`, backward) over the sequences of episodes `picks` of
-    /// `obs` `[E, 26, agents, obs_dim]` / `actions` `[E, 26, agents]`. The loss is the
+    /// `obs` `[E, T, agents, obs_dim]` / `actions` `[E, T, agents]`. The loss is the
     /// mean over the rows of this call; gradients are left summed in `self.grads`.
     fn pass(&mut self, obs: &[f32], actions: &[u8], picks: &[usize], train: bool) -> PassStats {
-        let (n, d, na) = (self.agents, self.obs_dim, self.actions);
+        let (n, d, na, horizon) = (self.agents, self.obs_dim, self.actions, self.horizon);
+        let counts = self.counts.as_deref();
         let width = d + n;
         let sequences = picks.len() * n;
-        let total_rows = sequences * EPISODE_LEN;
+        let total_rows = sequences * horizon;
         let ranges = shard_ranges(sequences, self.shards.len());
         let net = &self.net;
         let stats = self.shards.run(|i, shard| {
@@ -228,17 +249,17 @@ impl Learner {
                 shard.grads.set_zero();
                 return PassStats::default();
             }
-            if shard.input.dim() != (EPISODE_LEN, batch, width) {
-                shard.input = Array3::zeros((EPISODE_LEN, batch, width));
-                shard.d_logits = Array2::zeros((EPISODE_LEN * batch, na));
+            if shard.input.dim() != (horizon, batch, width) {
+                shard.input = Array3::zeros((horizon, batch, width));
+                shard.d_logits = Array2::zeros((horizon * batch, na));
             }
             shard.targets.clear();
             let input = shard.input.as_slice_mut().expect("contiguous");
             // Row t·batch + b is sequence range.start + b = (episode, agent) at step t.
-            for t in 0..EPISODE_LEN {
+            for t in 0..horizon {
                 for (b, seq) in range.clone().enumerate() {
                     let (episode, agent) = (picks[seq / n], seq % n);
-                    let step = (episode * EPISODE_LEN + t) * n + agent;
+                    let step = (episode * horizon + t) * n + agent;
                     let dst = &mut input[(t * batch + b) * width..][..width];
                     dst[..d].copy_from_slice(&obs[step * d..][..d]);
                     dst[d..].fill(0.0);
@@ -247,7 +268,23 @@ impl Learner {
                 }
             }
             net.forward_train(shard.input.view(), &mut shard.tape);
-            let logits = shard.tape.output_rows();
+            let logits = match counts {
+                None => shard.tape.output_rows(),
+                Some(counts) => {
+                    // Row t·batch + b is agent (range.start + b) mod n.
+                    let out = shard.tape.output_rows();
+                    if shard.masked.dim() != out.dim() {
+                        shard.masked = Array2::zeros(out.dim());
+                    }
+                    shard.masked.assign(&out);
+                    for (r, mut row) in shard.masked.rows_mut().into_iter().enumerate() {
+                        let agent = (range.start + r % batch) % n;
+                        row.slice_mut(ndarray::s![counts[agent]..])
+                            .fill(f32::NEG_INFINITY);
+                    }
+                    shard.masked.view()
+                }
+            };
             let correct = logits
                 .rows()
                 .into_iter()
@@ -275,7 +312,7 @@ impl Learner {
             PassStats {
                 loss: loss as f64,
                 correct,
-                rows: (batch * EPISODE_LEN) as u64,
+                rows: (batch * horizon) as u64,
             }
         });
         if train {
@@ -331,11 +368,12 @@ impl Learner {
 pub fn train(
     data: &StepTensors,
     cfg: &Config,
-    num_actions: usize,
+    spec: &EnvSpec,
     report: &mut dyn FnMut(&EpochPoint),
 ) -> Result<(GruNet, TrainSummary, Vec<EpochPoint>)> {
     cfg.validate().map_err(TrainError::Config)?;
-    check_actions(&data.actions, num_actions).map_err(TrainError::Config)?;
+    spec.check_actions(&data.actions).map_err(TrainError::Config)?;
+    let (num_actions, action_counts) = (spec.num_actions(), &spec.actions[..]);
     let start = std::time::Instant::now();
     let (n, d) = (data.agents, data.obs_dim);
     let (obs, actions) = (&data.obs[..], &data.actions[..]);
@@ -347,7 +385,8 @@ pub fn train(
     let as_indices = |episodes: &[u32]| episodes.iter().map(|&e| e as usize).collect::<Vec<_>>();
     let (train_eps, val) = (as_indices(&split.train), as_indices(&split.val));
 
-    let mut learner = Learner::new(cfg, n, d, num_actions);
+    let mut learner =
+        Learner::new(cfg, n, d, num_actions).with_episodes(data.horizon, action_counts);
     let batch = cfg.batch_episodes.max(1);
     let per_epoch = train_eps.len().div_ceil(batch) as u64;
     let epochs = cfg.epochs_for(per_epoch);
@@ -421,7 +460,7 @@ pub struct CardSections {
 /// Writes `dir/model.safetensors` and `dir/card.json` (kind `bc-gru`).
 pub fn save_checkpoint(
     dir: &Path,
-    kind: EnvKind,
+    spec: &EnvSpec,
     net: &GruNet,
     cfg: &Config,
     summary: &TrainSummary,
@@ -437,7 +476,7 @@ pub fn save_checkpoint(
             CARD_KIND,
             "parameter-shared GRU actor: input = observation + one-hot agent id, Linear-ReLU, GRU (zero state at t=0), ReLU head layers, Linear to action logits",
             sizes,
-            kind,
+            spec,
             "mpeds bc train (recurrent behaviour cloning, cross-entropy on dataset actions)",
         ),
         config: cfg,
@@ -461,16 +500,15 @@ pub fn train_dataset(
 ) -> Result<TrainSummary> {
     cfg.validate().map_err(TrainError::Config)?;
     let ds = Dataset::open(dir)?;
-    let kind = ds.env();
+    let spec = ds.spec().clone();
     let data = load_steps(&ds, false)?;
     if data.episodes == 0 {
         return Err(DataError::new(dir, "the dataset has no episodes").into());
     }
     let dataset = dataset_parent(Some("dataset"), dir)?;
     let output = OutputDir::create(out, force)?;
-    let num_actions = kind.scenario().spec().num_actions;
-    let (net, summary, curve) = train(&data, cfg, num_actions, report)?;
-    save_checkpoint(&output.tmp, kind, &net, cfg, &summary, dataset)?;
+    let (net, summary, curve) = train(&data, cfg, &spec, report)?;
+    save_checkpoint(&output.tmp, &spec, &net, cfg, &summary, dataset)?;
     let mut csv = CurveCsv::new(&[
         "epoch",
         "updates",
@@ -497,6 +535,7 @@ pub fn train_dataset(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::EPISODE_LEN;
     use crate::scaffold::assert_refused;
 
     #[test]
@@ -517,11 +556,58 @@ mod tests {
         );
     }
 
+    /// Two agents with 3-float observations and `actions` each.
+    fn spec(actions: &[usize]) -> EnvSpec {
+        EnvSpec::foreign(
+            "test",
+            vec!["a".into(), "b".into()],
+            vec![3, 3],
+            actions.to_vec(),
+            EPISODE_LEN,
+        )
+    }
+
+    #[test]
+    fn an_agent_with_fewer_actions_is_scored_over_its_own_only() {
+        // A network whose logits are all equal: the mean loss is the mean over agents
+        // of ln(their action count), ln 5 and ln 2, not ln 5 for both.
+        let episodes = 4;
+        let data = StepTensors {
+            episodes,
+            horizon: EPISODE_LEN,
+            agents: 2,
+            obs_dim: 3,
+            ids: (0..episodes as u32).collect(),
+            obs: vec![0.5; episodes * EPISODE_LEN * 2 * 3],
+            actions: vec![1; episodes * EPISODE_LEN * 2],
+            pred_reward: None,
+        };
+        let cfg = Config {
+            hidden: 4,
+            head: vec![],
+            ..Config::default()
+        };
+        let picks: Vec<usize> = (0..episodes).collect();
+        let loss = |counts: &[usize]| {
+            let mut learner = Learner::new(&cfg, 2, 3, 5).with_episodes(EPISODE_LEN, counts);
+            learner.net = learner.net.zeros_like();
+            learner.score(&data.obs, &data.actions, &picks, 2).0
+        };
+        assert!((loss(&[5, 5]) - 5f64.ln()).abs() < 1e-5);
+        assert!((loss(&[5, 2]) - (5f64.ln() + 2f64.ln()) / 2.0).abs() < 1e-5);
+        // Recorded actions past an agent's own count are refused.
+        let err = train(&data, &cfg, &spec(&[5, 1]), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("action 1 of agent b out of range 0..1"), "{err}");
+    }
+
     #[test]
     fn tiny_datasets_and_patience_zero_train_without_panicking() {
         let episodes = 1;
         let data = StepTensors {
             episodes,
+            horizon: EPISODE_LEN,
             agents: 2,
             obs_dim: 3,
             ids: vec![0],
@@ -536,17 +622,18 @@ mod tests {
             patience: 0,
             ..Config::default()
         };
-        let (_, summary, curve) = train(&data, &cfg, 5, &mut |_| {}).unwrap();
+        let (_, summary, curve) = train(&data, &cfg, &spec(&[5, 5]), &mut |_| {}).unwrap();
         assert_eq!((summary.val_episodes, summary.train_episodes), (0, 1));
         assert_eq!((curve.len(), summary.best_epoch), (3, 3));
-        let err = train(&data, &cfg, 2, &mut |_| {}).unwrap_err().to_string();
-        assert!(err.contains("action 2 out of range"), "{err}");
+        let err = train(&data, &cfg, &spec(&[2, 2]), &mut |_| {}).unwrap_err().to_string();
+        assert!(err.contains("action 2 of agent a out of range"), "{err}");
     }
 
     #[test]
     fn an_update_budget_runs_the_whole_epochs_that_cover_it_whatever_the_data_size() {
         let data = |episodes: usize| StepTensors {
             episodes,
+            horizon: EPISODE_LEN,
             agents: 2,
             obs_dim: 3,
             ids: (0..episodes as u32).collect(),
@@ -570,7 +657,7 @@ mod tests {
         };
         // 12 episodes: 3 updates an epoch, so 4 epochs (12 updates); 40: 1 epoch of 10.
         for (episodes, epochs, updates) in [(12, 4, 12), (40, 1, 10)] {
-            let (_, summary, curve) = train(&data(episodes), &cfg, 5, &mut |_| {}).unwrap();
+            let (_, summary, curve) = train(&data(episodes), &cfg, &spec(&[5, 5]), &mut |_| {}).unwrap();
             assert_eq!((summary.epochs, summary.updates), (epochs, updates));
             assert_eq!(curve.len(), epochs);
         }
@@ -583,7 +670,7 @@ mod tests {
         };
         assert_eq!(by_epochs.epochs_for(3), 4);
         let losses = |cfg: &Config| {
-            let (_, _, curve) = train(&data(12), cfg, 5, &mut |_| {}).unwrap();
+            let (_, _, curve) = train(&data(12), cfg, &spec(&[5, 5]), &mut |_| {}).unwrap();
             curve
                 .iter()
                 .map(|p| p.train_loss.to_bits())

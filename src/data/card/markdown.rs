@@ -188,8 +188,7 @@ pub(super) fn markdown(
 fn intro(w: &mut String, ds: &Dataset, sources: &[&str]) {
     let m = &ds.manifest;
     let env = &m.env;
-    let scenario = ds.env().scenario();
-    let spec = scenario.spec();
+    let spec = ds.spec();
     let _ = writeln!(w, "{MARKER}");
     let _ = writeln!(
         w,
@@ -226,8 +225,7 @@ fn intro(w: &mut String, ds: &Dataset, sources: &[&str]) {
 
 fn environment(w: &mut String, ds: &Dataset) {
     let env = &ds.manifest.env;
-    let scenario = ds.env().scenario();
-    let spec = scenario.spec();
+    let spec = ds.spec();
     let _ = writeln!(w, "## Environment\n");
     let _ = writeln!(w, "| | |\n|---|---|");
     let _ = writeln!(w, "| env | `{}` (mpeds) |", env.name);
@@ -269,6 +267,7 @@ fn environment(w: &mut String, ds: &Dataset) {
     );
     let team = match spec.team {
         TeamReturn::MeanOverAgents => "the mean over agents of their returns".to_string(),
+        TeamReturn::SumOverAgents => "the sum over agents of their returns".to_string(),
         TeamReturn::MeanOverFirst(n) => {
             format!("the mean over the first {n} agents (the adversaries) of their returns")
         }

@@ -13,7 +13,7 @@ pub fn from_edited(dir: &Path, out: &Path, args: &[String], force: bool) -> Resu
             ),
         )
     })?;
-    let spec = old.env().scenario().spec().clone();
+    let spec = old.spec().clone();
     let dims = old.dims();
     let mut summary = ImportSummary::default();
 
@@ -59,7 +59,7 @@ pub fn from_edited(dir: &Path, out: &Path, args: &[String], force: bool) -> Resu
     let steps = filter(&steps_table.batch, &mask, steps_path)?;
     summary.dropped_step_rows = (steps_table.batch.num_rows() - steps.num_rows()) as u64;
     let steps = sort_steps(&steps, steps_path)?;
-    let ranges = episode_ranges(&steps, steps_path)?;
+    let ranges = episode_ranges(&steps, spec.horizon, steps_path)?;
     check_actions(&steps, &spec, steps_path)?;
     let with_steps: HashSet<u32> = ranges.iter().map(|r| r.0).collect();
     let episode_ids = episodes
@@ -78,7 +78,7 @@ pub fn from_edited(dir: &Path, out: &Path, args: &[String], force: bool) -> Resu
             "no episode has both its episodes row and its steps: nothing to import",
         );
     }
-    check_returns(&episodes, &steps, &ranges, steps_path)?;
+    check_returns(&episodes, &steps, (&ranges, spec.horizon), steps_path)?;
 
     let pairs = match &pairs_table {
         Some(t) => {

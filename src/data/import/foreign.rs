@@ -43,7 +43,8 @@ pub const FOREIGN_PAIRS: &[Column] = &[
 /// Where trajectories made by other code are.
 #[derive(Debug, Clone)]
 pub struct ForeignFiles {
-    pub env: EnvKind,
+    /// A built-in env's spec or a foreign one (`import --spec`).
+    pub spec: EnvSpec,
     pub steps: PathBuf,
     pub episodes: Option<PathBuf>,
     pub pairs: Option<PathBuf>,
@@ -58,14 +59,142 @@ pub fn from_files(
     args: &[String],
     force: bool,
 ) -> Result<ImportSummary> {
-    let spec = files.env.scenario().spec().clone();
-    let dims = Dims {
+    let spec = &files.spec;
+    spec.validate()
+        .map_err(|e| DataError::new(&files.steps, format!("env spec '{}': {e}", spec.name)))?;
+    let dims = dims_of(spec);
+    let steps = read_table(&files.steps, FOREIGN_STEPS, dims)?;
+    let read = |p: &Option<PathBuf>, columns| p.as_ref().map(|p| read_table(p, columns, dims));
+    let episodes = read(&files.episodes, FOREIGN_EPISODES).transpose()?;
+    let pairs = read(&files.pairs, FOREIGN_PAIRS).transpose()?;
+    let mut parents = vec![file_parent(&files.steps)?];
+    for p in [&files.episodes, &files.pairs].into_iter().flatten() {
+        parents.push(file_parent(p)?);
+    }
+    let lineage = LineageStep::new("import", args, None, parents);
+    from_tables(
+        spec,
+        (steps, episodes, pairs),
+        &files.source,
+        lineage,
+        (out, force),
+    )
+}
+
+fn dims_of(spec: &EnvSpec) -> Dims {
+    Dims {
         agents: spec.num_agents(),
         obs_dim: spec.max_obs_dim(),
+    }
+}
+
+/// Episodes recorded in memory (Python's `mpeds.record`): `[E, T, agents, obs_dim]`
+/// observations (each agent's zero-padded to the widest), `[E, T, agents]` actions
+/// and per-agent rewards, `[E, agents, obs_dim]` final observations, and each
+/// episode's source, policy and seed.
+#[derive(Debug, Clone, Default)]
+pub struct Recorded {
+    pub obs: Vec<f32>,
+    pub actions: Vec<u8>,
+    pub rewards: Vec<f32>,
+    pub final_obs: Vec<f32>,
+    pub source: Vec<String>,
+    pub policy: Vec<String>,
+    pub seed: Vec<u64>,
+}
+
+/// Build a dataset from episodes recorded in memory, with the checks of
+/// [`from_files`]; `lineage` says how they were made. Errors name `out`.
+pub fn from_recorded(
+    spec: &EnvSpec,
+    rec: Recorded,
+    lineage: LineageStep,
+    out: &Path,
+    force: bool,
+) -> Result<ImportSummary> {
+    spec.validate()
+        .map_err(|e| DataError::new(out, format!("env spec '{}': {e}", spec.name)))?;
+    let dims = dims_of(spec);
+    let (n, d, h) = (dims.agents, dims.obs_dim, spec.horizon);
+    let episodes = rec.source.len();
+    let rows = episodes * h;
+    let sizes = [
+        (rec.obs.len(), rows * n * d, "observations"),
+        (rec.actions.len(), rows * n, "actions"),
+        (rec.rewards.len(), rows * n, "rewards"),
+        (rec.final_obs.len(), episodes * n * d, "final observations"),
+        (rec.policy.len(), episodes, "policies"),
+        (rec.seed.len(), episodes, "seeds"),
+    ];
+    if let Some((got, want, what)) = sizes.into_iter().find(|(got, want, _)| got != want) {
+        return bad(
+            out,
+            format!("{got} {what} for {episodes} episodes of {h} steps (expected {want})"),
+        );
+    }
+    let in_memory = |batch: RecordBatch, present: &[&str]| Table {
+        batch,
+        path: out.to_path_buf(),
+        extra: Vec::new(),
+        present: present.iter().map(|c| c.to_string()).collect(),
     };
+    let steps_schema = col::arrow_schema(FOREIGN_STEPS, dims);
+    let null = |i: usize| arrow::array::new_null_array(steps_schema.field(i).data_type(), rows);
+    let ids: Vec<u32> = (0..episodes as u32).collect();
+    let steps = RecordBatch::try_new(
+        steps_schema.clone(),
+        vec![
+            Arc::new(UInt32Array::from_iter_values(
+                ids.iter().flat_map(|&e| std::iter::repeat_n(e, h)),
+            )),
+            Arc::new(arrow::array::UInt16Array::from_iter_values(
+                (0..rows).map(|r| (r % h) as u16),
+            )),
+            Arc::new(fsl(Arc::new(Float32Array::from(rec.obs)), DataType::Float32, n * d)),
+            Arc::new(fsl(
+                Arc::new(arrow::array::UInt8Array::from(rec.actions)),
+                DataType::UInt8,
+                n,
+            )),
+            null(4),
+            Arc::new(fsl(Arc::new(Float32Array::from(rec.rewards)), DataType::Float32, n)),
+            null(6),
+        ],
+    )
+    .map_err(|e| DataError::new(out, e))?;
+    let eps = RecordBatch::try_new(
+        col::arrow_schema(FOREIGN_EPISODES, dims),
+        vec![
+            Arc::new(UInt32Array::from(ids)),
+            Arc::new(arrow::array::StringArray::from(rec.source)),
+            Arc::new(arrow::array::StringArray::from(rec.policy)),
+            Arc::new(arrow::array::UInt64Array::from(rec.seed)),
+            Arc::new(fsl(
+                Arc::new(Float32Array::from(rec.final_obs)),
+                DataType::Float32,
+                n * d,
+            )),
+        ],
+    )
+    .map_err(|e| DataError::new(out, e))?;
+    let steps = in_memory(steps, &[col::TRUE_AGENT_REWARD]);
+    let eps = in_memory(eps, &[col::SOURCE, col::POLICY, col::SEED, col::FINAL_OBS]);
+    from_tables(spec, (steps, Some(eps), None), "recorded", lineage, (out, force))
+}
+
+/// The core of [`from_files`] and [`from_recorded`]: canonical tables from the
+/// foreign columns, checked, and written.
+fn from_tables(
+    spec: &EnvSpec,
+    (steps_table, eps_table, pairs_table): (Table, Option<Table>, Option<Table>),
+    default_source: &str,
+    lineage: LineageStep,
+    (out, force): (&Path, bool),
+) -> Result<ImportSummary> {
+    let h = spec.horizon;
+    let dims = dims_of(spec);
     let (n, d) = (dims.agents, dims.obs_dim);
     let mut summary = ImportSummary::default();
-    let steps_table = read_table(&files.steps, FOREIGN_STEPS, dims)?;
     steps_table.dropped_columns(&mut summary.dropped_columns);
     let path = steps_table.path.clone();
     for c in [col::TRUE_REWARD, col::TRUE_AGENT_REWARD, NEXT_OBS] {
@@ -76,17 +205,17 @@ pub fn from_files(
         steps_table.has(col::TRUE_AGENT_REWARD),
     );
     if !has_team && !has_agent {
-        return bad(&path, "needs a reward: a 'true_agent_reward' column (one per agent) or 'true_reward' (the team's, spread and reference only)");
+        return bad(&path, "needs a reward: a 'true_agent_reward' column (one per agent) or 'true_reward' (the team's, for envs whose agents share it)");
     }
-    if !has_agent && matches!(spec.team, TeamReturn::MeanOverFirst(_)) {
+    if !has_agent && spec.team != TeamReturn::MeanOverAgents {
         return bad(
             &path,
-            format!("{}: the team reward alone does not give the prey's reward; add a 'true_agent_reward' column (one per agent)", spec.name),
+            format!("{}: the team reward alone does not give each agent's reward under its team rule; add a 'true_agent_reward' column (one per agent)", spec.name),
         );
     }
     let steps = sort_steps(&steps_table.batch, &path)?;
-    let ranges = episode_ranges(&steps, &path)?;
-    check_actions(&steps, &spec, &path)?;
+    let ranges = episode_ranges(&steps, h, &path)?;
+    check_actions(&steps, spec, &path)?;
     let rows = steps.num_rows();
     let get = |name: &str| steps.column_by_name(name).expect("canonical");
 
@@ -131,17 +260,12 @@ pub fn from_files(
     let known: HashSet<u32> = ids.iter().copied().collect();
 
     // The optional episodes file: final_obs, source, policy, seed by episode id.
-    let eps_table = match &files.episodes {
-        Some(p) => {
-            let t = read_table(p, FOREIGN_EPISODES, dims)?;
-            for c in [col::SOURCE, col::POLICY, col::SEED, col::FINAL_OBS] {
-                t.require_full(c)?;
-            }
-            t.dropped_columns(&mut summary.dropped_columns);
-            Some(t)
+    if let Some(t) = &eps_table {
+        for c in [col::SOURCE, col::POLICY, col::SEED, col::FINAL_OBS] {
+            t.require_full(c)?;
         }
-        None => None,
-    };
+        t.dropped_columns(&mut summary.dropped_columns);
+    }
     let mut row_of: HashMap<u32, usize> = HashMap::new();
     if let Some(t) = &eps_table {
         for (i, &e) in t.ids(col::EPISODE).iter().enumerate() {
@@ -181,7 +305,7 @@ pub fn from_files(
         ranges
             .iter()
             .flat_map(|&(_, start)| {
-                let last = start + EPISODE_LEN - 1;
+                let last = start + h - 1;
                 v[last * n * d..(last + 1) * n * d].iter().copied()
             })
             .collect()
@@ -206,7 +330,7 @@ pub fn from_files(
             None => vec![default.to_string(); ids.len()],
         }
     };
-    let sources = strings(col::SOURCE, &files.source);
+    let sources = strings(col::SOURCE, default_source);
     let policies = strings(col::POLICY, "imported");
     let seeds: Vec<u64> = match from_file(col::SEED) {
         Some(t) => {
@@ -220,7 +344,7 @@ pub fn from_files(
     let mut returns = vec![0f32; ids.len()];
     let mut agent_returns = vec![0f32; ids.len() * n];
     for (k, &(_, start)) in ranges.iter().enumerate() {
-        for r in start..start + EPISODE_LEN {
+        for r in start..start + h {
             returns[k] += team[r];
             for a in 0..n {
                 agent_returns[k * n + a] += agent_rewards[r * n + a];
@@ -237,7 +361,7 @@ pub fn from_files(
         seed: seeds,
         stream_episode: ids.iter().map(|&e| e as u64).collect(),
         origin_episode: ids.clone(),
-        length: vec![EPISODE_LEN as u16; c],
+        length: vec![h as u16; c],
         true_return: returns,
         true_agent_return: agent_returns,
         final_obs,
@@ -265,24 +389,18 @@ pub fn from_files(
     )
     .map_err(|e| DataError::new(&path, e))?;
 
-    let pairs = match &files.pairs {
-        Some(p) => Some(foreign_pairs(p, dims, &known, &mut summary)?),
+    let pairs = match pairs_table {
+        Some(t) => Some(foreign_pairs(t, dims, &known, &mut summary)?),
         None => None,
     };
-
-    let mut parents = vec![file_parent(&files.steps)?];
-    for p in [&files.episodes, &files.pairs].into_iter().flatten() {
-        parents.push(file_parent(p)?);
-    }
-    let lineage = vec![LineageStep::new("import", args, None, parents)];
     write_dataset(
-        &spec,
+        spec,
         Canonical {
             episodes,
             steps,
             pairs,
         },
-        lineage,
+        vec![lineage],
         out,
         force,
         summary,
@@ -293,12 +411,12 @@ pub fn from_files(
 /// optional columns are read as given, null where absent (a human's label has no
 /// simulated probability).
 fn foreign_pairs(
-    path: &Path,
+    t: Table,
     dims: Dims,
     known: &HashSet<u32>,
     summary: &mut ImportSummary,
 ) -> Result<RecordBatch> {
-    let t = read_table(path, FOREIGN_PAIRS, dims)?;
+    let path = &t.path;
     t.dropped_columns(&mut summary.dropped_columns);
     let (a, b) = (t.ids(col::A), t.ids(col::B));
     for i in 0..t.batch.num_rows() {

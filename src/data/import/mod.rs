@@ -36,11 +36,12 @@ use super::{
     read_parquet, DataError, Dataset, OutputDir, Result, TableWriter, EPISODES_FILE,
     EPISODES_ROW_GROUP, MANIFEST_FILE, PAIRS_FILE, STEPS_FILE, STEPS_ROW_GROUP,
 };
-use crate::env::{EnvKind, EnvSpec, TeamReturn, EPISODE_LEN};
+use crate::env::{EnvSpec, TeamReturn};
 
 pub use edited::from_edited;
 pub use foreign::{
-    from_files, ForeignFiles, FOREIGN_EPISODES, FOREIGN_PAIRS, FOREIGN_STEPS, NEXT_OBS,
+    from_files, from_recorded, ForeignFiles, Recorded, FOREIGN_EPISODES, FOREIGN_PAIRS, FOREIGN_STEPS,
+    NEXT_OBS,
 };
 
 /// What an import kept and what it left out.
@@ -184,8 +185,8 @@ fn sort_steps(steps: &RecordBatch, path: &Path) -> Result<RecordBatch> {
     take_record_batch(steps, &UInt32Array::from(order)).map_err(|e| DataError::new(path, e))
 }
 
-/// Each episode's row range in sorted steps, checked to be t = 0..EPISODE_LEN-1.
-fn episode_ranges(steps: &RecordBatch, path: &Path) -> Result<Vec<(u32, usize)>> {
+/// Each episode's row range in sorted steps, checked to be t = 0..horizon-1.
+fn episode_ranges(steps: &RecordBatch, horizon: usize, path: &Path) -> Result<Vec<(u32, usize)>> {
     let e = values::<UInt32Type>(steps, col::EPISODE);
     let t = values::<UInt16Type>(steps, col::T);
     let mut out = Vec::new();
@@ -193,7 +194,7 @@ fn episode_ranges(steps: &RecordBatch, path: &Path) -> Result<Vec<(u32, usize)>>
     while start < e.len() {
         let id = e[start];
         let end = (start..e.len()).find(|&i| e[i] != id).unwrap_or(e.len());
-        if end - start != EPISODE_LEN || (start..end).any(|i| t[i] as usize != i - start) {
+        if end - start != horizon || (start..end).any(|i| t[i] as usize != i - start) {
             let ts: Vec<u16> = t[start..end].to_vec();
             let shown = if ts.len() > 8 {
                 format!("{:?}…", &ts[..8])
@@ -203,9 +204,9 @@ fn episode_ranges(steps: &RecordBatch, path: &Path) -> Result<Vec<(u32, usize)>>
             return bad(
                 path,
                 format!(
-                    "episode {id} has steps t = {shown} ({} rows); every episode needs t = 0..{} (JaxMARL MPE: 26 transitions)",
+                    "episode {id} has steps t = {shown} ({} rows); every episode needs t = 0..{} (the env's horizon: {horizon} steps)",
                     end - start,
-                    EPISODE_LEN - 1
+                    horizon - 1
                 ),
             );
         }
@@ -221,14 +222,16 @@ fn check_actions(steps: &RecordBatch, spec: &EnvSpec, path: &Path) -> Result<()>
         .expect("canonical")
         .as_fixed_size_list();
     let values = actions.values().as_primitive::<UInt8Type>().values();
-    if let Some(j) = values.iter().position(|&a| a as usize >= spec.num_actions) {
+    let n = spec.num_agents();
+    if let Some(j) = (0..values.len()).find(|&j| values[j] as usize >= spec.actions[j % n]) {
         return bad(
             path,
             format!(
-                "column 'action' row {}: action {} is out of range 0..{} for {}",
-                j / spec.num_agents(),
+                "column 'action' row {}: action {} of agent {} is out of range 0..{} for {}",
+                j / n,
                 values[j],
-                spec.num_actions,
+                spec.agents[j % n],
+                spec.actions[j % n],
                 spec.name
             ),
         );
@@ -282,12 +285,13 @@ fn keep_pairs(pairs: &RecordBatch, keep: &HashSet<u32>, path: &Path) -> Result<(
     Ok((batch, dropped))
 }
 
-/// Check what `verify` checks of episodes against their steps: 26 steps each (done by
-/// [`episode_ranges`]), Σ true_reward = true_return, unique ids in the order of steps.
+/// Check what `verify` checks of episodes against their steps: `horizon` steps each
+/// (done by [`episode_ranges`]), Σ true_reward = true_return, unique ids in the order
+/// of steps.
 fn check_returns(
     episodes: &RecordBatch,
     steps: &RecordBatch,
-    ranges: &[(u32, usize)],
+    (ranges, horizon): (&[(u32, usize)], usize),
     path: &Path,
 ) -> Result<()> {
     let ids = episodes
@@ -308,16 +312,16 @@ fn check_returns(
         .as_primitive::<Float32Type>();
     for (i, &(id, start)) in ranges.iter().enumerate() {
         debug_assert_eq!(ids.value(i), id);
-        if lens.value(i) as usize != EPISODE_LEN {
+        if lens.value(i) as usize != horizon {
             return bad(
                 path,
                 format!(
-                    "episode {id} has length {}, expected {EPISODE_LEN}",
+                    "episode {id} has length {}, expected {horizon}",
                     lens.value(i)
                 ),
             );
         }
-        let sum: f32 = rew.values()[start..start + EPISODE_LEN].iter().sum();
+        let sum: f32 = rew.values()[start..start + horizon].iter().sum();
         let r = rets.value(i);
         if (sum - r).abs() > 1e-4 * sum.abs().max(r.abs()).max(1.0) {
             return bad(
@@ -394,7 +398,7 @@ fn write_dataset(
     m.lineage = lineage;
     m.write(&dir.file(MANIFEST_FILE))?;
     summary.path = dir.commit()?.display().to_string();
-    summary.env = spec.name.into();
+    summary.env = spec.name.clone();
     summary.episodes = m.counts.episodes;
     summary.steps = m.counts.steps;
     summary.pairs = m.counts.pairs;

@@ -1,6 +1,7 @@
 //! The trainer's settings: [`Config`], its per-env defaults and its checks.
 
 use super::*;
+use crate::env::EnvSpec;
 
 /// Every hyper-parameter of a reward-model run; saved into the model card. Defaults
 /// ([`Config::for_env`]) are the reference code's (`train/reward_model.py`,
@@ -98,16 +99,20 @@ impl Config {
     /// reward is a sum over adversaries of a contact indicator, one step on and the
     /// next off, which the per-agent decomposition matches and the smoothness term
     /// fights (docs/measurements.md has the sweep).
-    pub fn for_env(env: EnvKind) -> Config {
-        let (model, input, hidden, alpha) = match env {
-            EnvKind::Spread => (ModelKind::Mlp, InputKind::Joint, 128, 1.0),
-            // Not tuned: the paper's settings for its cooperative envs.
-            EnvKind::Reference
-            | EnvKind::Simple
-            | EnvKind::Push
-            | EnvKind::Adversary
-            | EnvKind::Crypto => (ModelKind::Mlp, InputKind::Joint, 64, 1.0),
-            EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper => {
+    pub fn for_env(env: &EnvSpec) -> Config {
+        let (model, input, hidden, alpha) = match env.kind {
+            Some(EnvKind::Spread) => (ModelKind::Mlp, InputKind::Joint, 128, 1.0),
+            // Not tuned: the paper's settings for its cooperative envs (and a foreign
+            // spec's).
+            None
+            | Some(
+                EnvKind::Reference
+                | EnvKind::Simple
+                | EnvKind::Push
+                | EnvKind::Adversary
+                | EnvKind::Crypto,
+            ) => (ModelKind::Mlp, InputKind::Joint, 64, 1.0),
+            Some(EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper) => {
                 (ModelKind::Mlp, InputKind::PerAgent, 64, 0.0)
             }
         };
@@ -133,7 +138,7 @@ impl Config {
             ensemble: 1,
             normalize_input: false,
             actions: true,
-            distances: Some(env.scenario().spec().relative_positions),
+            distances: Some(env.relative_positions),
         }
     }
 

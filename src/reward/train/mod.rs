@@ -30,7 +30,7 @@ use crate::data::manifest::{dataset_parent, LineageStep, Parent};
 use crate::data::pairs::{load_pairs, Pairs};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset, OutputDir, PAIRS_FILE};
-use crate::env::{check_actions, EnvKind, RelativePositions, EPISODE_LEN};
+use crate::env::{check_actions, EnvKind, RelativePositions};
 use crate::nn::{bradley_terry, step_smoothness, variance};
 use crate::reward::input::InputNorm;
 use crate::reward::linear;
@@ -281,6 +281,7 @@ pub fn train_dataset(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::EPISODE_LEN;
     use crate::scaffold::assert_refused;
 
     /// Spread's defaults without the distances: the synthetic observations here are a
@@ -288,13 +289,14 @@ mod tests {
     fn synthetic() -> Config {
         Config {
             distances: None,
-            ..Config::for_env(EnvKind::Spread)
+            ..Config::for_env(EnvKind::Spread.scenario().spec())
         }
     }
 
     fn tiny(episodes: usize) -> (StepTensors, Pairs) {
         let data = StepTensors {
             episodes,
+            horizon: EPISODE_LEN,
             agents: 2,
             obs_dim: 3,
             ids: (0..episodes as u32).collect(),
@@ -339,6 +341,7 @@ mod tests {
         let rows = episodes * EPISODE_LEN;
         let data = StepTensors {
             episodes,
+            horizon: EPISODE_LEN,
             agents: 2,
             obs_dim: 3,
             ids: (0..episodes as u32).collect(),
@@ -474,7 +477,7 @@ mod tests {
         let all: Vec<u32> = (0..48).collect();
         let rewards = predict(&single.net, &single.layout, &data, &all);
         let mut returns = Vec::new();
-        episode_returns(&rewards, 1, &mut returns);
+        episode_returns(&rewards, EPISODE_LEN, 1, &mut returns);
         assert_eq!(ensemble_predictions(&members, &data), (rewards, returns));
     }
 
@@ -524,7 +527,7 @@ mod tests {
     #[test]
     fn every_invalid_setting_is_refused_by_name() {
         assert_refused(
-            &Config::for_env(EnvKind::Tag),
+            &Config::for_env(EnvKind::Tag.scenario().spec()),
             Config::validate,
             &[
                 (|c| c.hidden = 0, "--hidden"),

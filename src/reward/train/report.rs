@@ -29,7 +29,12 @@ pub fn report(
     let all: Vec<u32> = (0..data.episodes as u32).collect();
     let rewards = predict(&fitted.net, &fitted.layout, data, &all);
     let mut pred = Vec::new();
-    episode_returns(&rewards, fitted.layout.outputs_per_step(), &mut pred);
+    episode_returns(
+        &rewards,
+        fitted.layout.horizon,
+        fitted.layout.outputs_per_step(),
+        &mut pred,
+    );
     let best = fitted
         .history
         .iter()

@@ -25,7 +25,7 @@ use super::update::{q_header, Learner, Replay, UpdateConfig};
 use crate::data::manifest::{dataset_parent, file_parent, Parent};
 use crate::data::tensor::{load_steps, StepTensors};
 use crate::data::{DataError, Dataset, OutputDir};
-use crate::env::{check_actions, EnvKind, EPISODE_LEN};
+use crate::env::{EnvKind, EnvSpec};
 use crate::nn::{self, Mlp, NnError, Params};
 use crate::policy::bc::BcPolicy;
 use crate::policy::q::SUPPORT_DIR;
@@ -76,9 +76,10 @@ pub struct Config {
 }
 
 impl Config {
-    /// The reference code's settings for `env`.
-    pub fn for_env(env: EnvKind) -> Config {
-        let tag = env.is_tag();
+    /// The reference code's settings for `env` (a foreign spec's are the cooperative
+    /// envs').
+    pub fn for_env(env: &EnvSpec) -> Config {
+        let tag = env.kind.is_some_and(EnvKind::is_tag);
         Config {
             updates: 10_000,
             learner: UpdateConfig {
@@ -160,15 +161,15 @@ pub fn team_rewards(
     cfg: &Config,
     pred: &[f32],
     log_probs: &[f32],
-    agents: usize,
-    num_actions: usize,
+    actions: &[usize],
 ) -> (Vec<f32>, RewardStats) {
+    let agents = actions.len();
     let steps = pred.len().max(1) as f64;
     let mean = pred.iter().map(|&r| r as f64).sum::<f64>() / steps;
     let var = pred.iter().map(|&r| (r as f64 - mean).powi(2)).sum::<f64>() / steps;
     // A constant predictor carries no information; keep it finite rather than divide by 0.
     let std = var.sqrt().max(1e-8);
-    let log_uniform = (num_actions as f32).ln();
+    let log_uniform: Vec<f32> = actions.iter().map(|&a| (a as f32).ln()).collect();
     let (mut kl_sum, mut clipped) = (0.0f64, 0usize);
     let rewards: Vec<f32> = pred
         .iter()
@@ -176,7 +177,7 @@ pub fn team_rewards(
         .map(|(&r, lp)| {
             let z = ((r as f64 - mean) / std) as f32;
             let mut team = 0.0;
-            for &l in lp {
+            for (&l, &log_uniform) in lp.iter().zip(&log_uniform) {
                 let raw = cfg.beta * (l + log_uniform);
                 let kl = raw.clamp(cfg.kl_clip.0, cfg.kl_clip.1);
                 clipped += (raw >= cfg.kl_clip.1) as usize;
@@ -206,33 +207,34 @@ pub fn train(
     data: &StepTensors,
     rewards: &[f32],
     support: Option<Vec<u64>>,
-    num_actions: usize,
+    spec: &EnvSpec,
     cfg: &Config,
     report: &mut dyn FnMut(u64, f32),
 ) -> Result<(Mlp, u64, f32)> {
     cfg.validate().map_err(TrainError::Config)?;
-    let (n, d) = (data.agents, data.obs_dim);
+    let (n, d, h) = (data.agents, data.obs_dim, data.horizon);
     let bad = |msg: String| Err(TrainError::Config(msg));
     if data.episodes == 0 {
         return bad("no episodes to fine-tune on".into());
     }
-    if rewards.len() != data.episodes * EPISODE_LEN {
+    if rewards.len() != data.episodes * h {
         return bad(format!(
             "{} team rewards for {} steps",
             rewards.len(),
-            data.episodes * EPISODE_LEN
+            data.episodes * h
         ));
     }
-    check_actions(&data.actions, num_actions).map_err(TrainError::Config)?;
+    spec.check_actions(&data.actions).map_err(TrainError::Config)?;
     let mut rng = Rng::stream(cfg.seed, 0);
-    let mut learner = Learner::new(&cfg.learner, n, d, num_actions, &mut rng);
-    let mut replay = Replay::new(data.episodes, n, d);
-    let per_ep = EPISODE_LEN * n * d;
+    let mut learner = Learner::new(&cfg.learner, n, d, spec.num_actions(), h, &mut rng)
+        .with_action_counts(&spec.actions);
+    let mut replay = Replay::new(data.episodes, n, d, h);
+    let per_ep = h * n * d;
     for e in 0..data.episodes {
         replay.push(
             &data.obs[e * per_ep..(e + 1) * per_ep],
-            &data.actions[e * EPISODE_LEN * n..(e + 1) * EPISODE_LEN * n],
-            &rewards[e * EPISODE_LEN..(e + 1) * EPISODE_LEN],
+            &data.actions[e * h * n..(e + 1) * h * n],
+            &rewards[e * h..(e + 1) * h],
         );
     }
     if let Some(masks) = support {
@@ -278,7 +280,7 @@ pub struct SupportCard {
 /// (`reference_dir`) goes to `support/`, so the checkpoint acts within its support.
 pub fn save_checkpoint(
     dir: &Path,
-    kind: EnvKind,
+    spec: &EnvSpec,
     net: &Mlp,
     cfg: &Config,
     summary: &TrainSummary,
@@ -304,7 +306,7 @@ pub fn save_checkpoint(
     }
     let card = Card {
         header: q_header(
-            kind,
+            spec,
             net,
             "mpeds vdn finetune (offline VDN, double-Q, standardised learned reward + β·(log π_ref + log|A|))",
         ),
@@ -330,10 +332,10 @@ pub fn finetune_dir(
 ) -> Result<TrainSummary> {
     cfg.validate().map_err(TrainError::Config)?;
     let ds = Dataset::open(dataset)?;
-    let kind = ds.env();
+    let spec = ds.spec().clone();
     let model = RewardModel::load(reward_model)?;
     model.check_fits(&ds)?;
-    let policy = BcPolicy::load(reference, kind, false).map_err(TrainError::Config)?;
+    let policy = BcPolicy::load(reference, &spec, false).map_err(TrainError::Config)?;
     let data = load_steps(&ds, false)?;
     if data.episodes == 0 {
         return Err(DataError::new(dataset, "the dataset has no episodes").into());
@@ -343,18 +345,24 @@ pub fn finetune_dir(
         .score(&data)
         .map_err(|e| DataError::new(ds.path(crate::data::STEPS_FILE), e))?;
     let (log_probs, masks) = policy
-        .log_probs_and_support(&data.obs, &data.actions, cfg.support_threshold)
+        .log_probs_and_support(
+            &data.obs,
+            &data.actions,
+            data.horizon,
+            cfg.support_threshold,
+        )
         .map_err(TrainError::Config)?;
-    let num_actions = kind.scenario().spec().num_actions;
-    let (rewards, stats) = team_rewards(cfg, &pred, &log_probs, data.agents, num_actions);
-    let support = (cfg.support_threshold > 0.0).then_some(masks);
+    let (rewards, stats) = team_rewards(cfg, &pred, &log_probs, &spec.actions);
+    // Agents with fewer actions than the padded width bootstrap from their own only:
+    // each mask holds at least its agent's actions.
+    let support = (cfg.support_threshold > 0.0 || spec.heterogeneous_actions()).then_some(masks);
     let parents = vec![
         dataset_parent(Some("dataset"), dataset)?,
         file_parent(Some("reward_model"), reward_model, nn::WEIGHTS_FILE)?,
         file_parent(Some("reference"), reference, nn::WEIGHTS_FILE)?,
     ];
     let dir = OutputDir::create(out, force)?;
-    let (net, updates, loss) = train(&data, &rewards, support, num_actions, cfg, report)?;
+    let (net, updates, loss) = train(&data, &rewards, support, &spec, cfg, report)?;
     let summary = TrainSummary {
         episodes: data.episodes,
         updates,
@@ -362,7 +370,7 @@ pub fn finetune_dir(
         reward: stats,
         seconds: start.elapsed().as_secs_f64(),
     };
-    save_checkpoint(&dir.tmp, kind, &net, cfg, &summary, parents, reference)?;
+    save_checkpoint(&dir.tmp, &spec, &net, cfg, &summary, parents, reference)?;
     dir.commit()?;
     Ok(summary)
 }
@@ -375,7 +383,7 @@ mod tests {
     fn team_reward_standardises_and_clips() {
         let cfg = Config {
             beta: 1.0,
-            ..Config::for_env(EnvKind::Spread)
+            ..Config::for_env(EnvKind::Spread.scenario().spec())
         };
         // two steps, two agents; predictions ±1 → z = ±1
         let pred = [1.0, -1.0];
@@ -383,7 +391,7 @@ mod tests {
         // agent terms: at uniform → 0; certain (log 1 = 0) → log 5 = 1.61, clipped to 1;
         // very unlikely → clipped to −10
         let lp = [uniform, 0.0, -100.0, uniform];
-        let (r, stats) = team_rewards(&cfg, &pred, &lp, 2, 5);
+        let (r, stats) = team_rewards(&cfg, &pred, &lp, &[5, 5]);
         assert!(
             (r[0] - (2.0 * (1.0 + 1.0) + 0.0 + 1.0)).abs() < 1e-5,
             "{r:?}"
@@ -404,7 +412,7 @@ mod tests {
             (EnvKind::Tag, 10.0, 0.9),
             (EnvKind::TagPaper, 10.0, 0.9),
         ] {
-            let cfg = Config::for_env(env);
+            let cfg = Config::for_env(env.scenario().spec());
             assert_eq!(
                 (cfg.beta, cfg.support_threshold),
                 (beta, support),
@@ -416,8 +424,8 @@ mod tests {
 
     #[test]
     fn constant_prediction_stays_finite() {
-        let cfg = Config::for_env(EnvKind::Spread);
-        let (r, _) = team_rewards(&cfg, &[3.0; 4], &[-1.0; 12], 3, 5);
+        let cfg = Config::for_env(EnvKind::Spread.scenario().spec());
+        let (r, _) = team_rewards(&cfg, &[3.0; 4], &[-1.0; 12], &[5, 5, 5]);
         assert!(r.iter().all(|v| v.is_finite()));
     }
 }

@@ -224,7 +224,7 @@ pub fn save_checkpoint(
 ) -> Result<(), NnError> {
     let card = Card {
         header: q_header(
-            kind,
+            kind.scenario().spec(),
             net,
             "mpeds vdn train (online VDN, double-Q, ground-truth reward)",
         ),
@@ -247,7 +247,7 @@ impl InitialNetwork {
     /// Reads a `vdn train` checkpoint for `kind`; a fine-tuned one (whose greedy action
     /// is tied to a BC support) is refused.
     pub fn load(dir: &Path, kind: EnvKind) -> Result<InitialNetwork> {
-        let policy = QPolicy::load(dir, kind).map_err(TrainError::Config)?;
+        let policy = QPolicy::load(dir, kind.scenario().spec()).map_err(TrainError::Config)?;
         if policy.support.is_some() {
             return Err(TrainError::Config(format!(
                 "--init {}: a fine-tuned checkpoint (its greedy action is tied to a BC support); continue from a `vdn train` checkpoint",
@@ -283,9 +283,9 @@ pub fn train(
     }
     let start = std::time::Instant::now();
     let spec = kind.scenario().spec().clone();
-    let (n, d, na) = (spec.num_agents(), spec.max_obs_dim(), spec.num_actions);
+    let (n, d, na) = (spec.num_agents(), spec.max_obs_dim(), spec.num_actions());
     let mut rng = Rng::stream(cfg.seed, 0);
-    let mut learner = Learner::new(&cfg.learner, n, d, na, &mut rng);
+    let mut learner = Learner::new(&cfg.learner, n, d, na, spec.horizon, &mut rng);
     let mut parents = Vec::new();
     if let Some(init) = init {
         if init.net.sizes() != learner.online.sizes() {
@@ -300,7 +300,7 @@ pub fn train(
         learner.target.copy_from(&init.net);
         parents.push(init.source);
     }
-    let mut replay = Replay::new(cfg.buffer_episodes, n, d);
+    let mut replay = Replay::new(cfg.buffer_episodes, n, d, spec.horizon);
     let mut sample_rng = Rng::stream(cfg.seed, 1);
     let (mut env_steps, mut updates, mut episodes, mut guided_episodes) = (0u64, 0u64, 0u64, 0u64);
     let mut thresholds: Vec<f32> = save_at.to_vec();
@@ -485,7 +485,9 @@ pub fn train_dir(
 ) -> Result<TrainSummary> {
     cfg.validate().map_err(TrainError::Config)?;
     let guide = match &cfg.guide {
-        Some(spec) => Some(crate::policy::load(spec, kind).map_err(TrainError::Config)?),
+        Some(spec) => Some(
+            crate::policy::load(spec, kind.scenario().spec()).map_err(TrainError::Config)?,
+        ),
         None => None,
     };
     let init = match &cfg.init {

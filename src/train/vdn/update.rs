@@ -10,7 +10,7 @@ use std::ops::Range;
 use ndarray::{s, Array2, Array3};
 use serde::{Deserialize, Serialize};
 
-use crate::env::{EnvKind, EPISODE_LEN};
+use crate::env::EnvSpec;
 use crate::nn::{argmax_rows, shard_ranges, Adam, Mlp, MlpTape, MlpWorkspace, Params, Shards};
 use crate::policy::q::{masked_argmax, CARD_KIND};
 use crate::rng::Rng;
@@ -112,16 +112,19 @@ pub struct Replay {
     next: usize,
     ep_obs: usize,
     ep_act: usize,
+    /// Steps per episode.
+    horizon: usize,
 }
 
 impl Replay {
-    pub fn new(capacity: usize, agents: usize, obs_dim: usize) -> Self {
-        let ep_obs = EPISODE_LEN * agents * obs_dim;
-        let ep_act = EPISODE_LEN * agents;
+    pub fn new(capacity: usize, agents: usize, obs_dim: usize, horizon: usize) -> Self {
+        let ep_obs = horizon * agents * obs_dim;
+        let ep_act = horizon * agents;
         Replay {
             obs: vec![0.0; capacity * ep_obs],
             actions: vec![0; capacity * ep_act],
-            rewards: vec![0.0; capacity * EPISODE_LEN],
+            rewards: vec![0.0; capacity * horizon],
+            horizon,
             support: Vec::new(),
             capacity,
             len: 0,
@@ -145,7 +148,8 @@ impl Replay {
         let k = self.next;
         self.obs[k * self.ep_obs..(k + 1) * self.ep_obs].copy_from_slice(obs);
         self.actions[k * self.ep_act..(k + 1) * self.ep_act].copy_from_slice(actions);
-        self.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN].copy_from_slice(rewards);
+        let h = self.horizon;
+        self.rewards[k * h..(k + 1) * h].copy_from_slice(rewards);
         self.next = (self.next + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
@@ -188,6 +192,10 @@ pub struct Learner {
     cfg: UpdateConfig,
     agents: usize,
     obs_dim: usize,
+    horizon: usize,
+    /// Each agent's action count: the conservative penalty's log-sum-exp runs over
+    /// an agent's own actions only.
+    counts: Vec<usize>,
     /// Each shard's range of the batch's episodes (fixed: every batch has
     /// `batch_episodes`).
     ranges: Vec<Range<usize>>,
@@ -200,6 +208,7 @@ impl Learner {
         agents: usize,
         obs_dim: usize,
         num_actions: usize,
+        horizon: usize,
         rng: &mut Rng,
     ) -> Self {
         let mut sizes = vec![obs_dim + agents];
@@ -212,15 +221,15 @@ impl Learner {
             let episodes = ranges[i].len();
             // Rows t = 0..25 only: the final observation follows the terminal
             // transition, which never bootstraps, so no network ever needs to see it.
-            let rows = episodes * EPISODE_LEN * agents;
+            let rows = episodes * horizon * agents;
             ShardState {
                 input: Array2::zeros((rows, obs_dim + agents)),
                 tape: MlpTape::default(),
                 target_ws: MlpWorkspace::default(),
                 d_q: Array2::zeros((rows, num_actions)),
                 greedy: vec![0; rows],
-                actions: Array3::zeros((episodes, EPISODE_LEN, agents)),
-                rewards: Array2::zeros((episodes, EPISODE_LEN)),
+                actions: Array3::zeros((episodes, horizon, agents)),
+                rewards: Array2::zeros((episodes, horizon)),
                 grads: online.zeros_like(),
             }
         });
@@ -232,9 +241,17 @@ impl Learner {
             cfg: cfg.clone(),
             agents,
             obs_dim,
+            horizon,
+            counts: vec![num_actions; agents],
             ranges,
             shards,
         }
+    }
+
+    /// Agent i has `counts[i]` of the network's actions.
+    pub fn with_action_counts(mut self, counts: &[usize]) -> Self {
+        self.counts = counts.to_vec();
+        self
     }
 
     /// One double-Q TD update on the replay episodes `picks` (a batch of
@@ -247,9 +264,10 @@ impl Learner {
             self.cfg.batch_episodes,
             "one batch of episodes"
         );
-        let inv = 1.0 / (picks.len() * EPISODE_LEN) as f32;
+        assert_eq!(replay.horizon, self.horizon, "the replay's episodes are the learner's");
+        let inv = 1.0 / (picks.len() * self.horizon) as f32;
         let (online, target, ranges) = (&self.online, &self.target, &self.ranges);
-        let (cfg, n, d) = (&self.cfg, self.agents, self.obs_dim);
+        let (cfg, n, d, counts) = (&self.cfg, self.agents, self.obs_dim, &self.counts);
         let losses = self.shards.run(|i, shard| {
             shard.td_gradient(
                 online,
@@ -257,8 +275,8 @@ impl Learner {
                 cfg,
                 replay,
                 &picks[ranges[i].clone()],
-                n,
-                d,
+                (n, d),
+                counts,
                 inv,
             )
         });
@@ -282,11 +300,11 @@ impl ShardState {
         cfg: &UpdateConfig,
         replay: &Replay,
         picks: &[usize],
-        n: usize,
-        d: usize,
+        (n, d): (usize, usize),
+        counts: &[usize],
         inv: f32,
     ) -> f64 {
-        let steps = EPISODE_LEN;
+        let steps = replay.horizon;
         // input rows (episode, t, agent): observation then one-hot agent id
         {
             let input = self.input.as_slice_mut().expect("contiguous");
@@ -303,7 +321,7 @@ impl ShardState {
                     .slice_mut(s![b, ..])
                     .as_slice_mut()
                     .expect("contiguous")
-                    .copy_from_slice(&replay.rewards[k * EPISODE_LEN..(k + 1) * EPISODE_LEN]);
+                    .copy_from_slice(&replay.rewards[k * steps..(k + 1) * steps]);
             }
         }
         // One online forward covers Q(o_t) and, for double Q, argmax Q(o_{t+1}).
@@ -324,14 +342,14 @@ impl ShardState {
         self.d_q.fill(0.0);
         let mut loss = 0.0f64;
         for b in 0..picks.len() {
-            for t in 0..EPISODE_LEN {
+            for t in 0..steps {
                 let row = |t: usize, i: usize| (b * steps + t) * n + i;
                 let (mut q_taken, mut q_next) = (0.0f32, 0.0f32);
                 for i in 0..n {
                     q_taken += q[[row(t, i), self.actions[[b, t, i]] as usize]];
                 }
                 // The 26th transition ends the episode: no bootstrap (JaxMARL's done).
-                if t + 1 < EPISODE_LEN {
+                if t + 1 < steps {
                     for i in 0..n {
                         q_next += q_target[[row(t + 1, i), self.greedy[row(t + 1, i)]]];
                     }
@@ -345,7 +363,7 @@ impl ShardState {
             }
         }
         if cfg.cql_alpha > 0.0 {
-            loss += self.conservative_penalty(cfg.cql_alpha, picks.len(), n, inv) as f64;
+            loss += self.conservative_penalty(cfg.cql_alpha, picks.len(), counts, inv) as f64;
         }
         self.grads.set_zero();
         online.backward(&mut self.tape, self.d_q.view(), &mut self.grads);
@@ -354,15 +372,18 @@ impl ShardState {
 
     /// Adds α·(logsumexp Q − Q(a_data)) per agent row, averaged like the TD error, to
     /// `d_q`; returns its value scaled as the TD loss is (sum, then × batch·26 later).
-    fn conservative_penalty(&mut self, alpha: f32, episodes: usize, n: usize, inv: f32) -> f32 {
+    fn conservative_penalty(&mut self, alpha: f32, episodes: usize, counts: &[usize], inv: f32) -> f32 {
+        let n = counts.len();
         let q = self.tape.output();
+        let steps = self.actions.dim().1;
         let mut total = 0.0f32;
         for b in 0..episodes {
-            for t in 0..EPISODE_LEN {
+            for t in 0..steps {
                 for i in 0..n {
-                    let r = (b * EPISODE_LEN + t) * n + i;
+                    let r = (b * steps + t) * n + i;
                     let a = self.actions[[b, t, i]] as usize;
                     let row = q.row(r);
+                    let row = row.slice(s![..counts[i]]);
                     let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
                     let z: f32 = row.iter().map(|&v| (v - max).exp()).sum();
                     total += alpha * (max + z.ln() - row[a]);
@@ -383,19 +404,20 @@ const ARCHITECTURE: &str =
 
 /// The header of a `vdn-q` checkpoint (what [`crate::policy::q::QPolicy::load`] checks), for the online
 /// and the offline trainer.
-pub fn q_header(kind: EnvKind, net: &Mlp, trainer: &'static str) -> PolicyHeader {
-    PolicyHeader::new(CARD_KIND, ARCHITECTURE, net.sizes(), kind, trainer)
+pub fn q_header(spec: &EnvSpec, net: &Mlp, trainer: &'static str) -> PolicyHeader {
+    PolicyHeader::new(CARD_KIND, ARCHITECTURE, net.sizes(), spec, trainer)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::EPISODE_LEN;
     use crate::nn::gradcheck::assert_params_close;
 
     /// A replay of `episodes` random episodes (spread's shapes: 3 agents, 18 values).
     fn random_replay(episodes: usize, rng: &mut Rng) -> Replay {
         let (n, d) = (3, 18);
-        let mut replay = Replay::new(episodes, n, d);
+        let mut replay = Replay::new(episodes, n, d, EPISODE_LEN);
         for _ in 0..episodes {
             let obs: Vec<f32> = (0..EPISODE_LEN * n * d)
                 .map(|_| rng.uniform_f32(-1.0, 1.0))
@@ -424,7 +446,7 @@ mod tests {
             .build()
             .unwrap();
         pool.install(|| {
-            let mut learner = Learner::new(&cfg, 3, 18, 5, &mut Rng::new(9));
+            let mut learner = Learner::new(&cfg, 3, 18, 5, EPISODE_LEN, &mut Rng::new(9));
             let losses = (0..10)
                 .map(|u| {
                     let picks: Vec<usize> = (0..7).map(|j| (u * 7 + j * 3) % 40).collect();
