@@ -42,7 +42,14 @@ fn vdn(c: &mut Criterion) {
             shards,
             ..cfg.learner.clone()
         };
-        let mut learner = Learner::new(&learner_cfg, n, d, spec.num_actions(), EPISODE_LEN, &mut Rng::new(1));
+        let mut learner = Learner::new(
+            &learner_cfg,
+            n,
+            d,
+            spec.num_actions(),
+            EPISODE_LEN,
+            &mut Rng::new(1),
+        );
         c.bench_function(name, |b| {
             b.iter(|| {
                 for p in picks.iter_mut() {
@@ -52,7 +59,14 @@ fn vdn(c: &mut Criterion) {
             })
         });
     }
-    let learner = Learner::new(&cfg.learner, n, d, spec.num_actions(), EPISODE_LEN, &mut Rng::new(1));
+    let learner = Learner::new(
+        &cfg.learner,
+        n,
+        d,
+        spec.num_actions(),
+        EPISODE_LEN,
+        &mut Rng::new(1),
+    );
     let mut policy = QPolicy::new(learner.online.clone(), n, d, "bench");
     let obs = &block.obs[..64 * n * d];
     let mut rngs: Vec<Rng> = (0..64).map(Rng::new).collect();

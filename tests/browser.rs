@@ -499,8 +499,83 @@ fn label_by_keyboard_survive_a_kill_and_resume() {
         assert_eq!((row.0, row.1, row.2), (want[q].0, want[q].1, y));
         assert!(row.4 && row.3 == "alice");
     }
+    foreign_env_is_labelled_from_strips(&browser, tmp.path());
     if std::env::var_os("MPEDS_SCREENSHOT").is_some() {
         screenshot(&browser, tmp.path());
+    }
+}
+
+/// The foreign-spec fixture (MPE2's speaker-listener) as a dataset.
+fn import_foreign(dir: &Path) -> PathBuf {
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/foreign/speaker_listener");
+    let out = dir.join("foreign");
+    let status = Command::new(BIN)
+        .arg("import")
+        .arg("--spec")
+        .arg(fixture.join("spec.json"))
+        .arg("--steps")
+        .arg(fixture.join("steps.parquet"))
+        .arg("--episodes")
+        .arg(fixture.join("episodes.parquet"))
+        .arg("-o")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    out
+}
+
+/// A dataset of an env mpeds cannot draw: the page shows action strips and
+/// sparklines, and labels by keyboard as for any other.
+fn foreign_env_is_labelled_from_strips(browser: &Browser, tmp: &Path) {
+    let ds = import_foreign(tmp);
+    let server = Annotate::start(&[ds.to_str().unwrap(), "--annotator", "erin", "--pairs", "2"]);
+    browser.goto(&server.url);
+    let first = browser.wait_for_pair(None);
+    let legend = browser.eval("return document.getElementById('legend').textContent;");
+    assert!(
+        legend.as_str().unwrap().contains("Each band is one agent"),
+        "{legend}"
+    );
+    browser.eval("frame = 12; playing = false; document.getElementById('play').textContent = 'Play'; draw();");
+    if std::env::var_os("MPEDS_SCREENSHOT").is_some() {
+        let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/annotate-foreign.png");
+        std::fs::write(&out, browser.screenshot_png()).unwrap();
+    }
+    browser.key("1");
+    assert_ne!(
+        browser.wait_for_pair(first),
+        first,
+        "moved on to the next pair"
+    );
+    drop(server);
+    let (answers, _) = read_journal(&journal_path(&ds, "erin")).unwrap();
+    assert_eq!(answers.len(), 1);
+}
+
+#[test]
+fn a_foreign_env_is_sent_as_actions_and_observations() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = import_foreign(tmp.path());
+    let server = Annotate::start(&[ds.to_str().unwrap(), "--annotator", "fay", "--pairs", "1"]);
+    let (status, next) = http(server.port, "GET", "/api/next", None);
+    assert_eq!(status, 200);
+    assert_eq!(next["env"], "simple_speaker_listener_v4");
+    assert_eq!(next["agents"], json!(["speaker_0", "listener_0"]));
+    assert_eq!(next["actions"], json!([3, 5]));
+    assert_eq!(next["entities"], json!([]), "no scene to draw");
+    for side in ["left", "right"] {
+        let actions = next[side]["actions"].as_array().unwrap();
+        let obs = next[side]["obs"].as_array().unwrap();
+        assert_eq!(actions.len(), 25);
+        assert!(actions
+            .iter()
+            .all(|a| a[0].as_u64() < Some(3) && a[1].as_u64() < Some(5)));
+        // Every step's observations and the final one, unpadded: 3 + 11 values.
+        assert_eq!(obs.len(), 26);
+        assert!(obs.iter().all(|o| o.as_array().unwrap().len() == 14));
     }
 }
 

@@ -18,8 +18,20 @@ fn mean_team_return(kind: EnvKind, policy: &mut dyn mpeds::policy::Policy) -> f3
 #[test]
 fn heuristics_beat_random_in_every_env() {
     for kind in [EnvKind::Spread, EnvKind::Reference, EnvKind::Tag] {
-        let h = mean_team_return(kind, builtin("heuristic", kind.scenario().spec()).unwrap().unwrap().as_mut());
-        let r = mean_team_return(kind, builtin("random", kind.scenario().spec()).unwrap().unwrap().as_mut());
+        let h = mean_team_return(
+            kind,
+            builtin("heuristic", kind.scenario().spec())
+                .unwrap()
+                .unwrap()
+                .as_mut(),
+        );
+        let r = mean_team_return(
+            kind,
+            builtin("random", kind.scenario().spec())
+                .unwrap()
+                .unwrap()
+                .as_mut(),
+        );
         println!("{kind}: heuristic {h:.2}, random {r:.2}");
         assert!(h > r + 1.0, "{kind}: heuristic {h} vs random {r}");
     }
@@ -29,9 +41,20 @@ fn heuristics_beat_random_in_every_env() {
 fn unilateral_swaps_exactly_one_agent() {
     let kind = EnvKind::Spread;
     let spec = kind.scenario().spec().clone();
-    let main = rollout(kind, builtin("heuristic", kind.scenario().spec()).unwrap().unwrap().as_mut(), 3, 0, 8);
+    let main = rollout(
+        kind,
+        builtin("heuristic", kind.scenario().spec())
+            .unwrap()
+            .unwrap()
+            .as_mut(),
+        3,
+        0,
+        8,
+    );
     let mut uni = Unilateral::new(
-        builtin("heuristic", kind.scenario().spec()).unwrap().unwrap(),
+        builtin("heuristic", kind.scenario().spec())
+            .unwrap()
+            .unwrap(),
         Box::new(RandomPolicy::new(&spec)),
         1,
         &spec,
@@ -52,12 +75,22 @@ fn epsilon_noise_replaces_about_epsilon_of_the_actions() {
     let spec = kind.scenario().spec().clone();
     let clean = rollout(
         kind,
-        builtin("heuristic", kind.scenario().spec()).unwrap().unwrap().as_mut(),
+        builtin("heuristic", kind.scenario().spec())
+            .unwrap()
+            .unwrap()
+            .as_mut(),
         5,
         0,
         500,
     );
-    let mut noisy = EpsilonNoise::new(builtin("heuristic", kind.scenario().spec()).unwrap().unwrap(), &spec, 0.2, Some(0));
+    let mut noisy = EpsilonNoise::new(
+        builtin("heuristic", kind.scenario().spec())
+            .unwrap()
+            .unwrap(),
+        &spec,
+        0.2,
+        Some(0),
+    );
     let ep = rollout(kind, &mut noisy, 5, 0, 500);
     // compare step 0 only (later steps diverge through the dynamics)
     let (mut changed, mut changed_exempt) = (0, 0);
@@ -71,18 +104,53 @@ fn epsilon_noise_replaces_about_epsilon_of_the_actions() {
         (70..130).contains(&changed),
         "{changed} of 500 changed at ε = 0.2"
     );
-    let mut zero = EpsilonNoise::new(builtin("heuristic", kind.scenario().spec()).unwrap().unwrap(), &spec, 0.0, None);
+    let mut zero = EpsilonNoise::new(
+        builtin("heuristic", kind.scenario().spec())
+            .unwrap()
+            .unwrap(),
+        &spec,
+        0.0,
+        None,
+    );
     assert_eq!(
         rollout(kind, &mut zero, 5, 0, 50).actions,
-        rollout(kind, builtin("heuristic", kind.scenario().spec()).unwrap().unwrap().as_mut(), 5, 0, 50).actions
+        rollout(
+            kind,
+            builtin("heuristic", kind.scenario().spec())
+                .unwrap()
+                .unwrap()
+                .as_mut(),
+            5,
+            0,
+            50
+        )
+        .actions
     );
 }
 
 #[test]
 fn rollouts_split_into_blocks_give_the_same_episodes() {
     let kind = EnvKind::Tag;
-    let whole = rollout(kind, builtin("random", kind.scenario().spec()).unwrap().unwrap().as_mut(), 9, 0, 10);
-    let tail = rollout(kind, builtin("random", kind.scenario().spec()).unwrap().unwrap().as_mut(), 9, 6, 4);
+    let whole = rollout(
+        kind,
+        builtin("random", kind.scenario().spec())
+            .unwrap()
+            .unwrap()
+            .as_mut(),
+        9,
+        0,
+        10,
+    );
+    let tail = rollout(
+        kind,
+        builtin("random", kind.scenario().spec())
+            .unwrap()
+            .unwrap()
+            .as_mut(),
+        9,
+        6,
+        4,
+    );
     let per = 26 * 3 * 16;
     assert_eq!(&whole.obs[6 * per..], &tail.obs[..]);
     assert_eq!(&whole.final_obs[6 * 48..], &tail.final_obs[..]);

@@ -56,7 +56,7 @@ def spec_of(env: Any, name: Optional[str] = None, team: Team = "mean_over_agents
         "actions": actions,
         "horizon": int(horizon or 0),
         "team": team,
-        "origin": f"pettingzoo:{type(env).__module__}",
+        "origin": f"pettingzoo:{type(getattr(env, 'unwrapped', env)).__module__}",
     }
 
 

@@ -15,7 +15,9 @@ fn contiguous<T: Clone + numpy::Element, D: numpy::ndarray::Dimension>(
     a: &numpy::PyReadonlyArray<'_, T, D>,
 ) -> PyResult<Vec<T>> {
     a.as_slice().map(<[T]>::to_vec).map_err(|_| {
-        PyValueError::new_err(format!("{what} must be C-contiguous (np.ascontiguousarray)"))
+        PyValueError::new_err(format!(
+            "{what} must be C-contiguous (np.ascontiguousarray)"
+        ))
     })
 }
 

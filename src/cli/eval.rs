@@ -48,9 +48,8 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     args.prey.apply();
     crate::policy::prey::ensure(args.env).map_err(anyhow::Error::msg)?;
-    let mut p =
-        policy::load_with(&args.policy, args.env.scenario().spec(), args.sample)
-            .map_err(anyhow::Error::msg)?;
+    let mut p = policy::load_with(&args.policy, args.env.scenario().spec(), args.sample)
+        .map_err(anyhow::Error::msg)?;
     let r = eval_policy(args.env, p.as_mut(), args.episodes, args.seed, args.sample);
     if args.json {
         println!("{}", serde_json::to_string(&r)?);

@@ -103,6 +103,12 @@ impl clap::builder::TypedValueParser for EnvParser {
                     EnvKind::ALL.iter().map(|k| k.name().to_string()).collect(),
                 ),
             );
+            e.insert(
+                clap::error::ContextKind::Suggested,
+                clap::error::ContextValue::StyledStrs(vec![
+                    "an env mpeds does not simulate runs from Python (mpeds.record, mpeds.evaluate); its datasets come in with `mpeds import --spec`".into(),
+                ]),
+            );
             e
         };
         let s = value

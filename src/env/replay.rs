@@ -269,11 +269,13 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
         let mut prev = start;
         let mut free = start;
         for (t, st) in ep.steps.iter().enumerate() {
-            if st.actions.len() != na || st.actions.iter().any(|&a| a as usize >= spec.num_actions())
+            if st.actions.len() != na
+                || st.actions.iter().any(|&a| a as usize >= spec.num_actions())
             {
                 return Err(format!(
                     "episode {e} t {t}: actions {:?} are not {na} values in 0..{}",
-                    st.actions, spec.num_actions()
+                    st.actions,
+                    spec.num_actions()
                 ));
             }
             let actions: Vec<u8> = st.actions.iter().map(|&a| a as u8).collect();

@@ -218,7 +218,6 @@ pub enum TeamReturn {
     MeanOverFirst(usize),
 }
 
-
 /// A foreign spec as a user writes it (`mpeds import --spec SPEC.json`): the agents
 /// in the env's order, each one's observation width and action count, the horizon,
 /// and optionally the team-return rule, the relative positions and a description.

@@ -392,7 +392,11 @@ impl Params for Mlp {
 /// the greedy action of agents with fewer actions than the padded width (row r is
 /// agent r mod agents).
 pub fn argmax_rows_within(values: ArrayView2<f32>, counts: &[usize], out: &mut [usize]) {
-    assert_eq!(values.nrows(), out.len(), "argmax_rows_within output length");
+    assert_eq!(
+        values.nrows(),
+        out.len(),
+        "argmax_rows_within output length"
+    );
     for (r, (row, best)) in values.rows().into_iter().zip(out.iter_mut()).enumerate() {
         let count = counts[r % counts.len()];
         let mut best_index = 0;

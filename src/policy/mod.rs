@@ -49,7 +49,10 @@ impl Policy for RandomPolicy {
         "random".into()
     }
     fn act(&mut self, _obs: &[f32], _starts: &[bool], rngs: &mut [Rng], out: &mut [u8]) {
-        for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(self.actions.len())) {
+        for (rng, row) in rngs
+            .iter_mut()
+            .zip(out.chunks_exact_mut(self.actions.len()))
+        {
             for (a, &count) in row.iter_mut().zip(&self.actions) {
                 *a = rng.below(count) as u8;
             }
@@ -89,7 +92,10 @@ impl<P: Policy> Policy for EpsilonNoise<P> {
             return;
         }
         // Compare 53-bit uniforms with ε exactly as f64.
-        for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(self.actions.len())) {
+        for (rng, row) in rngs
+            .iter_mut()
+            .zip(out.chunks_exact_mut(self.actions.len()))
+        {
             for (i, a) in row.iter_mut().enumerate() {
                 let u = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
                 let r = rng.below(self.actions[i]) as u8;
@@ -220,7 +226,8 @@ pub fn checkpoint_spec(dir: &std::path::Path) -> Result<EnvSpec, String> {
             card_path.display()
         )
     })?;
-    file.spec().map_err(|e| format!("{}: {e}", card_path.display()))
+    file.spec()
+        .map_err(|e| format!("{}: {e}", card_path.display()))
 }
 
 /// A checkpoint directory's card (`card.json`) as JSON.

@@ -137,8 +137,11 @@ impl Policy for QPolicy {
             let logits = support.policy.step_logits(obs, starts);
             let counts = std::mem::take(&mut self.actions);
             let q = self.q_values(obs);
-            for (r, ((g, q_row), logit_row)) in
-                greedy.iter_mut().zip(q.rows()).zip(logits.rows()).enumerate()
+            for (r, ((g, q_row), logit_row)) in greedy
+                .iter_mut()
+                .zip(q.rows())
+                .zip(logits.rows())
+                .enumerate()
             {
                 let within = ndarray::s![..counts[r % counts.len()]];
                 *g = masked_argmax(

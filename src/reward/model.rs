@@ -91,7 +91,10 @@ pub struct InputLayout {
     pub distances: Option<RelativePositions>,
     /// Steps per episode (left out of the card at JaxMARL's 26, as in cards written
     /// before foreign specs).
-    #[serde(default = "jaxmarl_horizon", skip_serializing_if = "is_jaxmarl_horizon")]
+    #[serde(
+        default = "jaxmarl_horizon",
+        skip_serializing_if = "is_jaxmarl_horizon"
+    )]
     pub horizon: usize,
 }
 
@@ -577,7 +580,12 @@ impl RewardModel {
             .iter()
             .map(|rewards| {
                 let mut returns = Vec::new();
-                episode_returns(rewards, layout.horizon, layout.outputs_per_step(), &mut returns);
+                episode_returns(
+                    rewards,
+                    layout.horizon,
+                    layout.outputs_per_step(),
+                    &mut returns,
+                );
                 returns
             })
             .collect())

@@ -117,8 +117,7 @@ impl Objective {
             mean * rescale
         };
         self.d_smooth.resize(rewards.len(), 0.0);
-        let smoothness =
-            step_smoothness(rewards, horizon, outputs_per_step, &mut self.d_smooth);
+        let smoothness = step_smoothness(rewards, horizon, outputs_per_step, &mut self.d_smooth);
         // α·S/Var(r̂) is differentiated through Var too: the term is then invariant to the
         // rewards' scale, and shrinking the rewards does not make it stronger (with Var
         // held constant that feedback collapses the rewards to a constant).
@@ -329,7 +328,12 @@ fn forward_train(
             gru.forward_train(x, &mut shard.gru);
             let out = shard.gru.output_rows();
             let out = out.as_slice().expect("contiguous output");
-            time_major_to_episode_major(out, (episodes.len(), layout.horizon), k, &mut shard.rewards);
+            time_major_to_episode_major(
+                out,
+                (episodes.len(), layout.horizon),
+                k,
+                &mut shard.rewards,
+            );
         }
     }
 }

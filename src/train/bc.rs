@@ -372,7 +372,8 @@ pub fn train(
     report: &mut dyn FnMut(&EpochPoint),
 ) -> Result<(GruNet, TrainSummary, Vec<EpochPoint>)> {
     cfg.validate().map_err(TrainError::Config)?;
-    spec.check_actions(&data.actions).map_err(TrainError::Config)?;
+    spec.check_actions(&data.actions)
+        .map_err(TrainError::Config)?;
     let (num_actions, action_counts) = (spec.num_actions(), &spec.actions[..]);
     let start = std::time::Instant::now();
     let (n, d) = (data.agents, data.obs_dim);
@@ -599,7 +600,10 @@ mod tests {
         let err = train(&data, &cfg, &spec(&[5, 1]), &mut |_| {})
             .unwrap_err()
             .to_string();
-        assert!(err.contains("action 1 of agent b out of range 0..1"), "{err}");
+        assert!(
+            err.contains("action 1 of agent b out of range 0..1"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -625,7 +629,9 @@ mod tests {
         let (_, summary, curve) = train(&data, &cfg, &spec(&[5, 5]), &mut |_| {}).unwrap();
         assert_eq!((summary.val_episodes, summary.train_episodes), (0, 1));
         assert_eq!((curve.len(), summary.best_epoch), (3, 3));
-        let err = train(&data, &cfg, &spec(&[2, 2]), &mut |_| {}).unwrap_err().to_string();
+        let err = train(&data, &cfg, &spec(&[2, 2]), &mut |_| {})
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("action 2 of agent a out of range"), "{err}");
     }
 
@@ -657,7 +663,8 @@ mod tests {
         };
         // 12 episodes: 3 updates an epoch, so 4 epochs (12 updates); 40: 1 epoch of 10.
         for (episodes, epochs, updates) in [(12, 4, 12), (40, 1, 10)] {
-            let (_, summary, curve) = train(&data(episodes), &cfg, &spec(&[5, 5]), &mut |_| {}).unwrap();
+            let (_, summary, curve) =
+                train(&data(episodes), &cfg, &spec(&[5, 5]), &mut |_| {}).unwrap();
             assert_eq!((summary.epochs, summary.updates), (epochs, updates));
             assert_eq!(curve.len(), epochs);
         }

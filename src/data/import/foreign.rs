@@ -150,14 +150,22 @@ pub fn from_recorded(
             Arc::new(arrow::array::UInt16Array::from_iter_values(
                 (0..rows).map(|r| (r % h) as u16),
             )),
-            Arc::new(fsl(Arc::new(Float32Array::from(rec.obs)), DataType::Float32, n * d)),
+            Arc::new(fsl(
+                Arc::new(Float32Array::from(rec.obs)),
+                DataType::Float32,
+                n * d,
+            )),
             Arc::new(fsl(
                 Arc::new(arrow::array::UInt8Array::from(rec.actions)),
                 DataType::UInt8,
                 n,
             )),
             null(4),
-            Arc::new(fsl(Arc::new(Float32Array::from(rec.rewards)), DataType::Float32, n)),
+            Arc::new(fsl(
+                Arc::new(Float32Array::from(rec.rewards)),
+                DataType::Float32,
+                n,
+            )),
             null(6),
         ],
     )
@@ -179,7 +187,13 @@ pub fn from_recorded(
     .map_err(|e| DataError::new(out, e))?;
     let steps = in_memory(steps, &[col::TRUE_AGENT_REWARD]);
     let eps = in_memory(eps, &[col::SOURCE, col::POLICY, col::SEED, col::FINAL_OBS]);
-    from_tables(spec, (steps, Some(eps), None), "recorded", lineage, (out, force))
+    from_tables(
+        spec,
+        (steps, Some(eps), None),
+        "recorded",
+        lineage,
+        (out, force),
+    )
 }
 
 /// The core of [`from_files`] and [`from_recorded`]: canonical tables from the

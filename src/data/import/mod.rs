@@ -40,8 +40,8 @@ use crate::env::{EnvSpec, TeamReturn};
 
 pub use edited::from_edited;
 pub use foreign::{
-    from_files, from_recorded, ForeignFiles, Recorded, FOREIGN_EPISODES, FOREIGN_PAIRS, FOREIGN_STEPS,
-    NEXT_OBS,
+    from_files, from_recorded, ForeignFiles, Recorded, FOREIGN_EPISODES, FOREIGN_PAIRS,
+    FOREIGN_STEPS, NEXT_OBS,
 };
 
 /// What an import kept and what it left out.

@@ -108,7 +108,12 @@ pub fn ensemble_predictions(members: &[Member], data: &StepTensors) -> (Vec<f32>
     let nets: Vec<RewardNet> = members.iter().map(|m| m.fitted.net.clone()).collect();
     let rewards = member_mean(&predict_members(&nets, &layout, data, &all));
     let mut returns = Vec::new();
-    episode_returns(&rewards, layout.horizon, layout.outputs_per_step(), &mut returns);
+    episode_returns(
+        &rewards,
+        layout.horizon,
+        layout.outputs_per_step(),
+        &mut returns,
+    );
     (rewards, returns)
 }
 
@@ -152,8 +157,12 @@ pub fn evaluate_predictions(
         })
         .collect();
     let mut d = vec![0.0f32; val_rewards.len()];
-    let smoothness =
-        step_smoothness(&val_rewards, layout.horizon, layout.outputs_per_step(), &mut d) as f64;
+    let smoothness = step_smoothness(
+        &val_rewards,
+        layout.horizon,
+        layout.outputs_per_step(),
+        &mut d,
+    ) as f64;
     let scale = if cfg.var_scale {
         cfg.alpha as f64 / (variance(&val_rewards) as f64 + 1e-8)
     } else {

@@ -223,7 +223,12 @@ impl<'d> Trainer<'d> {
         let layout = self.learner.layout;
         let all: Vec<u32> = (0..self.data.episodes as u32).collect();
         let rewards = predict(&self.learner.net, &layout, self.data, &all);
-        episode_returns(&rewards, layout.horizon, layout.outputs_per_step(), &mut self.cache);
+        episode_returns(
+            &rewards,
+            layout.horizon,
+            layout.outputs_per_step(),
+            &mut self.cache,
+        );
         evaluate_predictions(
             &self.cfg,
             &layout,

@@ -224,7 +224,8 @@ pub fn train(
             data.episodes * h
         ));
     }
-    spec.check_actions(&data.actions).map_err(TrainError::Config)?;
+    spec.check_actions(&data.actions)
+        .map_err(TrainError::Config)?;
     let mut rng = Rng::stream(cfg.seed, 0);
     let mut learner = Learner::new(&cfg.learner, n, d, spec.num_actions(), h, &mut rng)
         .with_action_counts(&spec.actions);

@@ -485,9 +485,9 @@ pub fn train_dir(
 ) -> Result<TrainSummary> {
     cfg.validate().map_err(TrainError::Config)?;
     let guide = match &cfg.guide {
-        Some(spec) => Some(
-            crate::policy::load(spec, kind.scenario().spec()).map_err(TrainError::Config)?,
-        ),
+        Some(spec) => {
+            Some(crate::policy::load(spec, kind.scenario().spec()).map_err(TrainError::Config)?)
+        }
         None => None,
     };
     let init = match &cfg.init {

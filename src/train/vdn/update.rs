@@ -264,7 +264,10 @@ impl Learner {
             self.cfg.batch_episodes,
             "one batch of episodes"
         );
-        assert_eq!(replay.horizon, self.horizon, "the replay's episodes are the learner's");
+        assert_eq!(
+            replay.horizon, self.horizon,
+            "the replay's episodes are the learner's"
+        );
         let inv = 1.0 / (picks.len() * self.horizon) as f32;
         let (online, target, ranges) = (&self.online, &self.target, &self.ranges);
         let (cfg, n, d, counts) = (&self.cfg, self.agents, self.obs_dim, &self.counts);
@@ -372,7 +375,13 @@ impl ShardState {
 
     /// Adds α·(logsumexp Q − Q(a_data)) per agent row, averaged like the TD error, to
     /// `d_q`; returns its value scaled as the TD loss is (sum, then × batch·26 later).
-    fn conservative_penalty(&mut self, alpha: f32, episodes: usize, counts: &[usize], inv: f32) -> f32 {
+    fn conservative_penalty(
+        &mut self,
+        alpha: f32,
+        episodes: usize,
+        counts: &[usize],
+        inv: f32,
+    ) -> f32 {
         let n = counts.len();
         let q = self.tape.output();
         let steps = self.actions.dim().1;
