@@ -11,7 +11,17 @@
 //! - `disagreement`: the standard deviation (divisor K) over members of
 //!   P_k(a ≻ b) = σ(R̂_a,k − R̂_b,k), the ensemble disagreement of PEBBLE and B-Pref;
 //!   it needs an ensemble (`reward train --ensemble K`, K ≥ 2);
-//! - `entropy`: the binary entropy (nats) of the members' mean P(a ≻ b).
+//! - `entropy`: the binary entropy (nats) of the members' mean P(a ≻ b);
+//! - `cut`: aimed at `filter --ratio`: each member keeps its own top `ratio` of the
+//!   episodes (the filter's count); a pair scores the share of members that put a and
+//!   b on opposite sides of their cut, times the ensemble's uncertainty of which side
+//!   each falls on (p(1 − p) summed over the two, p the share of members keeping it);
+//! - `info-gain`: the expected reduction of the ensemble's uncertainty about the kept
+//!   set (BALD, Houlsby et al. 2011, "Bayesian active learning for classification and
+//!   preference learning", with the members as equally likely hypotheses and the
+//!   top-`ratio` membership of every episode as the quantity of interest): the entropy
+//!   of the memberships summed over episodes, minus its expectation after the answer,
+//!   whose likelihood under member k is P_k(a ≻ b).
 //!
 //! The model reads observations and actions only; nothing here reads true returns or
 //! labels (of the dataset's pairs only `a` and `b` are read, to skip them). The
@@ -52,9 +62,22 @@ pub enum Strategy {
     Uniform,
     Disagreement,
     Entropy,
+    Cut,
+    #[serde(rename = "info-gain")]
+    InfoGain,
 }
 
-named_enum!(Strategy, "strategy": Uniform = "uniform", Disagreement = "disagreement", Entropy = "entropy");
+named_enum!(Strategy, "strategy": Uniform = "uniform", Disagreement = "disagreement", Entropy = "entropy", Cut = "cut", InfoGain = "info-gain");
+
+impl Strategy {
+    /// The strategies that compare members (an ensemble of K ≥ 2).
+    fn needs_ensemble(self) -> bool {
+        matches!(
+            self,
+            Strategy::Disagreement | Strategy::Cut | Strategy::InfoGain
+        )
+    }
+}
 
 /// What `mpeds query` was asked.
 #[derive(Clone, Debug)]
@@ -69,6 +92,8 @@ pub struct QueryConfig {
     /// Draw candidates among all pairs, labelled or not (a first round whose labels
     /// replace the dataset's).
     pub include_labelled: bool,
+    /// The share of episodes the filter will keep (`cut`, `info-gain`).
+    pub ratio: f64,
 }
 
 impl QueryConfig {
@@ -80,6 +105,9 @@ impl QueryConfig {
     pub fn validate(&self) -> Result<(), String> {
         if self.n == 0 {
             return Err("--n must be at least 1".into());
+        }
+        if !(self.ratio > 0.0 && self.ratio <= 1.0) {
+            return Err(format!("--ratio must be in (0, 1], got {}", self.ratio));
         }
         if self.n > self.pool() {
             return Err(format!(
@@ -108,6 +136,9 @@ pub struct QueryRecord {
     pub pool: usize,
     pub seed: u64,
     pub include_labelled: bool,
+    /// The kept share `cut` and `info-gain` aim at.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio: Option<f64>,
     pub dataset: Parent,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model: Option<Parent>,
@@ -183,8 +214,135 @@ pub fn candidate_pool(
     Ok(pool)
 }
 
-/// The criterion of pair (a, b) (indices into each member's returns).
+/// Which members keep which episodes, for `cut` and `info-gain`: bit k of `bits[e]`
+/// is set when member k's top `ratio` of the episodes (the filter's count) holds e.
+struct Membership {
+    bits: Vec<u32>,
+    /// Episodes per membership pattern the members disagree on (not none, not all).
+    uncertain: Vec<(u32, f64)>,
+    all: u32,
+}
+
+impl Membership {
+    fn new(members: &[Vec<f32>], ratio: f64) -> Membership {
+        let episodes = members[0].len();
+        let keep = ((ratio * episodes as f64).round() as usize).clamp(1, episodes);
+        let mut bits = vec![0u32; episodes];
+        for (k, r) in members.iter().enumerate() {
+            let mut order: Vec<usize> = (0..episodes).collect();
+            order.sort_by(|&i, &j| r[j].total_cmp(&r[i]).then(i.cmp(&j)));
+            for &e in &order[..keep] {
+                bits[e] |= 1 << k;
+            }
+        }
+        let all = (1u32 << members.len()) - 1;
+        let mut counts: std::collections::BTreeMap<u32, f64> = Default::default();
+        for &b in bits.iter().filter(|&&b| b != 0 && b != all) {
+            *counts.entry(b).or_default() += 1.0;
+        }
+        Membership {
+            bits,
+            uncertain: counts.into_iter().collect(),
+            all,
+        }
+    }
+
+    /// The share of members keeping episode e.
+    fn share(&self, e: usize) -> f64 {
+        self.bits[e].count_ones() as f64 / self.all.count_ones() as f64
+    }
+
+    /// Σ_e H(membership of e) under member weights `w` (summing to 1), in nats.
+    fn entropy(&self, w: &[f64]) -> f64 {
+        self.uncertain
+            .iter()
+            .map(|&(pattern, count)| {
+                let p: f64 = (0..w.len())
+                    .filter(|&k| pattern >> k & 1 == 1)
+                    .map(|k| w[k])
+                    .sum();
+                count * (binary_entropy(p))
+            })
+            .sum()
+    }
+}
+
+fn binary_entropy(p: f64) -> f64 {
+    let h = |x: f64| if x > 0.0 { -x * x.ln() } else { 0.0 };
+    h(p) + h(1.0 - p)
+}
+
+/// A strategy's scores of pairs, with what it needs of all the episodes computed once.
+pub struct Scorer<'m> {
+    strategy: Strategy,
+    members: &'m [Vec<f32>],
+    membership: Option<Membership>,
+}
+
+impl<'m> Scorer<'m> {
+    /// `members`: each member's return per episode; `ratio`: the kept share `cut` and
+    /// `info-gain` aim at.
+    pub fn new(strategy: Strategy, members: &'m [Vec<f32>], ratio: f64) -> Scorer<'m> {
+        let membership = (matches!(strategy, Strategy::Cut | Strategy::InfoGain)
+            && !members.is_empty())
+        .then(|| Membership::new(members, ratio));
+        Scorer {
+            strategy,
+            members,
+            membership,
+        }
+    }
+
+    /// The criterion of pair (a, b) (episode positions).
+    pub fn score(&self, a: usize, b: usize) -> f64 {
+        let Some(m) = &self.membership else {
+            return pairwise(self.strategy, self.members, a, b);
+        };
+        let k = self.members.len();
+        match self.strategy {
+            Strategy::Cut => {
+                let straddle = (m.bits[a] ^ m.bits[b]).count_ones() as f64 / k as f64;
+                let u = |e: usize| {
+                    let p = m.share(e);
+                    p * (1.0 - p)
+                };
+                straddle * (u(a) + u(b))
+            }
+            _ => {
+                // Members as equally likely hypotheses; the answer "a ≻ b" has
+                // likelihood P_k under member k.
+                let p: Vec<f64> = self
+                    .members
+                    .iter()
+                    .map(|r| sigmoid(r[a] as f64 - r[b] as f64))
+                    .collect();
+                let prior = vec![1.0 / k as f64; k];
+                let before = m.entropy(&prior);
+                let mut after = 0.0;
+                for yes in [true, false] {
+                    let like: Vec<f64> = p.iter().map(|&q| if yes { q } else { 1.0 - q }).collect();
+                    let evidence = like.iter().sum::<f64>() / k as f64;
+                    if evidence <= 0.0 {
+                        continue;
+                    }
+                    let w: Vec<f64> = like.iter().map(|l| l / (k as f64 * evidence)).collect();
+                    after += evidence * m.entropy(&w);
+                }
+                (before - after).max(0.0)
+            }
+        }
+    }
+}
+
+/// The criterion of one pair (a, b) (indices into each member's returns), with
+/// `ratio` 0.6 for the strategies aimed at the filter; to score many pairs, build one
+/// [`Scorer`].
 pub fn criterion(strategy: Strategy, members: &[Vec<f32>], a: usize, b: usize) -> f64 {
+    Scorer::new(strategy, members, 0.6).score(a, b)
+}
+
+/// The strategies that look at the pair alone.
+fn pairwise(strategy: Strategy, members: &[Vec<f32>], a: usize, b: usize) -> f64 {
     let p = || {
         members
             .iter()
@@ -197,11 +355,10 @@ pub fn criterion(strategy: Strategy, members: &[Vec<f32>], a: usize, b: usize) -
             let mean = p().sum::<f64>() / k;
             (p().map(|x| (x - mean).powi(2)).sum::<f64>() / k).sqrt()
         }
-        Strategy::Entropy => {
-            let q = p().sum::<f64>() / k;
-            let h = |x: f64| if x > 0.0 { -x * x.ln() } else { 0.0 };
-            h(q) + h(1.0 - q)
-        }
+        Strategy::Entropy => binary_entropy(p().sum::<f64>() / k),
+        // Scored by `Scorer` from the memberships, before this is reached; without
+        // members there is nothing to compare.
+        Strategy::Cut | Strategy::InfoGain => 0.0,
     }
 }
 
@@ -213,6 +370,7 @@ pub fn select(
     members: &[Vec<f32>],
     pool: &[(u32, u32)],
     n: usize,
+    ratio: f64,
 ) -> Result<Vec<(usize, f64)>, String> {
     if n > pool.len() {
         return Err(format!(
@@ -228,8 +386,14 @@ pub fn select(
             "--strategy {strategy} needs a reward model (--reward-model)"
         ));
     }
-    if strategy == Strategy::Disagreement && members.len() < 2 {
-        return Err(disagreement_needs_ensemble("the model"));
+    if strategy.needs_ensemble() && members.len() < 2 {
+        return Err(needs_ensemble(strategy, "the model"));
+    }
+    if members.len() > 31 {
+        return Err(format!(
+            "{} members: the strategies compare at most 31",
+            members.len()
+        ));
     }
     let episodes = members[0].len();
     if members.iter().any(|m| m.len() != episodes) {
@@ -256,9 +420,10 @@ pub fn select(
             ));
         }
     }
+    let scorer = Scorer::new(strategy, members, ratio);
     let scores: Vec<f64> = pool
         .iter()
-        .map(|&(a, b)| criterion(strategy, members, a as usize, b as usize))
+        .map(|&(a, b)| scorer.score(a as usize, b as usize))
         .collect();
     let mut order: Vec<usize> = (0..pool.len()).collect();
     order.sort_by(|&i, &j| scores[j].total_cmp(&scores[i]).then(i.cmp(&j)));
@@ -266,9 +431,9 @@ pub fn select(
     Ok(order.into_iter().map(|i| (i, scores[i])).collect())
 }
 
-fn disagreement_needs_ensemble(model: &str) -> String {
+fn needs_ensemble(strategy: Strategy, model: &str) -> String {
     format!(
-        "--strategy disagreement needs an ensemble, but {model} has one member: train it with `mpeds reward train --ensemble K` (K ≥ 2), or use --strategy entropy"
+        "--strategy {strategy} needs an ensemble, but {model} has one member: train it with `mpeds reward train --ensemble K` (K ≥ 2), or use --strategy entropy"
     )
 }
 
@@ -376,8 +541,9 @@ pub fn query_dataset(
                 "--strategy {s} needs a reward model (--reward-model)"
             )))
         }
-        (Strategy::Disagreement, Some(m)) if m.ensemble() < 2 => {
-            return Err(QueryError::Config(disagreement_needs_ensemble(
+        (s, Some(m)) if s.needs_ensemble() && m.ensemble() < 2 => {
+            return Err(QueryError::Config(needs_ensemble(
+                s,
                 &m.dir.display().to_string(),
             )))
         }
@@ -440,7 +606,8 @@ pub fn query_dataset(
         }
         _ => Vec::new(),
     };
-    let chosen = select(cfg.strategy, &members, &pool, cfg.n).map_err(QueryError::Config)?;
+    let chosen =
+        select(cfg.strategy, &members, &pool, cfg.n, cfg.ratio).map_err(QueryError::Config)?;
     let queries: Vec<Query> = chosen
         .iter()
         .map(|&(i, score)| Query {
@@ -452,8 +619,9 @@ pub fn query_dataset(
     let pool_mean_score = if members.is_empty() {
         0.0
     } else {
+        let scorer = Scorer::new(cfg.strategy, &members, cfg.ratio);
         pool.iter()
-            .map(|&(a, b)| criterion(cfg.strategy, &members, a as usize, b as usize))
+            .map(|&(a, b)| scorer.score(a as usize, b as usize))
             .sum::<f64>()
             / pool.len() as f64
     };
@@ -463,6 +631,7 @@ pub fn query_dataset(
         pool: pool.len(),
         seed: cfg.seed,
         include_labelled: cfg.include_labelled,
+        ratio: matches!(cfg.strategy, Strategy::Cut | Strategy::InfoGain).then_some(cfg.ratio),
         dataset: dataset_parent(Some("dataset"), &ds.dir)?,
         model: match model {
             Some(m) => Some(file_parent(Some("model"), &m.dir, WEIGHTS_FILE)?),
@@ -502,7 +671,7 @@ mod tests {
     #[test]
     fn disagreement_picks_the_pairs_the_members_disagree_on() {
         let pool = vec![(0, 1), (3, 4), (1, 2), (0, 5), (2, 0), (4, 3)];
-        let chosen = select(Strategy::Disagreement, &members(), &pool, 4).unwrap();
+        let chosen = select(Strategy::Disagreement, &members(), &pool, 4, 0.6).unwrap();
         let scores: Vec<f64> = pool
             .iter()
             .map(|&(a, b)| criterion(Strategy::Disagreement, &members(), a as usize, b as usize))
@@ -530,27 +699,92 @@ mod tests {
         assert!(e(3, 4) > e(0, 1) && e(0, 1) > e(0, 2));
         assert!((e(0, 0) - std::f64::consts::LN_2).abs() < 1e-12);
         // Uniform takes the pool's first n, whatever the members say.
-        let uniform = select(Strategy::Uniform, &[], &pool, 2).unwrap();
+        let uniform = select(Strategy::Uniform, &[], &pool, 2, 0.6).unwrap();
         assert_eq!(uniform, vec![(0, 0.0), (1, 0.0)]);
+    }
+
+    /// Five members over eight episodes: they agree that 0–2 are the best and 6–7 the
+    /// worst, and disagree about 3–5, which sit around the top-half cut.
+    fn around_the_cut() -> Vec<Vec<f32>> {
+        let m = |mid: [f32; 3]| vec![9.0, 8.0, 7.0, mid[0], mid[1], mid[2], -8.0, -9.0];
+        vec![
+            m([1.0, 0.0, -1.0]),
+            m([0.0, 1.0, -1.0]),
+            m([-1.0, 0.0, 1.0]),
+            m([1.0, -1.0, 0.0]),
+            m([0.5, 0.0, -0.5]),
+        ]
+    }
+
+    #[test]
+    fn cut_and_info_gain_ask_about_the_episodes_near_the_cut() {
+        let members = around_the_cut();
+        let mut pool = Vec::new();
+        for a in 0..8u32 {
+            for b in a + 1..8 {
+                pool.push((a, b));
+            }
+        }
+        let near = |e: u32| (3..6).contains(&e);
+        for strategy in [Strategy::Cut, Strategy::InfoGain] {
+            let chosen = select(strategy, &members, &pool, 6, 0.5).unwrap();
+            for &(i, score) in &chosen {
+                let (a, b) = pool[i];
+                assert!(score > 0.0, "{strategy}");
+                assert!(near(a) || near(b), "{strategy} chose ({a}, {b})");
+            }
+            let scorer = Scorer::new(strategy, &members, 0.5);
+            // Pairs whose memberships every member agrees on teach nothing about the
+            // kept set: 0 vs 7 (kept vs dropped by all), 0 vs 1 (both kept by all).
+            assert_eq!(scorer.score(0, 7), 0.0, "{strategy}");
+            assert_eq!(scorer.score(0, 1), 0.0, "{strategy}");
+            // Deterministic: the same members, the same scores and order.
+            assert_eq!(chosen, select(strategy, &members, &pool, 6, 0.5).unwrap());
+        }
+        // info-gain is highest for the pair of the two most contested episodes.
+        let ig = Scorer::new(Strategy::InfoGain, &members, 0.5);
+        let best = pool
+            .iter()
+            .max_by(|x, y| {
+                ig.score(x.0 as usize, x.1 as usize)
+                    .total_cmp(&ig.score(y.0 as usize, y.1 as usize))
+            })
+            .unwrap();
+        assert!(near(best.0) && near(best.1), "{best:?}");
+        // Both need an ensemble.
+        let one = &members[..1];
+        assert!(select(Strategy::Cut, one, &pool, 1, 0.5)
+            .unwrap_err()
+            .contains("--strategy cut needs an ensemble"));
+        assert!(select(Strategy::InfoGain, one, &pool, 1, 0.5)
+            .unwrap_err()
+            .contains("--strategy info-gain needs an ensemble"));
     }
 
     #[test]
     fn bad_selections_are_refused() {
         let pool = vec![(0, 1), (3, 4)];
         let err = |r: Result<Vec<(usize, f64)>, String>| r.unwrap_err();
-        assert!(err(select(Strategy::Disagreement, &members(), &pool, 3)).contains("--n 3"));
+        assert!(err(select(Strategy::Disagreement, &members(), &pool, 3, 0.6)).contains("--n 3"));
+        assert!(err(select(
+            Strategy::Disagreement,
+            &members()[..1],
+            &pool,
+            1,
+            0.6
+        ))
+        .contains("--ensemble"));
+        assert!(err(select(Strategy::Entropy, &[], &pool, 1, 0.6)).contains("--reward-model"));
         assert!(
-            err(select(Strategy::Disagreement, &members()[..1], &pool, 1)).contains("--ensemble")
+            err(select(Strategy::Entropy, &members(), &[(0, 9)], 1, 0.6)).contains("episode 9")
         );
-        assert!(err(select(Strategy::Entropy, &[], &pool, 1)).contains("--reward-model"));
-        assert!(err(select(Strategy::Entropy, &members(), &[(0, 9)], 1)).contains("episode 9"));
-        assert!(err(select(Strategy::Entropy, &members(), &[(2, 2)], 1)).contains("itself"));
+        assert!(err(select(Strategy::Entropy, &members(), &[(2, 2)], 1, 0.6)).contains("itself"));
         let mut nan = members();
         nan[1][4] = f32::NAN;
-        assert!(err(select(Strategy::Entropy, &nan, &pool, 1)).contains("non-finite"));
+        assert!(err(select(Strategy::Entropy, &nan, &pool, 1, 0.6)).contains("non-finite"));
         // Entropy works with one member.
         assert_eq!(
-            select(Strategy::Entropy, &members()[..1], &pool, 1)
+            select(Strategy::Entropy, &members()[..1], &pool, 1, 0.6)
                 .unwrap()
                 .len(),
             1
@@ -560,7 +794,8 @@ mod tests {
             n: 5,
             pool: Some(4),
             seed: 0,
-            include_labelled: false
+            include_labelled: false,
+            ratio: 0.6,
         }
         .validate()
         .unwrap_err()

@@ -16,7 +16,12 @@ use crate::reward::RewardModel;
 ///   uniform       no model needed: the first --n of the pool (a uniform sample);
 ///   disagreement  std over the ensemble's members of P(a > b) = sigmoid(R_a - R_b)
 ///                 (needs `mpeds reward train --ensemble K`, K >= 2);
-///   entropy       binary entropy of the members' mean P(a > b).
+///   entropy       binary entropy of the members' mean P(a > b);
+///   cut           aimed at `filter --ratio R`: the share of members that put a and b
+///                 on opposite sides of their own top-R cut, times the ensemble's
+///                 doubt of which side each falls on (needs an ensemble);
+///   info-gain     the expected reduction of the ensemble's uncertainty about which
+///                 episodes the top R holds (BALD on the membership; needs an ensemble).
 /// The model reads observations and actions only: no true return or label is read.
 /// Writes OUTPUT (Parquet: pair 0..N-1 best first, a, b episode ids, score the
 /// criterion's value; the strategy, seed and the dataset's and model's hashes in its
@@ -48,6 +53,10 @@ pub struct Args {
     /// labels replace the dataset's: `label --queries --force`).
     #[arg(long)]
     include_labelled: bool,
+    /// The share of episodes the filter will keep, which cut and info-gain aim at
+    /// (give the --ratio you will filter with).
+    #[arg(long, default_value_t = 0.6)]
+    ratio: f64,
     /// The queries file to write (queries.parquet).
     #[arg(short, long)]
     output: PathBuf,
@@ -67,6 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pool: args.pool,
         seed: args.seed,
         include_labelled: args.include_labelled,
+        ratio: args.ratio,
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
     let ds = Dataset::open(&args.dir)?;
