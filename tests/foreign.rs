@@ -173,6 +173,20 @@ fn foreign_specs_are_checked_where_they_come_in() {
     );
     assert!(!out.exists(), "nothing written");
 
+    // A foreign record damaged in the manifest: refused where it is read, naming it.
+    ok(&mut import(&fixture("spec.json"), &out));
+    let manifest = out.join("manifest.json");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    std::fs::write(
+        &manifest,
+        text.replace("\"actions\": [\n      3,", "\"actions\": [\n      0,"),
+    )
+    .unwrap();
+    fails(
+        mpeds().args(["inspect", s(&out)]),
+        &["manifest.json", "agent speaker_0 has 0 actions"],
+    );
+
     // The verbs that simulate name the envs they have and point to Python.
     let err = fails(
         mpeds().args([
