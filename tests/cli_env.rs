@@ -54,6 +54,11 @@ fn env_list_describes_every_env() {
         serde_json::json!([16, 16, 16, 14])
     );
     assert!(rows.iter().all(|r| r["episode_len"] == 26));
+    assert_eq!(
+        get("speaker-listener")["actions"],
+        serde_json::json!([3, 5])
+    );
+    assert_eq!(get("spread")["actions"], serde_json::json!([5, 5, 5]));
     mpeds()
         .args(["env", "list"])
         .assert()

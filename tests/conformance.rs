@@ -26,7 +26,7 @@ fn fixtures() -> Vec<PathBuf> {
 #[test]
 fn every_recording_replays_within_tolerance() {
     let files = fixtures();
-    assert_eq!(files.len(), 14, "expected 7 scenarios x (random, chase)");
+    assert_eq!(files.len(), 16, "expected 8 scenarios x (random, chase)");
     for f in files {
         let r = check_file(&f).unwrap();
         assert_eq!(r.episodes, 8);
@@ -114,7 +114,8 @@ fn mean_std(xs: impl Iterator<Item = f32>) -> (f64, f64) {
     )
 }
 
-/// JaxMARL 0.2.0, 4096 random episodes (docs/mpe.md §7.2): the first agent's return.
+/// JaxMARL 0.2.0, 4096 random episodes (speaker-listener 65,536; docs/mpe.md §7.2): the
+/// first agent's return.
 /// Our resets draw the same distributions with our own RNG, so the statistics, not
 /// the episodes, must agree: the mean within ±1 of JaxMARL's, the std within ±0.6,
 /// and tag-raw's prey mean within ±1.5.
@@ -128,6 +129,7 @@ fn random_policy_returns_match_jaxmarl() {
         (EnvKind::Push, -0.36, 18.21),
         (EnvKind::Adversary, -29.59, 13.52),
         (EnvKind::Crypto, -1687354.5, 1147.2),
+        (EnvKind::SpeakerListener, -41.66, 34.45),
     ] {
         let na = kind.scenario().spec().num_agents();
         let r = random_policy_returns(kind, 4096, 2024, 1024);

@@ -520,3 +520,30 @@ fn polars_reads_the_tables_with_plain_types() {
         assert!((g - w).abs() < 1e-3, "{g} vs {w}");
     }
 }
+
+/// speaker-listener's agents act in their own ranges: the speaker's 3 words, the
+/// listener's 5 moves, under the random and the heuristic policy; the heuristic's
+/// speaker says what its colour names, every word in turn.
+#[test]
+fn generate_speaker_listener_acts_within_each_agents_actions() {
+    use mpeds::data::tensor::load_steps;
+    use mpeds::data::Dataset;
+    let tmp = tempfile::tempdir().unwrap();
+    for policy in ["random", "heuristic"] {
+        let ds = generate(tmp.path(), "speaker-listener", policy, 64, 3, &[]);
+        mpeds().arg("verify").arg(&ds).assert().success();
+        let d = Dataset::open(&ds).unwrap();
+        assert_eq!(d.spec().actions, vec![3, 5]);
+        let data = load_steps(&d, false).unwrap();
+        let (speaker, listener): (Vec<u8>, Vec<u8>) =
+            data.actions.chunks_exact(2).map(|a| (a[0], a[1])).unzip();
+        assert!(speaker.iter().all(|&w| w < 3), "{policy}: a 4th word");
+        assert!(listener.iter().all(|&m| m < 5), "{policy}");
+        for w in 0..3 {
+            assert!(speaker.contains(&w), "{policy}: word {w} never said");
+        }
+        if policy == "random" {
+            assert!(listener.contains(&4));
+        }
+    }
+}

@@ -125,6 +125,30 @@ fn bad_actions_are_errors_not_panics() {
 }
 
 #[test]
+fn each_agent_acts_within_its_own_actions() {
+    // speaker-listener: the speaker has 3 words, the listener 5 moves.
+    let mut env = EnvKind::SpeakerListener.vec_env(300, 0);
+    assert_eq!(env.step(&[[2u8, 4]; 300].concat()), Ok(()));
+    let mut bad = [[0u8, 4]; 300].concat();
+    bad[2 * 7] = 3;
+    assert_eq!(
+        env.step(&bad),
+        Err(StepError::OutOfRange {
+            env: 7,
+            agent: 0,
+            action: 3,
+            num_actions: 3
+        })
+    );
+    let mut actions = vec![0u8; 600];
+    for _ in 0..20 {
+        env.random_actions(&mut actions);
+        assert!(actions.chunks(2).all(|a| a[0] < 3 && a[1] < 5));
+    }
+    assert!(actions.chunks(2).any(|a| a[1] == 4));
+}
+
+#[test]
 fn the_scripted_evader_escapes_random_chasers() {
     // Random adversaries score far less against the evader than against a random prey.
     let raw = mpeds::env::vec::random_policy_returns(EnvKind::TagRaw, 2048, 9, 512);

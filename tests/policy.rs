@@ -17,7 +17,12 @@ fn mean_team_return(kind: EnvKind, policy: &mut dyn mpeds::policy::Policy) -> f3
 
 #[test]
 fn heuristics_beat_random_in_every_env() {
-    for kind in [EnvKind::Spread, EnvKind::Reference, EnvKind::Tag] {
+    for kind in [
+        EnvKind::Spread,
+        EnvKind::Reference,
+        EnvKind::Tag,
+        EnvKind::SpeakerListener,
+    ] {
         let h = mean_team_return(
             kind,
             builtin("heuristic", kind.scenario().spec())

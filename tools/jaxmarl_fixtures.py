@@ -57,6 +57,7 @@ SCENARIOS = {
     "simple_push": "MPE_simple_push_v3",
     "simple_adversary": "MPE_simple_adversary_v3",
     "simple_crypto": "MPE_simple_crypto_v3",
+    "simple_speaker_listener": "MPE_simple_speaker_listener_v4",
 }
 
 FORMAT = "mpeds-jaxmarl-fixture/v1"
@@ -112,6 +113,8 @@ def chase_actions(scenario, st, rng, eps=0.2):
       simple_push:      adversary -> the agent (they collide); agent -> goal landmark
       simple_adversary: every agent -> the goal landmark
       simple_crypto:    alice says the goal colour's index, bob the key's, eve word 0
+      simple_speaker_listener: the speaker says the goal's index (a random word of
+                        its 3 with probability eps); the listener -> the goal landmark
     With probability eps an agent's move is uniformly random instead.
     """
     p = np.asarray(st.p_pos, dtype=np.float64)
@@ -138,6 +141,12 @@ def chase_actions(scenario, st, rng, eps=0.2):
     elif scenario == "simple_crypto":
         g, k = crypto_goal(st)
         return [int(rng.integers(0, 4)) if rng.random() < eps else m for m in [0, g, k]]
+    elif scenario == "simple_speaker_listener":
+        # heterogeneous: the speaker's 3 words, the listener's 5 moves
+        g = int(st.goal)
+        word = int(rng.integers(0, 3)) if rng.random() < eps else g
+        move = toward(1, p[2 + g])
+        return [word, int(rng.integers(0, 5)) if rng.random() < eps else move]
     else:
         raise ValueError(scenario)
     moves = [int(rng.integers(0, 5)) if rng.random() < eps else m for m in moves]

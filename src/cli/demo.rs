@@ -55,7 +55,7 @@ struct Row {
 }
 
 /// JaxMARL 0.2.0's random-policy return of the first agent (agent_0 or adversary_0),
-/// mean and std over 4096 episodes (docs/mpe.md §7.2).
+/// mean and std over 4096 episodes (speaker-listener: 65,536; docs/mpe.md §7.2).
 fn jaxmarl_random(kind: EnvKind) -> Option<(f64, f64)> {
     match kind {
         EnvKind::Spread => Some((-27.6, 8.3)),
@@ -65,6 +65,7 @@ fn jaxmarl_random(kind: EnvKind) -> Option<(f64, f64)> {
         EnvKind::Push => Some((-0.36, 18.21)),
         EnvKind::Adversary => Some((-29.59, 13.52)),
         EnvKind::Crypto => Some((-1687354.5, 1147.2)),
+        EnvKind::SpeakerListener => Some((-41.66, 34.45)),
         EnvKind::Tag | EnvKind::TagPaper => None,
     }
 }
@@ -81,8 +82,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "random actions, {} episodes of 26 steps per env (seed {})",
         args.episodes, args.seed
     );
+    // The env column as wide as the longest name (speaker-listener).
+    let w = rows.iter().map(|r| r.env.len()).max().unwrap_or(0).max(10);
     println!(
-        "{:<10} {:>16} {:>18} {:>18} {:>14}",
+        "{:<w$} {:>16} {:>18} {:>18} {:>14}",
         "env", "team return", "first agent's", "JaxMARL 0.2.0", "env-steps/s"
     );
     let pm = |m: &Option<MeanStd>| {
@@ -92,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     for r in &rows {
         if let Some(why) = r.skipped {
-            println!("{:<10} (skipped: {why})", r.env);
+            println!("{:<w$} (skipped: {why})", r.env);
             continue;
         }
         let jax = match (&r.jaxmarl_first_agent, r.env) {
@@ -101,7 +104,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (None, _) => "(scripted prey)".into(),
         };
         println!(
-            "{:<10} {:>16} {:>18} {:>18} {:>12.2} M",
+            "{:<w$} {:>16} {:>18} {:>18} {:>12.2} M",
             r.env,
             pm(&r.team_return),
             pm(&r.first_agent),

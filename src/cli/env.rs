@@ -39,7 +39,7 @@ pub enum EnvCommand {
 #[derive(Args, Debug)]
 pub struct ListArgs {
     /// Print one JSON object on stdout's last line: envs, a list of {name, jaxmarl_id,
-    /// agents, obs_dims, num_actions, episode_len, summary} (instead of a table).
+    /// agents, obs_dims, num_actions, actions, episode_len, summary} (instead of a table).
     #[arg(long)]
     json: bool,
 }
@@ -98,7 +98,7 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
             .map(|s| {
                 serde_json::json!({
                     "name": s.name, "jaxmarl_id": s.jaxmarl_id, "agents": s.agents,
-                    "obs_dims": s.obs_dims, "num_actions": s.num_actions(),
+                    "obs_dims": s.obs_dims, "num_actions": s.num_actions(), "actions": s.actions,
                     "episode_len": EPISODE_LEN, "summary": s.summary,
                 })
             })
@@ -106,24 +106,43 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::json!({ "envs": rows }));
         return Ok(());
     }
+    let join = |xs: &[usize]| {
+        xs.iter()
+            .map(|d| d.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    // The columns as wide as their longest entry (speaker-listener's names).
+    let nw = specs
+        .iter()
+        .map(|s| s.name.len())
+        .max()
+        .unwrap_or(0)
+        .max(10);
+    let fw = specs
+        .iter()
+        .map(|s| s.jaxmarl_id.len())
+        .max()
+        .unwrap_or(0)
+        .max(22);
     println!(
-        "{:<10} {:<22} {:>6} {:<14} {:>7} {:>7}  description",
+        "{:<nw$} {:<fw$} {:>6} {:<14} {:>7} {:>7}  description",
         "env", "follows", "agents", "obs dims", "actions", "steps"
     );
     for s in &specs {
-        let dims = s
-            .obs_dims
-            .iter()
-            .map(|d| d.to_string())
-            .collect::<Vec<_>>()
-            .join(",");
+        // Each agent's count where they differ (speaker-listener: 3,5).
+        let actions = if s.heterogeneous_actions() {
+            join(&s.actions)
+        } else {
+            s.num_actions().to_string()
+        };
         println!(
-            "{:<10} {:<22} {:>6} {:<14} {:>7} {:>7}  {}",
+            "{:<nw$} {:<fw$} {:>6} {:<14} {:>7} {:>7}  {}",
             s.name,
             s.jaxmarl_id,
             s.num_agents(),
-            dims,
-            s.num_actions(),
+            join(&s.obs_dims),
+            actions,
             EPISODE_LEN,
             s.summary
         );

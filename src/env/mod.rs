@@ -11,6 +11,7 @@ pub mod reference;
 pub mod replay;
 pub mod scene;
 pub mod simple;
+pub mod speaker_listener;
 pub mod spec;
 pub mod spread;
 pub mod tag;
@@ -71,10 +72,13 @@ pub enum EnvKind {
     Adversary,
     /// JaxMARL's simple_crypto: words only, competitive.
     Crypto,
+    /// JaxMARL's simple_speaker_listener: a speaker (3 words) guides a listener (5
+    /// moves), cooperative.
+    SpeakerListener,
 }
 
 impl EnvKind {
-    pub const ALL: [EnvKind; 9] = [
+    pub const ALL: [EnvKind; 10] = [
         EnvKind::Spread,
         EnvKind::Reference,
         EnvKind::Tag,
@@ -84,6 +88,7 @@ impl EnvKind {
         EnvKind::Push,
         EnvKind::Adversary,
         EnvKind::Crypto,
+        EnvKind::SpeakerListener,
     ];
 
     /// Any form of tag (the same world, observations and actions).
@@ -102,6 +107,7 @@ impl EnvKind {
             EnvKind::Push => "push",
             EnvKind::Adversary => "adversary",
             EnvKind::Crypto => "crypto",
+            EnvKind::SpeakerListener => "speaker-listener",
         }
     }
 
@@ -116,6 +122,7 @@ impl EnvKind {
             EnvKind::Push => Box::new(push::Push::new()),
             EnvKind::Adversary => Box::new(adversary::Adversary::new()),
             EnvKind::Crypto => Box::new(crypto::Crypto::new()),
+            EnvKind::SpeakerListener => Box::new(speaker_listener::SpeakerListener::new()),
         }
     }
 
@@ -181,6 +188,12 @@ impl EnvKind {
                 seed,
                 first_episode,
             )),
+            EnvKind::SpeakerListener => Box::new(VecEnv::starting_at(
+                speaker_listener::SpeakerListener::new(),
+                batch,
+                seed,
+                first_episode,
+            )),
         }
     }
 
@@ -194,6 +207,7 @@ impl EnvKind {
             "simple_push" => Some(EnvKind::Push),
             "simple_adversary" => Some(EnvKind::Adversary),
             "simple_crypto" => Some(EnvKind::Crypto),
+            "simple_speaker_listener" => Some(EnvKind::SpeakerListener),
             _ => None,
         }
     }
@@ -219,6 +233,9 @@ impl std::str::FromStr for EnvKind {
             "push" | "simple_push" | "MPE_simple_push_v3" => EnvKind::Push,
             "adversary" | "simple_adversary" | "MPE_simple_adversary_v3" => EnvKind::Adversary,
             "crypto" | "simple_crypto" | "MPE_simple_crypto_v3" => EnvKind::Crypto,
+            "speaker-listener" | "simple_speaker_listener" | "MPE_simple_speaker_listener_v4" => {
+                EnvKind::SpeakerListener
+            }
             _ => {
                 let names: Vec<&str> = EnvKind::ALL.iter().map(|k| k.name()).collect();
                 return Err(format!(

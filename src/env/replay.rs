@@ -26,7 +26,7 @@ pub enum ReplayError {
     Json(PathBuf, serde_json::Error),
     #[error("{0}: unknown recording format {1:?}, expected \"{FORMAT}\"")]
     Format(PathBuf, String),
-    #[error("{0}: unknown scenario {1:?}, expected simple_spread, simple_reference, simple_tag, simple, simple_push, simple_adversary or simple_crypto")]
+    #[error("{0}: unknown scenario {1:?}, expected simple_spread, simple_reference, simple_tag, simple, simple_push, simple_adversary, simple_crypto or simple_speaker_listener")]
     Scenario(PathBuf, String),
     #[error("{0}: malformed recording: {1}")]
     Malformed(PathBuf, String),
@@ -227,13 +227,10 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
     let spec = sc.spec();
     let w = sc.world();
     let na = spec.num_agents();
-    if rec.agents.len() != na
-        || rec.obs_dim != spec.obs_dims
-        || rec.action_n.iter().any(|&n| n != spec.num_actions())
-    {
+    if rec.agents.len() != na || rec.obs_dim != spec.obs_dims || rec.action_n != spec.actions {
         return Err(format!(
-            "agents {:?} / obs_dim {:?} / action_n {:?} do not describe {} (agents {:?}, obs_dim {:?}, {} actions)",
-            rec.agents, rec.obs_dim, rec.action_n, spec.name, spec.agents, spec.obs_dims, spec.num_actions()
+            "agents {:?} / obs_dim {:?} / action_n {:?} do not describe {} (agents {:?}, obs_dim {:?}, actions {:?})",
+            rec.agents, rec.obs_dim, rec.action_n, spec.name, spec.agents, spec.obs_dims, spec.actions
         ));
     }
     let mut tr = Tracker {
@@ -270,12 +267,15 @@ fn check_recording(path: &Path, rec: &Recording, sc: &dyn Scenario) -> Result<Re
         let mut free = start;
         for (t, st) in ep.steps.iter().enumerate() {
             if st.actions.len() != na
-                || st.actions.iter().any(|&a| a as usize >= spec.num_actions())
+                || st
+                    .actions
+                    .iter()
+                    .zip(&spec.actions)
+                    .any(|(&a, &n)| a as usize >= n)
             {
                 return Err(format!(
-                    "episode {e} t {t}: actions {:?} are not {na} values in 0..{}",
-                    st.actions,
-                    spec.num_actions()
+                    "episode {e} t {t}: actions {:?} are not {na} values below {:?}",
+                    st.actions, spec.actions
                 ));
             }
             let actions: Vec<u8> = st.actions.iter().map(|&a| a as u8).collect();

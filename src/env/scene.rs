@@ -106,7 +106,7 @@ pub(crate) mod tests {
         let mut out = vec![s];
         for _ in 0..25 {
             let actions: Vec<u8> = (0..n)
-                .map(|_| rng.below(sc.spec().num_actions() as u32) as u8)
+                .map(|i| rng.below(sc.spec().actions[i] as u32) as u8)
                 .collect();
             sc.step(&mut s, &actions, &mut rewards);
             out.push(s);
@@ -128,6 +128,16 @@ pub(crate) mod tests {
     /// The scene of every state along random episodes holds the state's positions in
     /// the landmarks' frame ([`super::landmark_frame`]).
     pub fn assert_scene_in_landmark_frame(sc: &dyn Scenario, agents: usize) {
+        assert_scene_in_landmark_frame_but(sc, agents, &[]);
+    }
+
+    /// As [`assert_scene_in_landmark_frame`], except the entities in `unobserved`,
+    /// whose positions no observation holds (speaker-listener's speaker).
+    pub fn assert_scene_in_landmark_frame_but(
+        sc: &dyn Scenario,
+        agents: usize,
+        unobserved: &[usize],
+    ) {
         for seed in 0..5 {
             for s in random_states(sc, seed) {
                 let scene = scene_of(sc, &s);
@@ -139,9 +149,12 @@ pub(crate) mod tests {
                     c[1] += s.pos[l][1] / (n - agents) as f32;
                 }
                 for (e, ent) in scene.entities.iter().enumerate() {
+                    assert_eq!(ent.radius, sc.world().radius[e]);
+                    if unobserved.contains(&e) {
+                        continue;
+                    }
                     let want = [s.pos[e][0] - c[0], s.pos[e][1] - c[1]];
                     assert_near(ent.pos, want, &format!("entity {e}"));
-                    assert_eq!(ent.radius, sc.world().radius[e]);
                 }
             }
         }

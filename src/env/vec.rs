@@ -171,6 +171,18 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
                 num_actions: n_act,
             });
         }
+        // Agents with fewer actions than the widest (speaker-listener's speaker).
+        if spec.heterogeneous_actions() {
+            let counts = &spec.actions;
+            if let Some(i) = (0..actions.len()).find(|&i| actions[i] as usize >= counts[i % na]) {
+                return Err(StepError::OutOfRange {
+                    env: i / na,
+                    agent: i % na,
+                    action: actions[i],
+                    num_actions: counts[i % na],
+                });
+            }
+        }
         let scenario = &self.scenario;
         let prey_net: Option<&PreyNet> = scenario.learned_prey().flatten();
         let (seed, stride) = (self.seed, batch as u64);
@@ -246,10 +258,21 @@ impl<S: Scenario> BatchEnv for VecEnv<S> {
     fn random_actions(&mut self, out: &mut [u8]) {
         let spec = self.scenario.spec();
         let (na, n) = (spec.num_agents(), spec.num_actions() as u32);
+        let counts: Option<&[usize]> = spec.heterogeneous_actions().then_some(&spec.actions);
         let fill = |rngs: &mut [Rng], out: &mut [u8]| {
             for (rng, row) in rngs.iter_mut().zip(out.chunks_exact_mut(na)) {
-                for a in row {
-                    *a = rng.below(n) as u8;
+                match counts {
+                    // Each agent below its own count (the same stream use).
+                    Some(counts) => {
+                        for (a, &c) in row.iter_mut().zip(counts) {
+                            *a = rng.below(c as u32) as u8;
+                        }
+                    }
+                    None => {
+                        for a in row {
+                            *a = rng.below(n) as u8;
+                        }
+                    }
                 }
             }
         };

@@ -10,7 +10,9 @@
 //!   nearest adversary and turns back before the boundary;
 //! - simple: head for the landmark; push: the agent heads for its goal, the adversary
 //!   marks the agent; adversary: both agents head for the goal, the adversary follows
-//!   their midpoint; crypto: alice says the goal, bob and eve repeat her word.
+//!   their midpoint; crypto: alice says the goal, bob and eve repeat her word;
+//!   speaker-listener: the speaker says the goal's index, the listener heads for the
+//!   landmark the word names.
 
 use crate::env::EnvKind;
 use crate::rng::Rng;
@@ -107,6 +109,13 @@ impl Policy for Heuristic {
                     EnvKind::Crypto if i == 1 => argmax(&o[0..4]).unwrap_or(0) as u8,
                     EnvKind::Crypto if i == 2 => argmax(&o[4..8]).unwrap_or(0) as u8,
                     EnvKind::Crypto => argmax(&o[0..4]).unwrap_or(0) as u8,
+                    // speaker o = goal colour(3): say the goal; listener o = vel(2)
+                    // landmarks(6) word(3): head for the landmark named (wait for one)
+                    EnvKind::SpeakerListener if i == 0 => argmax(&o[0..3]).unwrap_or(0) as u8,
+                    EnvKind::SpeakerListener => match argmax(&o[8..11]) {
+                        Some(l) => toward(o[2 + 2 * l], o[3 + 2 * l], o[0], o[1]),
+                        None => 0,
+                    },
                     // adversary o = vel(2) pos(2) obstacles(4) others(6, prey last) prey vel(2)
                     k if k.is_tag() && i < 3 => {
                         toward(o[12] + 0.2 * o[14], o[13] + 0.2 * o[15], 0.0, 0.0)

@@ -110,7 +110,8 @@ impl Config {
                 | EnvKind::Simple
                 | EnvKind::Push
                 | EnvKind::Adversary
-                | EnvKind::Crypto,
+                | EnvKind::Crypto
+                | EnvKind::SpeakerListener,
             ) => (ModelKind::Mlp, InputKind::Joint, 64, 1.0),
             Some(EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper) => {
                 (ModelKind::Mlp, InputKind::PerAgent, 64, 0.0)

@@ -285,7 +285,8 @@ pub fn train(
     let spec = kind.scenario().spec().clone();
     let (n, d, na) = (spec.num_agents(), spec.max_obs_dim(), spec.num_actions());
     let mut rng = Rng::stream(cfg.seed, 0);
-    let mut learner = Learner::new(&cfg.learner, n, d, na, spec.horizon, &mut rng);
+    let mut learner = Learner::new(&cfg.learner, n, d, na, spec.horizon, &mut rng)
+        .with_action_counts(&spec.actions);
     let mut parents = Vec::new();
     if let Some(init) = init {
         if init.net.sizes() != learner.online.sizes() {
@@ -301,6 +302,18 @@ pub fn train(
         parents.push(init.source);
     }
     let mut replay = Replay::new(cfg.buffer_episodes, n, d, spec.horizon);
+    if spec.heterogeneous_actions() {
+        // Bootstrap each agent from its own actions only (speaker-listener's speaker).
+        let own: Vec<u64> = spec.actions.iter().map(|&c| (1u64 << c) - 1).collect();
+        let masks = own.repeat(cfg.buffer_episodes * spec.horizon);
+        replay.set_support(masks).map_err(TrainError::Config)?;
+    }
+    // A Q policy acting within each agent's own actions.
+    let q_policy = |net: Mlp, name: &str| {
+        let mut p = QPolicy::new(net, n, d, name);
+        p.actions = spec.actions.clone();
+        p
+    };
     let mut sample_rng = Rng::stream(cfg.seed, 1);
     let (mut env_steps, mut updates, mut episodes, mut guided_episodes) = (0u64, 0u64, 0u64, 0u64);
     let mut thresholds: Vec<f32> = save_at.to_vec();
@@ -312,7 +325,7 @@ pub fn train(
     let mut best = f32::NEG_INFINITY;
     let mut picks = vec![0usize; cfg.learner.batch_episodes];
     let test = |net: &Mlp| -> f32 {
-        let mut p = QPolicy::new(net.clone(), n, d, "test");
+        let mut p = q_policy(net.clone(), "test");
         let r = evaluate(kind, &mut p, cfg.test_episodes, cfg.seed ^ TEST_STREAM);
         r.chunks_exact(n)
             .map(|row| spec.team_return(row))
@@ -340,8 +353,7 @@ pub fn train(
                 rollout(kind, &mut policy, cfg.seed, first_episode, cfg.num_envs)
             }
             _ => {
-                let mut policy =
-                    EpsilonNoise::new(QPolicy::new(acting, n, d, "vdn"), &spec, eps, None);
+                let mut policy = EpsilonNoise::new(q_policy(acting, "vdn"), &spec, eps, None);
                 rollout(kind, &mut policy, cfg.seed, first_episode, cfg.num_envs)
             }
         };
