@@ -15,7 +15,7 @@ class Error(ValueError):
 
 def envs() -> List[str]:
     """The env names ``VecEnv`` accepts: spread, reference, tag, tag-raw, tag-paper,
-    simple, push, adversary, crypto."""
+    simple, push, adversary, crypto, speaker-listener."""
 
 def env_spec(name: str) -> Dict[str, Any]:
     """The spec of env ``name`` without building it: name, jaxmarl_id, agents,
@@ -94,8 +94,11 @@ class VecEnv:
     @property
     def max_obs_dim(self) -> int: ...
     @property
+    def actions(self) -> List[int]:
+        """Each agent's number of discrete actions."""
+    @property
     def num_actions(self) -> int:
-        """Discrete actions per agent."""
+        """The most discrete actions of any agent."""
     @property
     def horizon(self) -> int:
         """Steps per episode (every episode is this long)."""

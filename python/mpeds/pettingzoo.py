@@ -66,7 +66,7 @@ class MpedsParallelEnv(ParallelEnv):
 
     @functools.lru_cache(maxsize=None)
     def action_space(self, agent: str) -> spaces.Discrete:
-        return spaces.Discrete(self._env.num_actions)
+        return spaces.Discrete(self._env.actions[self.possible_agents.index(agent)])
 
     @property
     def horizon(self) -> int:

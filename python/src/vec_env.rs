@@ -282,7 +282,12 @@ impl VecEnv {
     fn max_obs_dim(&self) -> usize {
         self.spec.max_obs_dim()
     }
-    /// Discrete actions per agent.
+    /// Each agent's number of discrete actions (speaker-listener's differ).
+    #[getter]
+    fn actions(&self) -> Vec<usize> {
+        self.spec.actions.clone()
+    }
+    /// The most discrete actions of any agent (the width of a padded action one-hot).
     #[getter]
     fn num_actions(&self) -> usize {
         self.spec.num_actions()

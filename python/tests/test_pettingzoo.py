@@ -10,7 +10,8 @@ import mpeds  # noqa: E402
 from mpeds.pettingzoo import parallel_env  # noqa: E402
 
 
-@pytest.mark.parametrize("name", ["spread", "reference", "tag", "tag-raw", "simple", "push", "adversary", "crypto"])
+@pytest.mark.parametrize("name", ["spread", "reference", "tag", "tag-raw", "simple", "push", "adversary", "crypto",
+                                  "speaker-listener"])
 def test_parallel_api(name):
     parallel_api_test(parallel_env(name, seed=0), num_cycles=60)
 

@@ -10,12 +10,13 @@ import pytest
 import mpeds
 from conftest import needs_prey
 
-SIMULATED = ["spread", "reference", "tag", "tag-raw", "simple", "push", "adversary", "crypto"]
+SIMULATED = ["spread", "reference", "tag", "tag-raw", "simple", "push", "adversary", "crypto",
+             "speaker-listener"]
 
 
 def test_envs_lists_every_env():
     assert mpeds.envs() == ["spread", "reference", "tag", "tag-raw", "tag-paper",
-                            "simple", "push", "adversary", "crypto"]
+                            "simple", "push", "adversary", "crypto", "speaker-listener"]
 
 
 @pytest.mark.parametrize("name", SIMULATED)
