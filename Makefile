@@ -14,8 +14,9 @@
 #                                   in results/<profile>, from this run or earlier ones
 #   make times PROFILE=quick        wall and CPU time per verb and per env, from the step log
 #   make clean-quick / clean-paper  remove a profile's runs and results
-#   make active     active query selection against uniform labels on the quick
-#                   Diversified data of spread and tag → results/active/active.md
+#   make active     which pairs to label: five query strategies and three teachers on
+#                   the quick Diversified data of spread, reference and tag, over SEEDS
+#                   → results/active/active.md (ACTIVE_* knobs: docs/active.md)
 #   make clean-active               remove its runs and results
 #   make install [PREFIX=$HOME/.local]  copy the mpeds built here to PREFIX/bin
 #
@@ -278,111 +279,142 @@ clean-quick:
 clean-paper:
 	rm -rf runs/paper results/paper
 
-# ---- make active: which pairs to label (uniform vs ensemble disagreement) -----------
+# ---- make active: which pairs to label, over seeds and teachers --------------------
 #
-# On a copy of the quick Diversified data of each env (runs/quick/<env>/diversified/data,
-# built by the rules above), rounds of query → label (simulated: `label --queries
-# --append`) → `reward train --ensemble 5`, until 500, 1000, 2000, 4000, 8000 pairs are
-# labelled. The first round (500 pairs) is uniform and shared by both strategies; each
-# later round asks as many new pairs as are labelled already, chosen by the previous
-# round's ensemble (disagreement) or uniformly. Every round's model then scores its
-# data → filter 0.6 → BC → eval. The reward models share seed 41, so every round of an
-# env holds out the same episodes: their Spearman is measured on one episode set.
-ACTIVE_ENVS ?= spread tag
-ACTIVE_STRATEGIES := uniform disagreement
-ACTIVE_ENSEMBLE := 5
-ACTIVE_BC_EPOCHS := 20
-ACTIVE_EVAL_EPISODES := 500
-AR := runs/active
-ARES := results/active
-# The budgets and, for each later one, the budget before it (its round's parent).
-ACTIVE_LATER := 1000 2000 4000 8000
-PREV_1000 := 500
-PREV_2000 := 1000
-PREV_4000 := 2000
-PREV_8000 := 4000
-# Seeds per round: the query's candidate pool and the simulated labels.
-QSEED_500 := 71
-QSEED_1000 := 72
-QSEED_2000 := 73
-QSEED_4000 := 74
-QSEED_8000 := 75
-LSEED_500 := 81
-LSEED_1000 := 82
-LSEED_2000 := 83
-LSEED_4000 := 84
-LSEED_8000 := 85
+# On copies of the quick Diversified data of each env (runs/quick/<env>/diversified/data,
+# built by the rules above if needed), per teacher and seed k of SEEDS: a first round of
+# $(firstword $(ACTIVE_BUDGETS)) uniform labels (shared by every strategy of that teacher
+# and seed), then rounds of query → `label --queries --append` → `reward train
+# --ensemble $(ACTIVE_ENSEMBLE)` up to each budget of ACTIVE_BUDGETS, each round's pairs
+# chosen with the previous round's ensemble by the strategy. Every round's model scores
+# its data → precision.json (`inspect --precision 0.6`: the one step that reads true
+# returns, for the report only) → filter 0.6 → BC (the quick budget) → eval. Seed k's
+# reward models share seed 41 + 100·k, so all its rounds hold out the same episodes;
+# BC and eval take make quick's seeds. Teachers: exact, mistake-<share> (`label
+# --mistake`), equal-<margin> (`label --equal-margin`). Every step is a file target:
+# a killed run continues where it stopped. Steps log to $(ACTIVE_RUNS)/steps.tsv (`make times
+# RUNS=runs/active`). Choices and cost: docs/active.md.
+ACTIVE_ENVS ?= spread reference tag
+ACTIVE_BUDGETS ?= 500 1000 2000 4000 8000
+ACTIVE_TEACHERS ?= exact mistake-0.1 equal-0.25
+# The strategies each teacher runs (uniform is the baseline every teacher needs).
+ACTIVE_STRATEGIES_exact ?= uniform disagreement entropy cut info-gain
+ACTIVE_STRATEGIES_OTHERS ?= uniform cut info-gain
+ACTIVE_ENSEMBLE ?= 5
+ACTIVE_RATIO := 0.6
+ACTIVE_RUNS ?= runs/active
+ACTIVE_OUT ?= results/active
+active_strategies = $(or $(ACTIVE_STRATEGIES_$(1)),$(ACTIVE_STRATEGIES_OTHERS))
+ACTIVE_FIRST := $(firstword $(ACTIVE_BUDGETS))
+ACTIVE_LATER := $(wordlist 2,$(words $(ACTIVE_BUDGETS)),$(ACTIVE_BUDGETS))
+# PREV_<b>: the budget before b (its round's parent).
+$(foreach p,$(join $(ACTIVE_LATER),$(addprefix :,$(wordlist 1,$(words $(ACTIVE_LATER)),$(ACTIVE_BUDGETS)))),\
+  $(eval PREV_$(word 1,$(subst :, ,$(p))) := $(word 2,$(subst :, ,$(p)))))
+# Seeds of round b of seed k: the query's candidate pool, the simulated labels.
+qseed = $(shell echo $$((71 + 100 * $(2) + 1000 * $(1))))
+lseed = $(shell echo $$((81 + 100 * $(2) + 1000 * $(1))))
+teacher_flags = $(if $(filter mistake-%,$(1)),--mistake $(patsubst mistake-%,%,$(1)),$(if \
+  $(filter equal-%,$(1)),--equal-margin $(patsubst equal-%,%,$(1))))
+LABEL_ARGS := --steepness 5 --normalize zscore
 
 active:
 	$(BUILD)
-	@$(MAKE) --no-print-directory PROFILE=quick active-report
+	@mkdir -p $(ACTIVE_RUNS)
+	@$(MAKE) --no-print-directory -j$(JOBS) --output-sync=target PROFILE=quick \
+	  MPEDS_STEP_LOG=$(abspath $(ACTIVE_RUNS))/steps.tsv active-report
 
-# The directory of strategy $(2)'s round at budget $(3) in env $(1) (round one is shared).
-active_dir = $(if $(filter 500,$(3)),$(AR)/$(1)/uniform/500,$(AR)/$(1)/$(2)/$(3))
+# The run directory of strategy $(3)'s round at budget $(4), env $(1), teacher $(2),
+# seed $(5) (the first round is uniform's).
+active_dir = $(ACTIVE_RUNS)/$(1)/$(2)/$(if $(filter $(ACTIVE_FIRST),$(4)),uniform,$(3))/$(4)/seed-$(5)
 
-# One round's model and what follows it: $(1) env, $(2) the round's directory,
-# $(3) its results directory.
+# One round's model and what follows it: $(1) env, $(2) the round's run directory,
+# $(3) its results directory, $(4) seed k.
 define ACTIVE_MODEL_RULES
 $(2)/rm/card.json: $(2)/labelled
-	$(MPEDS) reward train $(2)/data -o $$(@D) --ensemble $(ACTIVE_ENSEMBLE) --seed 41 --force
+	$(MPEDS) reward train $(2)/data -o $$(@D) --ensemble $(ACTIVE_ENSEMBLE) $(RM_ARGS) --seed $(call sd,41,$(4)) --force
 $(2)/scored: $(2)/rm/card.json
 	$(MPEDS) score --reward-model $(2)/rm $(2)/data
 	touch $$@
-$(2)/0.6/data/manifest.json: $(2)/scored
-	$(MPEDS) filter $(2)/data --ratio 0.6 -o $$(@D) --force
-$(2)/0.6/bc/card.json: $(2)/0.6/data/manifest.json
-	$(MPEDS) bc train $$(<D) -o $$(@D) --epochs $(ACTIVE_BC_EPOCHS) --seed 51 --force
+$(2)/$(ACTIVE_RATIO)/data/manifest.json: $(2)/scored
+	$(MPEDS) filter $(2)/data --ratio $(ACTIVE_RATIO) -o $$(@D) --force
+$(2)/$(ACTIVE_RATIO)/bc/card.json: $(2)/$(ACTIVE_RATIO)/data/manifest.json
+	$(MPEDS) bc train $$(<D) -o $$(@D) $(BC_BUDGET) --seed $(call sd,51,$(4)) --force
 $(3)/rm.json: $(2)/rm/card.json
 	@mkdir -p $$(@D)
 	cp $$< $$@
-$(3)/bc.json: $(2)/0.6/bc/card.json
+$(3)/precision.json: $(2)/scored
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy $$(<D) --episodes $(ACTIVE_EVAL_EPISODES) --json > $$@
+	$(MPEDS) inspect $(2)/data --precision $(ACTIVE_RATIO) --json > $$@
+$(3)/bc.json: $(2)/$(ACTIVE_RATIO)/bc/card.json
+	@mkdir -p $$(@D)
+	$(MPEDS) eval --env $(1) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(4)) --json > $$@
 endef
 
-# Round one: a copy of the quick data whose 38,400 simulated labels are replaced by 500
-# uniform ones.
+# The first round of env $(1), teacher $(2), seed $(3): a copy of the quick data whose
+# simulated labels are replaced by uniform ones from this teacher.
 define ACTIVE_FIRST_RULES
-$(AR)/$(1)/uniform/500/labelled: $(RUNS)/$(1)/diversified/labelled
+$(call active_dir,$(1),$(2),uniform,$(ACTIVE_FIRST),$(3))/labelled: $(RUNS)/$(1)/diversified/labelled
 	rm -rf $$(@D)/data
 	@mkdir -p $$(@D)
 	cp -r $(RUNS)/$(1)/diversified/data $$(@D)/data
-	$(MPEDS) query $$(@D)/data --strategy uniform --n 500 --include-labelled \
-	  --seed $(QSEED_500) -o $$(@D)/queries.parquet --force
-	$(MPEDS) label $$(@D)/data --queries $$(@D)/queries.parquet --steepness 5 --normalize zscore \
-	  --seed $(LSEED_500) --force
+	$(MPEDS) query $$(@D)/data --strategy uniform --n $(ACTIVE_FIRST) --include-labelled \
+	  --seed $(call qseed,$(ACTIVE_FIRST),$(3)) -o $$(@D)/queries.parquet --force
+	$(MPEDS) label $$(@D)/data --queries $$(@D)/queries.parquet $(LABEL_ARGS) $(call teacher_flags,$(2)) \
+	  --seed $(call lseed,$(ACTIVE_FIRST),$(3)) --force
 	touch $$@
-$(eval $(call ACTIVE_MODEL_RULES,$(1),$(AR)/$(1)/uniform/500,$(ARES)/$(1)/uniform/500))
-$(ARES)/$(1)/disagreement/500/%.json: $(ARES)/$(1)/uniform/500/%.json
+$(eval $(call ACTIVE_MODEL_RULES,$(1),$(call active_dir,$(1),$(2),uniform,$(ACTIVE_FIRST),$(3)),$(ACTIVE_OUT)/$(1)/$(2)/uniform/$(ACTIVE_FIRST)/seed-$(3),$(3)))
+endef
+
+# The first round's results under another strategy $(4) (env $(1), teacher $(2), seed $(3)).
+define ACTIVE_SHARED_RULES
+$(ACTIVE_OUT)/$(1)/$(2)/$(4)/$(ACTIVE_FIRST)/seed-$(3)/%.json: $(ACTIVE_OUT)/$(1)/$(2)/uniform/$(ACTIVE_FIRST)/seed-$(3)/%.json
 	@mkdir -p $$(@D)
 	cp $$< $$@
 endef
 
-# A later round $(3) of strategy $(2) in env $(1): the previous round's data (scored by
-# its model), plus as many new pairs as it had, chosen with that model.
+# Round $(4) of strategy $(3), env $(1), teacher $(2), seed $(5): the previous round's
+# data (scored by its model) plus budget − previous new pairs, chosen with that model.
 define ACTIVE_ROUND_RULES
-$(AR)/$(1)/$(2)/$(3)/labelled: $(call active_dir,$(1),$(2),$(PREV_$(3)))/scored
+$(ACTIVE_RUNS)/$(1)/$(2)/$(3)/$(4)/seed-$(5)/labelled: $(call active_dir,$(1),$(2),$(3),$(PREV_$(4)),$(5))/scored
 	rm -rf $$(@D)/data
 	@mkdir -p $$(@D)
-	cp -r $(call active_dir,$(1),$(2),$(PREV_$(3)))/data $$(@D)/data
-	$(MPEDS) query $$(@D)/data --reward-model $(call active_dir,$(1),$(2),$(PREV_$(3)))/rm --strategy $(2) \
-	  --n $(PREV_$(3)) --seed $(QSEED_$(3)) -o $$(@D)/queries.parquet --force
-	$(MPEDS) label $$(@D)/data --queries $$(@D)/queries.parquet --steepness 5 --normalize zscore \
-	  --seed $(LSEED_$(3)) --append
+	cp -r $(call active_dir,$(1),$(2),$(3),$(PREV_$(4)),$(5))/data $$(@D)/data
+	$(MPEDS) query $$(@D)/data --reward-model $(call active_dir,$(1),$(2),$(3),$(PREV_$(4)),$(5))/rm \
+	  --strategy $(3) --ratio $(ACTIVE_RATIO) --n $(shell echo $$(($(4) - $(PREV_$(4))))) \
+	  --seed $(call qseed,$(4),$(5)) -o $$(@D)/queries.parquet --force
+	$(MPEDS) label $$(@D)/data --queries $$(@D)/queries.parquet $(LABEL_ARGS) $(call teacher_flags,$(2)) \
+	  --seed $(call lseed,$(4),$(5)) --append
 	touch $$@
-$(eval $(call ACTIVE_MODEL_RULES,$(1),$(AR)/$(1)/$(2)/$(3),$(ARES)/$(1)/$(2)/$(3)))
+$(eval $(call ACTIVE_MODEL_RULES,$(1),$(ACTIVE_RUNS)/$(1)/$(2)/$(3)/$(4)/seed-$(5),$(ACTIVE_OUT)/$(1)/$(2)/$(3)/$(4)/seed-$(5),$(5)))
 endef
 
-$(foreach e,$(ACTIVE_ENVS),$(eval $(call ACTIVE_FIRST_RULES,$(e))))
-$(foreach e,$(ACTIVE_ENVS),$(foreach s,$(ACTIVE_STRATEGIES),$(foreach b,$(ACTIVE_LATER),\
-  $(eval $(call ACTIVE_ROUND_RULES,$(e),$(s),$(b))))))
+# The anchors of the normalised BC return: make quick's commands, here.
+define ACTIVE_ANCHOR_RULES
+$(ACTIVE_OUT)/$(1)/anchors/random.json: | $(MPEDS_BIN)
+	@mkdir -p $$(@D)
+	$(MPEDS) eval --env $(1) --policy random --episodes $(EVAL_EPISODES) --json > $$@
+$(ACTIVE_OUT)/$(1)/anchors/expert.json: $(POL)/$(1)/expert/card.json | $(MPEDS_BIN)
+	@mkdir -p $$(@D)
+	$(MPEDS) eval --env $(1) --policy $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
+endef
 
-ACTIVE_RESULTS := $(foreach e,$(ACTIVE_ENVS),$(foreach s,$(ACTIVE_STRATEGIES),\
-  $(foreach b,500 $(ACTIVE_LATER),$(ARES)/$(e)/$(s)/$(b)/rm.json $(ARES)/$(e)/$(s)/$(b)/bc.json)))
+ACTIVE_GRID := $(foreach e,$(ACTIVE_ENVS),$(foreach t,$(ACTIVE_TEACHERS),$(foreach k,$(SEEDS),$(e)/$(t)/$(k))))
+$(foreach g,$(ACTIVE_GRID),$(eval $(call ACTIVE_FIRST_RULES,$(word 1,$(subst /, ,$(g))),$(word 2,$(subst /, ,$(g))),$(word 3,$(subst /, ,$(g))))))
+$(foreach g,$(ACTIVE_GRID),$(foreach s,$(filter-out uniform,$(call active_strategies,$(word 2,$(subst /, ,$(g))))),\
+  $(eval $(call ACTIVE_SHARED_RULES,$(word 1,$(subst /, ,$(g))),$(word 2,$(subst /, ,$(g))),$(word 3,$(subst /, ,$(g))),$(s)))))
+$(foreach g,$(ACTIVE_GRID),$(foreach s,$(call active_strategies,$(word 2,$(subst /, ,$(g)))),$(foreach b,$(ACTIVE_LATER),\
+  $(eval $(call ACTIVE_ROUND_RULES,$(word 1,$(subst /, ,$(g))),$(word 2,$(subst /, ,$(g))),$(s),$(b),$(word 3,$(subst /, ,$(g))))))))
+$(foreach e,$(ACTIVE_ENVS),$(eval $(call ACTIVE_ANCHOR_RULES,$(e))))
 
-active-report: $(ACTIVE_RESULTS)
-	$(MPEDS) report --active $(ARES) --note "Quick-scale Diversified data ($(EPISODES) episodes per env), simulated labels at steepness 5, reward models: ensembles of $(ACTIVE_ENSEMBLE) (seed 41), BC ≤ $(ACTIVE_BC_EPOCHS) epochs on the best 60 %, eval $(ACTIVE_EVAL_EPISODES) episodes."
-	@echo "see $(ARES)/active.md"
+# Seed by seed, so that an interrupted run has whole seeds of results.
+ACTIVE_RESULTS := $(foreach k,$(SEEDS),$(foreach e,$(ACTIVE_ENVS),$(foreach t,$(ACTIVE_TEACHERS),\
+  $(foreach s,$(call active_strategies,$(t)),$(foreach b,$(ACTIVE_BUDGETS),\
+  $(foreach f,precision rm bc,$(ACTIVE_OUT)/$(e)/$(t)/$(s)/$(b)/seed-$(k)/$(f).json))))))
+ACTIVE_ANCHORS := $(foreach e,$(ACTIVE_ENVS),$(ACTIVE_OUT)/$(e)/anchors/random.json $(ACTIVE_OUT)/$(e)/anchors/expert.json)
+
+active-report: $(ACTIVE_RESULTS) $(ACTIVE_ANCHORS)
+	$(MPEDS) report --active $(ACTIVE_OUT) --note "Quick-scale Diversified data ($(EPISODES) episodes per env), simulated labels at steepness 5, seeds $(SEEDS); reward models: ensembles of $(ACTIVE_ENSEMBLE) ($(RM_NOTE)); $(BC_NOTE) on the best 60 %; eval $(EVAL_EPISODES) episodes."
+	@echo "see $(ACTIVE_OUT)/active.md"
 
 clean-active:
-	rm -rf runs/active results/active
+	rm -rf $(ACTIVE_RUNS) $(ACTIVE_OUT)

@@ -8,7 +8,7 @@ use clap::Args as ClapArgs;
 
 use crate::data::filter::write_subset;
 use crate::data::manifest::LineageStep;
-use crate::data::returns::top_episodes;
+use crate::data::returns::{kept_count, top_episodes};
 use crate::data::{schema, Dataset};
 
 /// Keep the episodes with the highest predicted return.
@@ -48,7 +48,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let ds = Dataset::open(&args.dir)?;
     let n = ds.manifest.counts.episodes;
-    let k = ((args.ratio * n as f64).round() as usize).max(1);
+    let k = kept_count(args.ratio, n as usize);
     let keep: HashSet<u32> = top_episodes(&ds, &args.by, k)?.into_iter().collect();
     let step = LineageStep::new("filter", &super::command_line(), None, Vec::new());
     let s = write_subset(&ds, &keep, &args.output, step, args.force)?;

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use crate::data::annotations::label_stats;
-use crate::data::returns::{episode_column, return_stats};
+use crate::data::returns::{episode_column, kept_precision, return_stats};
 use crate::data::{parquet_rows, schema, Dataset, TableState, PAIRS_FILE};
 
 /// Summarise a dataset per source: returns, steps, sizes.
@@ -20,22 +20,54 @@ use crate::data::{parquet_rows, schema, Dataset, TableState, PAIRS_FILE};
 /// share that agree with the true returns, and how often two annotators agree on the
 /// pairs both labelled.
 ///
+/// --precision R asks one question instead, of a scored dataset: how many of the
+/// episodes `filter --ratio R` keeps (the top round(R·n) by pred_return) are among
+/// the truly best as many (by true_return; ties to the lower id, as the filter
+/// breaks them). A measurement for people and reports (`make active`): no trainer
+/// or `mpeds query` reads it.
+///
 /// Example: mpeds inspect ds/spread/diversified
+///          mpeds inspect ds/spread/diversified --precision 0.6 --json
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
     /// The dataset directory.
     dir: PathBuf,
     /// Print one JSON object on stdout's last line: path, env, counts, sources,
-    /// tables, table_states, table_rows, labels (instead of tables).
+    /// tables, table_states, table_rows, labels (instead of tables); with
+    /// --precision: ratio, episodes, kept, in_true_top, precision.
     #[arg(long)]
     json: bool,
+    /// Only the precision of `filter --ratio R`'s kept episodes against the true top
+    /// of the same count (needs `mpeds score` first).
+    #[arg(long, value_name = "R")]
+    precision: Option<f64>,
     /// Print the histogram even when not on a terminal.
     #[arg(long)]
     histogram: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(ratio) = args.precision {
+        if !(ratio > 0.0 && ratio <= 1.0) {
+            anyhow::bail!("--precision must be in (0, 1], got {ratio}");
+        }
+        let p = kept_precision(&Dataset::open(&args.dir)?, ratio)?;
+        if args.json {
+            println!("{}", serde_json::to_string(&p)?);
+        } else {
+            println!(
+                "{}: filter --ratio {ratio} keeps {} of {} episodes by pred_return; {} of them are in the true top {}: precision {:.4}",
+                args.dir.display(),
+                p.kept,
+                p.episodes,
+                p.in_true_top,
+                p.kept,
+                p.precision
+            );
+        }
+        return Ok(());
+    }
     let ds = Dataset::open_edited(&args.dir)?;
     let m = &ds.manifest;
     let mut names: Vec<String> = m.tables.keys().cloned().collect();

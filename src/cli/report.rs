@@ -28,10 +28,17 @@ use clap::Args as ClapArgs;
 /// RESULTS/<env>-vdn.svg (return against the filter ratio with interval bands; the
 /// paper's numbers dashed). Details: docs/report.md.
 ///
-/// --active reads RESULTS/<env>/<strategy>/<labels>/{rm,bc}.json (`make active`:
-/// strategy uniform, disagreement or entropy) and writes RESULTS/active.md and
-/// active.csv (held-out Spearman, accuracy against noiseless labels and filtered-BC
-/// return against the labels used), RESULTS/spearman.svg and RESULTS/<env>-bc.svg.
+/// --active reads RESULTS/<env>/<teacher>/<strategy>/<labels>/seed-<k>/
+/// {precision,rm,bc}.json (`make active`: teacher exact, mistake-<share> or
+/// equal-<margin>; strategy uniform, disagreement, entropy, cut or info-gain;
+/// precision.json the output of `mpeds inspect --precision 0.6 --json`) and
+/// RESULTS/<env>/anchors/{random,expert}.json, and writes RESULTS/active.md and
+/// RESULTS/active.csv (env,strategy,teacher,labels, then mean, ci_low, ci_high over
+/// seeds of precision, spearman and bc_normalised, then seeds: the kept 60 %'s
+/// precision against the true top 60 %, the held-out Spearman and the filtered BC's
+/// anchor-normalised return), whether each strategy reaches uniform's full-budget
+/// precision with half its labels (paired by seed), and
+/// RESULTS/<env>-<teacher>-<measure>.svg with interval bands. Details: docs/active.md.
 ///
 /// Example:
 ///   mpeds report results/quick

@@ -217,3 +217,53 @@ pub fn top_episodes(ds: &Dataset, by: &str, k: usize) -> Result<Vec<u32>> {
         .flatten()
         .collect())
 }
+
+/// The episodes `filter --ratio ratio` keeps of `episodes`: round(ratio · n), at least
+/// one (ratio in (0, 1]).
+pub fn kept_count(ratio: f64, episodes: usize) -> usize {
+    ((ratio * episodes as f64).round() as usize).clamp(1, episodes.max(1))
+}
+
+/// How well `filter --ratio R` (by `pred_return`) picks the truly best episodes:
+/// of the episodes it keeps, the share that are also in the top of the same count by
+/// `true_return` (both with the filter's tie order, lower id first). A measurement
+/// for people (`mpeds inspect --precision`), never a trainer's input.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct KeptPrecision {
+    /// The filter's ratio R.
+    pub ratio: f64,
+    /// Episodes in the dataset.
+    pub episodes: u64,
+    /// Episodes the filter keeps: round(R · episodes), at least one.
+    pub kept: u64,
+    /// Of those, how many are in the true top `kept`.
+    pub in_true_top: u64,
+    /// in_true_top / kept.
+    pub precision: f64,
+}
+
+/// [`KeptPrecision`] of a scored dataset at `ratio` (in (0, 1]).
+pub fn kept_precision(ds: &Dataset, ratio: f64) -> Result<KeptPrecision> {
+    if !(ratio > 0.0 && ratio <= 1.0) {
+        return Err(DataError::new(
+            &ds.dir,
+            format!("the ratio must be in (0, 1], got {ratio}"),
+        ));
+    }
+    let episodes = ds.manifest.counts.episodes as usize;
+    if episodes == 0 {
+        return Err(DataError::new(&ds.dir, "no episodes to filter"));
+    }
+    let k = kept_count(ratio, episodes);
+    let kept = top_episodes(ds, col::PRED_RETURN, k)?;
+    let truth: std::collections::HashSet<u32> =
+        top_episodes(ds, col::TRUE_RETURN, k)?.into_iter().collect();
+    let hits = kept.iter().filter(|e| truth.contains(e)).count();
+    Ok(KeptPrecision {
+        ratio,
+        episodes: episodes as u64,
+        kept: kept.len() as u64,
+        in_true_top: hits as u64,
+        precision: hits as f64 / kept.len().max(1) as f64,
+    })
+}

@@ -12,8 +12,9 @@
 //! One way through, each step a module: [`read()`] the files into [`Results`] (keyed by
 //! the typed [`Cell`]s of [`keys`]), [`analysis`] of them into an [`Analysis`], then
 //! [`render`] and [`plots`] from that alone; [`paper`] holds the paper's numbers.
-//! [`write_active`] is `make active`'s table instead ([`active`]): held-out Spearman
-//! and filtered-BC return against the labels used, per label-selection strategy.
+//! [`write_active`] is `make active`'s table instead ([`active`]): per teacher and
+//! label-selection strategy, the filter's precision, held-out Spearman and the
+//! filtered BC's normalised return against the labels used, over seeds.
 
 pub mod active;
 pub mod analysis;
@@ -25,7 +26,7 @@ pub mod render;
 
 use std::path::{Path, PathBuf};
 
-pub use active::{read_active, write_active, ActiveRow, Strategy};
+pub use active::{read_active, write_active, ActiveResults, Measure, RoundKey, Strategy, Teacher};
 pub use analysis::{Analysis, BOOTSTRAP_RESAMPLES};
 pub use keys::{Agent, Cell, Env, Mix, PaperEnv, Ratio, Row, Seeds};
 pub use read::{read, Results};

@@ -89,7 +89,7 @@ pub fn read_card(path: &Path) -> Result<Option<RewardCard>, DataError> {
 }
 
 /// The `return_mean` of a `mpeds eval --json` output at `path`.
-fn read_return(path: &Path) -> Result<Option<f64>, DataError> {
+pub(super) fn read_return(path: &Path) -> Result<Option<f64>, DataError> {
     // Only return_mean can be wrong here: the message says so, as it did before.
     let eval: Option<EvalReturn> = read_file(path, |_| {
         "no return_mean (not `mpeds eval --json` output?)".to_string()
@@ -144,7 +144,7 @@ fn seed_dirs(dir: &Path) -> Result<Vec<(u64, PathBuf)>, DataError> {
 
 /// `read(path)` of `file` for every seed of the cell directory `dir` that has it:
 /// `dir/seed-<k>/file`, or `dir/file` as seed 0 where `dir` has no seed directories.
-fn read_seeds<T>(
+pub(super) fn read_seeds<T>(
     dir: &Path,
     file: &str,
     read: impl Fn(&Path) -> Result<Option<T>, DataError>,
