@@ -26,7 +26,11 @@ fn fixtures() -> Vec<PathBuf> {
 #[test]
 fn every_recording_replays_within_tolerance() {
     let files = fixtures();
-    assert_eq!(files.len(), 16, "expected 8 scenarios x (random, chase)");
+    assert_eq!(
+        files.len(),
+        21,
+        "expected 8 scenarios and spread:2, 4, 7 x (random, chase), but spread:7's chase"
+    );
     for f in files {
         let r = check_file(&f).unwrap();
         assert_eq!(r.episodes, 8);
@@ -121,16 +125,16 @@ fn mean_std(xs: impl Iterator<Item = f32>) -> (f64, f64) {
 /// and tag-raw's prey mean within ±1.5.
 #[test]
 fn random_policy_returns_match_jaxmarl() {
-    for (kind, mean, std) in [
-        (EnvKind::Spread, -27.6, 8.3),
-        (EnvKind::Reference, -29.3, 10.7),
-        (EnvKind::TagRaw, 4.49, 10.9),
-        (EnvKind::Simple, -41.81, 35.1),
-        (EnvKind::Push, -0.36, 18.21),
-        (EnvKind::Adversary, -29.59, 13.52),
-        (EnvKind::Crypto, -1687354.5, 1147.2),
-        (EnvKind::SpeakerListener, -41.66, 34.45),
-    ] {
+    let anchored: Vec<(EnvKind, f64, f64)> = EnvKind::ALL
+        .iter()
+        .filter_map(|&k| k.jaxmarl_random_return().map(|(m, s)| (k, m, s)))
+        .collect();
+    assert_eq!(
+        anchored.len(),
+        14,
+        "every env JaxMARL also runs has its anchor"
+    );
+    for (kind, mean, std) in anchored {
         let na = kind.scenario().spec().num_agents();
         let r = random_policy_returns(kind, 4096, 2024, 1024);
         let (m, s) = mean_std(r.iter().step_by(na).copied());

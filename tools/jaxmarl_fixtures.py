@@ -59,6 +59,10 @@ SCENARIOS = {
     "simple_crypto": "MPE_simple_crypto_v3",
     "simple_speaker_listener": "MPE_simple_speaker_listener_v4",
 }
+# spread with N agents and N landmarks (mpeds' spread:N): recorded as simple_spread_nN
+# (the conformance test replays N = 2, 4, 7; --returns takes any of 2..8).
+SPREAD_N = {f"simple_spread_n{n}": n for n in range(2, 9)}
+RECORDED_SPREAD_N = ["simple_spread_n2", "simple_spread_n4", "simple_spread_n7"]
 
 FORMAT = "mpeds-jaxmarl-fixture/v1"
 
@@ -105,7 +109,8 @@ def chase_actions(scenario, st, rng, eps=0.2):
     """Scripted 'chase' policy used with --policy chase (for collision coverage).
 
     Each agent picks the discrete move along the dominant axis towards a target:
-      simple_spread:    every agent -> landmark 0 (agents pile up and push)
+      simple_spread:    every agent -> landmark 0 (agents pile up and push);
+                        spread with N agents: agents 2k and 2k+1 -> landmark k
       simple_tag:       adversaries -> prey; prey -> obstacle 0
       simple_reference: agent i -> its own goal landmark goal[i], and utters
                         word goal[1-i] (the partner's goal); action = word*5 + move
@@ -127,6 +132,13 @@ def chase_actions(scenario, st, rng, eps=0.2):
 
     if scenario == "simple_spread":
         moves = [toward(i, p[3]) for i in range(3)]
+    elif scenario in SPREAD_N:
+        # agents in pairs to one landmark each: contacts, without the pile-up of N
+        # agents on one landmark whose chaos no float agreement survives free-running
+        # (N = 7 diverges by 2e-3 even so, from 5e-7 teacher-forced: only N = 2 and 4
+        # are recorded with chase)
+        n = SPREAD_N[scenario]
+        moves = [toward(i, p[n + i // 2]) for i in range(n)]
     elif scenario == "simple_tag":
         moves = [toward(i, p[3]) for i in range(3)] + [toward(3, p[4])]
     elif scenario == "simple_reference":
@@ -185,8 +197,11 @@ def run_scenario(scenario, seed, episodes, policy="random"):
     import jax.numpy as jnp
     import jaxmarl
 
-    env_id = SCENARIOS[scenario]
-    env = jaxmarl.make(env_id)
+    kwargs = {}
+    if scenario in SPREAD_N:
+        kwargs = {"num_agents": SPREAD_N[scenario], "num_landmarks": SPREAD_N[scenario]}
+    env_id = SCENARIOS.get(scenario, "MPE_simple_spread_v3")
+    env = jaxmarl.make(env_id, **kwargs)
     agents = list(env.agents)
     n = env.num_agents
 
@@ -255,9 +270,9 @@ def run_scenario(scenario, seed, episodes, policy="random"):
     out = {
         "format": FORMAT,
         "generator": "tools/jaxmarl_fixtures.py",
-        "scenario": scenario,
+        "scenario": "simple_spread" if scenario in SPREAD_N else scenario,
         "env_id": env_id,
-        "env_kwargs": {},
+        "env_kwargs": kwargs,
         "versions": {
             "jaxmarl": _version("jaxmarl"),
             "jax": jax.__version__,
@@ -282,6 +297,38 @@ def run_scenario(scenario, seed, episodes, policy="random"):
         "episodes": eps,
     }
     return out
+
+
+def random_returns(scenario, seed, episodes):
+    """The first agent's return under uniform random actions, mean and std over
+    `episodes` episodes run side by side (the anchors of `mpeds demo`)."""
+    import jax
+    import jax.numpy as jnp
+    import jaxmarl
+
+    kwargs = {}
+    if scenario in SPREAD_N:
+        kwargs = {"num_agents": SPREAD_N[scenario], "num_landmarks": SPREAD_N[scenario]}
+    env = jaxmarl.make(SCENARIOS.get(scenario, "MPE_simple_spread_v3"), **kwargs)
+    agents = list(env.agents)
+
+    def episode(key):
+        k_reset, k_run = jax.random.split(key)
+        _, st = env.reset(k_reset)
+
+        def step(carry, _):
+            st, k, total = carry
+            k, k_act, k_step = jax.random.split(k, 3)
+            ks = jax.random.split(k_act, len(agents))
+            acts = {a: env.action_space(a).sample(ks[i]) for i, a in enumerate(agents)}
+            _, st, rew, _, _ = env.step_env(k_step, st, acts)
+            return (st, k, total + rew[agents[0]]), None
+
+        (_, _, total), _ = jax.lax.scan(step, (st, k_run, jnp.float32(0.0)), None, env.max_steps + 1)
+        return total
+
+    totals = np.asarray(jax.jit(jax.vmap(episode))(jax.random.split(jax.random.PRNGKey(seed), episodes)))
+    return float(totals.mean()), float(totals.std())
 
 
 def _version(pkg):
@@ -320,11 +367,23 @@ def main():
     ap.add_argument("--out", default=None,
                     help="output directory (default: the repository's tests/fixtures/jaxmarl, "
                     "or tests/fixtures/jaxmarl/chase with --policy chase)")
-    ap.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
+    ap.add_argument("--scenarios", nargs="*", default=None,
+                    help="default: every scenario, spread with 2, 4 and 7 agents (chase: 2 and 4)")
     ap.add_argument("--policy", choices=["random", "chase"], default="random",
                     help="random: uniform discrete actions (default); chase: scripted, "
                     "see chase_actions() -- for contact/collision coverage")
+    ap.add_argument("--returns", type=int, default=0, metavar="EPISODES",
+                    help="print the first agent's random return (mean, std) over EPISODES "
+                    "episodes of each scenario instead of recording")
     args = ap.parse_args()
+    if args.scenarios is None:
+        spread_n = RECORDED_SPREAD_N if args.policy == "random" else RECORDED_SPREAD_N[:2]
+        args.scenarios = list(SCENARIOS) + spread_n
+    if args.returns:
+        for sc in args.scenarios:
+            mean, std = random_returns(sc, args.seed, args.returns)
+            print(f"{sc}: {mean:.2f} ± {std:.2f} over {args.returns} episodes (seed {args.seed})")
+        return
     if args.out is None:
         args.out = os.path.join(FIXTURES, "chase") if args.policy == "chase" else FIXTURES
 

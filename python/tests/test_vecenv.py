@@ -11,12 +11,13 @@ import mpeds
 from conftest import needs_prey
 
 SIMULATED = ["spread", "reference", "tag", "tag-raw", "simple", "push", "adversary", "crypto",
-             "speaker-listener"]
+             "speaker-listener", "spread:2", "spread:8"]
 
 
 def test_envs_lists_every_env():
     assert mpeds.envs() == ["spread", "reference", "tag", "tag-raw", "tag-paper",
-                            "simple", "push", "adversary", "crypto", "speaker-listener"]
+                            "simple", "push", "adversary", "crypto", "speaker-listener",
+                            "spread:2", "spread:4", "spread:5", "spread:6", "spread:7", "spread:8"]
 
 
 @pytest.mark.parametrize("name", SIMULATED)

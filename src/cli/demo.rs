@@ -54,22 +54,6 @@ struct Row {
     env_steps_per_s: Option<f64>,
 }
 
-/// JaxMARL 0.2.0's random-policy return of the first agent (agent_0 or adversary_0),
-/// mean and std over 4096 episodes (speaker-listener: 65,536; docs/mpe.md §7.2).
-fn jaxmarl_random(kind: EnvKind) -> Option<(f64, f64)> {
-    match kind {
-        EnvKind::Spread => Some((-27.6, 8.3)),
-        EnvKind::Reference => Some((-29.3, 10.7)),
-        EnvKind::TagRaw => Some((4.49, 10.9)),
-        EnvKind::Simple => Some((-41.81, 35.1)),
-        EnvKind::Push => Some((-0.36, 18.21)),
-        EnvKind::Adversary => Some((-29.59, 13.52)),
-        EnvKind::Crypto => Some((-1687354.5, 1147.2)),
-        EnvKind::SpeakerListener => Some((-41.66, 34.45)),
-        EnvKind::Tag | EnvKind::TagPaper => None,
-    }
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     args.prey.apply();
     let rows: Vec<Row> = EnvKind::ALL.iter().map(|&k| measure(k, &args)).collect();
@@ -125,7 +109,9 @@ fn measure(kind: EnvKind, args: &Args) -> Row {
         skipped: None,
         team_return: None,
         first_agent: None,
-        jaxmarl_first_agent: jaxmarl_random(kind).map(|(mean, std)| MeanStd { mean, std }),
+        jaxmarl_first_agent: kind
+            .jaxmarl_random_return()
+            .map(|(mean, std)| MeanStd { mean, std }),
         env_steps_per_s: None,
     };
     if crate::policy::prey::ensure(kind).is_err() {

@@ -99,7 +99,7 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
                 serde_json::json!({
                     "name": s.name, "jaxmarl_id": s.jaxmarl_id, "agents": s.agents,
                     "obs_dims": s.obs_dims, "num_actions": s.num_actions(), "actions": s.actions,
-                    "episode_len": EPISODE_LEN, "summary": s.summary,
+                    "episode_len": s.horizon, "summary": s.summary,
                 })
             })
             .collect();
@@ -141,9 +141,14 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
             s.name,
             s.jaxmarl_id,
             s.num_agents(),
-            join(&s.obs_dims),
+            // spread:N's N equal widths as one: "48 x8".
+            if s.num_agents() > 4 && s.obs_dims.iter().all(|&d| d == s.obs_dims[0]) {
+                format!("{} x{}", s.obs_dims[0], s.num_agents())
+            } else {
+                join(&s.obs_dims)
+            },
             actions,
-            EPISODE_LEN,
+            s.horizon,
             s.summary
         );
     }

@@ -75,10 +75,18 @@ pub enum EnvKind {
     /// JaxMARL's simple_speaker_listener: a speaker (3 words) guides a listener (5
     /// moves), cooperative.
     SpeakerListener,
+    /// spread with N agents and N landmarks (`spread:N`, N = 2, 4…8; N = 3 is
+    /// [`EnvKind::Spread`]), the scaling the reference code studied.
+    SpreadN(u8),
 }
 
+/// The names of spread:N, by N.
+const SPREAD_NAMES: [&str; 9] = [
+    "", "", "spread:2", "spread", "spread:4", "spread:5", "spread:6", "spread:7", "spread:8",
+];
+
 impl EnvKind {
-    pub const ALL: [EnvKind; 10] = [
+    pub const ALL: [EnvKind; 16] = [
         EnvKind::Spread,
         EnvKind::Reference,
         EnvKind::Tag,
@@ -89,7 +97,53 @@ impl EnvKind {
         EnvKind::Adversary,
         EnvKind::Crypto,
         EnvKind::SpeakerListener,
+        EnvKind::SpreadN(2),
+        EnvKind::SpreadN(4),
+        EnvKind::SpreadN(5),
+        EnvKind::SpreadN(6),
+        EnvKind::SpreadN(7),
+        EnvKind::SpreadN(8),
     ];
+
+    /// spread with `n` agents: the paper's `spread` for 3, else `spread:n` (2..=8).
+    pub fn spread(n: usize) -> Option<EnvKind> {
+        match n {
+            3 => Some(EnvKind::Spread),
+            2 | 4..=8 => Some(EnvKind::SpreadN(n as u8)),
+            _ => None,
+        }
+    }
+
+    /// JaxMARL 0.2.0's return of the first agent (agent_0, adversary_0, speaker_0,
+    /// eve_0) under uniform random actions, mean and std over 4096 episodes
+    /// (speaker-listener: 65,536; docs/mpe.md §7.2; spread:N from `python
+    /// tools/jaxmarl_fixtures.py --returns 4096`): what `mpeds demo` shows beside
+    /// mpeds' and the conformance test compares with. None where JaxMARL has no such
+    /// game (tag against mpeds' evader or the paper's prey).
+    pub fn jaxmarl_random_return(self) -> Option<(f64, f64)> {
+        match self {
+            EnvKind::Spread => Some((-27.6, 8.3)),
+            EnvKind::Reference => Some((-29.3, 10.7)),
+            EnvKind::TagRaw => Some((4.49, 10.9)),
+            EnvKind::Simple => Some((-41.81, 35.1)),
+            EnvKind::Push => Some((-0.36, 18.21)),
+            EnvKind::Adversary => Some((-29.59, 13.52)),
+            EnvKind::Crypto => Some((-1687354.5, 1147.2)),
+            EnvKind::SpeakerListener => Some((-41.66, 34.45)),
+            EnvKind::SpreadN(2) => Some((-21.98, 8.12)),
+            EnvKind::SpreadN(4) => Some((-32.43, 8.47)),
+            EnvKind::SpreadN(5) => Some((-36.82, 8.56)),
+            EnvKind::SpreadN(6) => Some((-41.09, 8.56)),
+            EnvKind::SpreadN(7) => Some((-45.23, 8.59)),
+            EnvKind::SpreadN(8) => Some((-49.36, 8.79)),
+            EnvKind::Tag | EnvKind::TagPaper | EnvKind::SpreadN(_) => None,
+        }
+    }
+
+    /// Any form of spread (the same scenario with its own number of agents).
+    pub fn is_spread(self) -> bool {
+        matches!(self, EnvKind::Spread | EnvKind::SpreadN(_))
+    }
 
     /// Any form of tag (the same world, observations and actions).
     pub fn is_tag(self) -> bool {
@@ -108,12 +162,13 @@ impl EnvKind {
             EnvKind::Adversary => "adversary",
             EnvKind::Crypto => "crypto",
             EnvKind::SpeakerListener => "speaker-listener",
+            EnvKind::SpreadN(n) => SPREAD_NAMES.get(n as usize).copied().unwrap_or(""),
         }
     }
 
     pub fn scenario(self) -> Box<dyn Scenario> {
         match self {
-            EnvKind::Spread => Box::new(spread::Spread::new()),
+            EnvKind::Spread => Box::new(spread::Spread::<3>::new()),
             EnvKind::Reference => Box::new(reference::Reference::new()),
             EnvKind::Tag => Box::new(tag::Tag::cooperative()),
             EnvKind::TagRaw => Box::new(tag::Tag::raw()),
@@ -123,6 +178,16 @@ impl EnvKind {
             EnvKind::Adversary => Box::new(adversary::Adversary::new()),
             EnvKind::Crypto => Box::new(crypto::Crypto::new()),
             EnvKind::SpeakerListener => Box::new(speaker_listener::SpeakerListener::new()),
+            EnvKind::SpreadN(n) => match n {
+                2 => Box::new(spread::Spread::<2>::new()),
+                3 => Box::new(spread::Spread::<3>::new()),
+                4 => Box::new(spread::Spread::<4>::new()),
+                5 => Box::new(spread::Spread::<5>::new()),
+                6 => Box::new(spread::Spread::<6>::new()),
+                7 => Box::new(spread::Spread::<7>::new()),
+                8 => Box::new(spread::Spread::<8>::new()),
+                _ => panic!("spread:{n} is not simulated (2 to 8 agents)"),
+            },
         }
     }
 
@@ -135,7 +200,7 @@ impl EnvKind {
     pub fn vec_env_at(self, batch: usize, seed: u64, first_episode: u64) -> Box<dyn BatchEnv> {
         match self {
             EnvKind::Spread => Box::new(VecEnv::starting_at(
-                spread::Spread::new(),
+                spread::Spread::<3>::new(),
                 batch,
                 seed,
                 first_episode,
@@ -194,13 +259,34 @@ impl EnvKind {
                 seed,
                 first_episode,
             )),
+            EnvKind::SpreadN(n) => {
+                fn vec<const N: usize>(batch: usize, seed: u64, first: u64) -> Box<dyn BatchEnv> {
+                    Box::new(VecEnv::starting_at(
+                        spread::Spread::<N>::new(),
+                        batch,
+                        seed,
+                        first,
+                    ))
+                }
+                match n {
+                    2 => vec::<2>(batch, seed, first_episode),
+                    3 => vec::<3>(batch, seed, first_episode),
+                    4 => vec::<4>(batch, seed, first_episode),
+                    5 => vec::<5>(batch, seed, first_episode),
+                    6 => vec::<6>(batch, seed, first_episode),
+                    7 => vec::<7>(batch, seed, first_episode),
+                    8 => vec::<8>(batch, seed, first_episode),
+                    _ => panic!("spread:{n} is not simulated (2 to 8 agents)"),
+                }
+            }
         }
     }
 
-    /// The kind a JaxMARL recording's `scenario` field names (the raw game for tag).
-    pub fn from_jaxmarl_scenario(name: &str) -> Option<EnvKind> {
+    /// The kind a JaxMARL recording's `scenario` field names (the raw game for tag),
+    /// with its `num_agents` (spread's).
+    pub fn from_jaxmarl_scenario(name: &str, num_agents: usize) -> Option<EnvKind> {
         match name {
-            "simple_spread" => Some(EnvKind::Spread),
+            "simple_spread" => EnvKind::spread(num_agents),
             "simple_reference" => Some(EnvKind::Reference),
             "simple_tag" => Some(EnvKind::TagRaw),
             "simple" => Some(EnvKind::Simple),
@@ -221,7 +307,8 @@ impl std::fmt::Display for EnvKind {
 
 impl std::str::FromStr for EnvKind {
     type Err = String;
-    /// Accepts mpeds names and JaxMARL's (`simple_spread`, `MPE_simple_spread_v3`).
+    /// Accepts mpeds names and JaxMARL's (`simple_spread`, `MPE_simple_spread_v3`), and
+    /// `spread:N` (`spread:3` is `spread`).
     fn from_str(s: &str) -> Result<EnvKind, String> {
         let kind = match s {
             "spread" | "simple_spread" | "MPE_simple_spread_v3" => EnvKind::Spread,
@@ -236,6 +323,11 @@ impl std::str::FromStr for EnvKind {
             "speaker-listener" | "simple_speaker_listener" | "MPE_simple_speaker_listener_v4" => {
                 EnvKind::SpeakerListener
             }
+            _ if s.starts_with("spread:") => s["spread:".len()..]
+                .parse()
+                .ok()
+                .and_then(EnvKind::spread)
+                .ok_or_else(|| format!("unknown env '{s}': spread:N has N = 2 to 8 agents"))?,
             _ => {
                 let names: Vec<&str> = EnvKind::ALL.iter().map(|k| k.name()).collect();
                 return Err(format!(

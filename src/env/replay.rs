@@ -216,7 +216,7 @@ pub fn check_file(path: &Path) -> Result<Report, ReplayError> {
     }
     let rec: Recording = serde_json::from_value(value)
         .map_err(|e| ReplayError::Malformed(path.into(), e.to_string()))?;
-    let kind = EnvKind::from_jaxmarl_scenario(&rec.scenario)
+    let kind = EnvKind::from_jaxmarl_scenario(&rec.scenario, rec.agents.len())
         .ok_or_else(|| ReplayError::Scenario(path.into(), rec.scenario.clone()))?;
     let scenario = kind.scenario();
     check_recording(path, &rec, scenario.as_ref())

@@ -165,7 +165,7 @@ mod tests {
         sc.step(&mut s, &[2, 2], &mut r);
         sc.step(&mut s, &[1, 2], &mut r);
         assert_eq!(s.pos[SPEAKER], start.pos[SPEAKER]);
-        assert_eq!(s.word, [Some(1), None, None, None]);
+        assert_eq!(s.word[..2], [Some(1), None]);
         assert!(s.pos[LISTENER][0] > start.pos[LISTENER][0]);
         assert_eq!(r[SPEAKER], r[LISTENER]);
         let mut obs = [0.0; SPEAKER_OBS + LISTENER_OBS];

@@ -341,14 +341,14 @@ mod tests {
     fn evader_runs_from_a_near_chaser_and_slides_along_the_wall() {
         let w = Tag::world();
         let mut s = State::default();
-        s.pos = [
+        s.pos[..6].copy_from_slice(&[
             [-0.25, 0.0],
             [-5.0, 5.0],
             [-5.0, -5.0],
             [0.0, 0.0],
             [5.0, 5.0],
             [5.0, -5.0],
-        ];
+        ]);
         // chaser close on the left (others far away): run right (+x)
         assert_eq!(evader_move(&w, &s), 2);
         // the same chaser beyond the sensing range goes unnoticed: stand still

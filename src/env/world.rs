@@ -4,18 +4,18 @@
 //! (docs/mpe.md §2.4), because the conformance tests compare against its
 //! recordings to 1e-5.
 
-/// Entities in the largest scenario (spread and tag: 6).
-pub const MAX_ENTITIES: usize = 6;
-/// Agents in the largest scenario (raw tag: 4).
-pub const MAX_AGENTS: usize = 4;
+/// Entities in the largest scenario (spread:8: 16).
+pub const MAX_ENTITIES: usize = 16;
+/// Agents in the largest scenario (spread:8: 8).
+pub const MAX_AGENTS: usize = 8;
 /// Transitions per episode: JaxMARL tests `step >= max_steps (25)` before incrementing.
 pub const EPISODE_LEN: usize = 26;
 
 /// The full simulator state of one environment; plain data, `Copy`, no heap.
 ///
 /// Kept per environment (an array of small structs) rather than as one array per field
-/// across the batch: a step reads and writes all of one env's ~110 bytes together, so
-/// this is the layout that keeps a step inside two cache lines.
+/// across the batch: a step reads and writes one env's entities together (the first
+/// 6 entities, all the paper's envs have, in 100 bytes; spread:8's 16 in 280).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct State {
     /// Positions, agents first, then landmarks.
@@ -130,7 +130,18 @@ impl World {
     /// agent i's movement index; `words[i]` its utterance (ignored for silent agents).
     #[inline]
     pub fn step(&self, s: &mut State, moves: &[u8], words: &[Option<u8>]) {
-        let mut force = [[0.0f32; 2]; MAX_ENTITIES];
+        // The force scratch as small as the scenario allows: the paper's envs (at most
+        // 6 entities) zero no more of it than before spread:8 grew the state.
+        if self.num_entities <= 6 {
+            self.step_with::<6>(s, moves, words)
+        } else {
+            self.step_with::<MAX_ENTITIES>(s, moves, words)
+        }
+    }
+
+    #[inline(always)]
+    fn step_with<const E: usize>(&self, s: &mut State, moves: &[u8], words: &[Option<u8>]) {
+        let mut force = [[0.0f32; 2]; E];
         let k = self.contact_margin;
         for p in &self.pairs {
             let dx = s.pos[p.a][0] - s.pos[p.b][0];

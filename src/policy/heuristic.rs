@@ -2,7 +2,7 @@
 //! env, useful as a data source before any network is trained, and as a sanity
 //! check that a learner beats something better than random.
 //!
-//! - spread: agent i heads for landmark i (no coordination beyond the fixed
+//! - spread, spread:N: agent i heads for landmark i (no coordination beyond the fixed
 //!   assignment, no collision avoidance);
 //! - reference: say the partner's goal (its colour is observed), walk toward the
 //!   landmark the partner names;
@@ -82,7 +82,7 @@ impl Policy for Heuristic {
                 let o = &env_obs[i * d..(i + 1) * d];
                 *a = match self.kind {
                     // o = vel(2) pos(2) landmarks(6) ...: landmark i at o[4 + 2i]
-                    EnvKind::Spread => toward(o[4 + 2 * i], o[5 + 2 * i], o[0], o[1]),
+                    k if k.is_spread() => toward(o[4 + 2 * i], o[5 + 2 * i], o[0], o[1]),
                     // o = vel(2) landmarks(6) partner-goal colour(3) partner comm(10)
                     EnvKind::Reference => {
                         let word = argmax(&o[8..11]).unwrap_or(0) as u8;

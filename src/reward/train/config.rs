@@ -102,6 +102,8 @@ impl Config {
     pub fn for_env(env: &EnvSpec) -> Config {
         let (model, input, hidden, alpha) = match env.kind {
             Some(EnvKind::Spread) => (ModelKind::Mlp, InputKind::Joint, 128, 1.0),
+            // Not tuned: spread's.
+            Some(EnvKind::SpreadN(_)) => (ModelKind::Mlp, InputKind::Joint, 128, 1.0),
             // Not tuned: the paper's settings for its cooperative envs (and a foreign
             // spec's).
             None
