@@ -59,6 +59,10 @@ fn env_list_describes_every_env() {
         serde_json::json!([3, 5])
     );
     assert_eq!(get("spread")["actions"], serde_json::json!([5, 5, 5]));
+    assert_eq!(
+        get("world-comm")["actions"],
+        serde_json::json!([20, 5, 5, 5, 5, 5])
+    );
     mpeds()
         .args(["env", "list"])
         .assert()
@@ -120,7 +124,7 @@ fn env_check_rejects_bad_recordings_with_one_line() {
     );
 
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["scenario"] = serde_json::json!("simple_world_comm");
+    v["scenario"] = serde_json::json!("simple_facmac");
     let scen = dir.path().join("push.json");
     std::fs::write(&scen, v.to_string()).unwrap();
     fails(

@@ -28,8 +28,8 @@ fn every_recording_replays_within_tolerance() {
     let files = fixtures();
     assert_eq!(
         files.len(),
-        21,
-        "expected 8 scenarios and spread:2, 4, 7 x (random, chase), but spread:7's chase"
+        23,
+        "expected 9 scenarios and spread:2, 4, 7 x (random, chase), but spread:7's chase"
     );
     for f in files {
         let r = check_file(&f).unwrap();
@@ -131,7 +131,7 @@ fn random_policy_returns_match_jaxmarl() {
         .collect();
     assert_eq!(
         anchored.len(),
-        14,
+        15,
         "every env JaxMARL also runs has its anchor"
     );
     for (kind, mean, std) in anchored {

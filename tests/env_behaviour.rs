@@ -149,6 +149,32 @@ fn each_agent_acts_within_its_own_actions() {
 }
 
 #[test]
+fn world_comms_leader_has_20_actions_the_others_5() {
+    let mut env = EnvKind::WorldComm.vec_env(200, 0);
+    assert_eq!(env.step(&[[19u8, 4, 4, 4, 4, 4]; 200].concat()), Ok(()));
+    let mut bad = [[0u8; 6]; 200].concat();
+    bad[6 * 3 + 4] = 5;
+    assert_eq!(
+        env.step(&bad),
+        Err(StepError::OutOfRange {
+            env: 3,
+            agent: 4,
+            action: 5,
+            num_actions: 5
+        })
+    );
+    let mut actions = vec![0u8; 1200];
+    env.random_actions(&mut actions);
+    assert!(actions
+        .chunks(6)
+        .all(|a| a[0] < 20 && a[1..].iter().all(|&m| m < 5)));
+    assert!(
+        actions.chunks(6).any(|a| a[0] >= 15),
+        "the leader's 4th word"
+    );
+}
+
+#[test]
 fn the_scripted_evader_escapes_random_chasers() {
     // Random adversaries score far less against the evader than against a random prey.
     let raw = mpeds::env::vec::random_policy_returns(EnvKind::TagRaw, 2048, 9, 512);

@@ -22,6 +22,7 @@ fn heuristics_beat_random_in_every_env() {
         EnvKind::Reference,
         EnvKind::Tag,
         EnvKind::SpeakerListener,
+        EnvKind::WorldComm,
     ] {
         let h = mean_team_return(
             kind,

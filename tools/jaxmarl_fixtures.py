@@ -58,7 +58,12 @@ SCENARIOS = {
     "simple_adversary": "MPE_simple_adversary_v3",
     "simple_crypto": "MPE_simple_crypto_v3",
     "simple_speaker_listener": "MPE_simple_speaker_listener_v4",
+    "simple_world_comm": "MPE_simple_world_comm_v3",
 }
+# Scenarios whose JaxMARL default is not discrete: simple_world_comm's constructor
+# defaults to continuous actions (every other scenario's to discrete), so it is made
+# with action_type="Discrete" (the leader's 20 = 5 moves x 4 words, the others' 5).
+SCENARIO_KWARGS = {"simple_world_comm": {"action_type": "Discrete"}}
 # spread with N agents and N landmarks (mpeds' spread:N): recorded as simple_spread_nN
 # (the conformance test replays N = 2, 4, 7; --returns takes any of 2..8).
 SPREAD_N = {f"simple_spread_n{n}": n for n in range(2, 9)}
@@ -120,6 +125,10 @@ def chase_actions(scenario, st, rng, eps=0.2):
       simple_crypto:    alice says the goal colour's index, bob the key's, eve word 0
       simple_speaker_listener: the speaker says the goal's index (a random word of
                         its 3 with probability eps); the listener -> the goal landmark
+      simple_world_comm: adversaries 0-1 (the leader and adversary_0) -> agent_0,
+                        adversaries 2-3 -> agent_1; the good agents -> their own food
+                        (agent k -> food k); the leader says word step mod 4,
+                        action = word*5 + move
     With probability eps an agent's move is uniformly random instead.
     """
     p = np.asarray(st.p_pos, dtype=np.float64)
@@ -159,6 +168,14 @@ def chase_actions(scenario, st, rng, eps=0.2):
         word = int(rng.integers(0, 3)) if rng.random() < eps else g
         move = toward(1, p[2 + g])
         return [word, int(rng.integers(0, 5)) if rng.random() < eps else move]
+    elif scenario == "simple_world_comm":
+        # one chaser per good agent, the two others to the obstacle (contacts, without
+        # a pile-up of chasers on one agent, whose chaos free-running does not survive)
+        moves = [toward(0, p[4]), toward(1, p[6]), toward(2, p[5]), toward(3, p[6])]
+        moves += [toward(4 + k, p[7 + k]) for k in range(2)]
+        moves = [int(rng.integers(0, 5)) if rng.random() < eps else m for m in moves]
+        moves[0] += 5 * (int(st.step) % 4)  # the leader's word: the step mod 4
+        return moves
     else:
         raise ValueError(scenario)
     moves = [int(rng.integers(0, 5)) if rng.random() < eps else m for m in moves]
@@ -197,7 +214,7 @@ def run_scenario(scenario, seed, episodes, policy="random"):
     import jax.numpy as jnp
     import jaxmarl
 
-    kwargs = {}
+    kwargs = dict(SCENARIO_KWARGS.get(scenario, {}))
     if scenario in SPREAD_N:
         kwargs = {"num_agents": SPREAD_N[scenario], "num_landmarks": SPREAD_N[scenario]}
     env_id = SCENARIOS.get(scenario, "MPE_simple_spread_v3")
@@ -306,7 +323,7 @@ def random_returns(scenario, seed, episodes):
     import jax.numpy as jnp
     import jaxmarl
 
-    kwargs = {}
+    kwargs = dict(SCENARIO_KWARGS.get(scenario, {}))
     if scenario in SPREAD_N:
         kwargs = {"num_agents": SPREAD_N[scenario], "num_landmarks": SPREAD_N[scenario]}
     env = jaxmarl.make(SCENARIOS.get(scenario, "MPE_simple_spread_v3"), **kwargs)

@@ -15,7 +15,8 @@ class Error(ValueError):
 
 def envs() -> List[str]:
     """The env names ``VecEnv`` accepts: spread, reference, tag, tag-raw, tag-paper,
-    simple, push, adversary, crypto, speaker-listener, spread:2, spread:4 … spread:8."""
+    simple, push, adversary, crypto, speaker-listener, spread:2, spread:4 … spread:8,
+    world-comm."""
 
 def env_spec(name: str) -> Dict[str, Any]:
     """The spec of env ``name`` without building it: name, jaxmarl_id, agents,

@@ -11,13 +11,14 @@ import mpeds
 from conftest import needs_prey
 
 SIMULATED = ["spread", "reference", "tag", "tag-raw", "simple", "push", "adversary", "crypto",
-             "speaker-listener", "spread:2", "spread:8"]
+             "speaker-listener", "spread:2", "spread:8", "world-comm"]
 
 
 def test_envs_lists_every_env():
     assert mpeds.envs() == ["spread", "reference", "tag", "tag-raw", "tag-paper",
                             "simple", "push", "adversary", "crypto", "speaker-listener",
-                            "spread:2", "spread:4", "spread:5", "spread:6", "spread:7", "spread:8"]
+                            "spread:2", "spread:4", "spread:5", "spread:6", "spread:7", "spread:8",
+                            "world-comm"]
 
 
 @pytest.mark.parametrize("name", SIMULATED)

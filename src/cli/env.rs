@@ -112,6 +112,21 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(",")
     };
+    // Equal neighbours as one run: [34, 34, 34, 34, 28, 28] → "34 x4,28 x2".
+    let runs = |xs: &[usize]| {
+        let mut out: Vec<String> = Vec::new();
+        let mut i = 0;
+        while i < xs.len() {
+            let n = xs[i..].iter().take_while(|&&x| x == xs[i]).count();
+            out.push(if n > 1 {
+                format!("{} x{n}", xs[i])
+            } else {
+                xs[i].to_string()
+            });
+            i += n;
+        }
+        out.join(",")
+    };
     // The columns as wide as their longest entry (speaker-listener's names).
     let nw = specs
         .iter()
@@ -131,7 +146,9 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
     );
     for s in &specs {
         // Each agent's count where they differ (speaker-listener: 3,5).
-        let actions = if s.heterogeneous_actions() {
+        let actions = if s.heterogeneous_actions() && join(&s.actions).len() > 7 {
+            runs(&s.actions) // world-comm: 20,5 x5
+        } else if s.heterogeneous_actions() {
             join(&s.actions)
         } else {
             s.num_actions().to_string()
@@ -141,9 +158,12 @@ fn list(args: ListArgs) -> anyhow::Result<()> {
             s.name,
             s.jaxmarl_id,
             s.num_agents(),
-            // spread:N's N equal widths as one: "48 x8".
+            // spread:N's N equal widths as one: "48 x8"; too long a list in runs
+            // (world-comm's "34 x4,28 x2").
             if s.num_agents() > 4 && s.obs_dims.iter().all(|&d| d == s.obs_dims[0]) {
                 format!("{} x{}", s.obs_dims[0], s.num_agents())
+            } else if join(&s.obs_dims).len() > 14 {
+                runs(&s.obs_dims)
             } else {
                 join(&s.obs_dims)
             },

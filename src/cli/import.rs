@@ -33,7 +33,7 @@ use crate::env::{EnvKind, SpecFile};
 /// Examples:
 ///   mpeds import --from ds/spread/edited -o ds/spread/adopted
 ///   mpeds import --env spread --steps rollouts.parquet --source jaxmarl-ippo -o ds/spread/ippo
-///   mpeds import --spec world_comm.json --steps steps.parquet --episodes eps.parquet -o ds/wc
+///   mpeds import --spec facmac.json --steps steps.parquet --episodes eps.parquet -o ds/facmac
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {

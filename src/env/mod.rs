@@ -17,6 +17,7 @@ pub mod spread;
 pub mod tag;
 pub mod vec;
 pub mod world;
+pub mod world_comm;
 
 use crate::rng::Rng;
 pub use spec::{check_actions, EnvSpec, RelativePositions, SpecFile, TeamReturn};
@@ -78,6 +79,9 @@ pub enum EnvKind {
     /// spread with N agents and N landmarks (`spread:N`, N = 2, 4…8; N = 3 is
     /// [`EnvKind::Spread`]), the scaling the reference code studied.
     SpreadN(u8),
+    /// JaxMARL's simple_world_comm: a speaking leader (20 actions = 5 moves x 4 words)
+    /// and 3 adversaries hunt 2 good agents who eat food and hide in forests.
+    WorldComm,
 }
 
 /// The names of spread:N, by N.
@@ -86,7 +90,7 @@ const SPREAD_NAMES: [&str; 9] = [
 ];
 
 impl EnvKind {
-    pub const ALL: [EnvKind; 16] = [
+    pub const ALL: [EnvKind; 17] = [
         EnvKind::Spread,
         EnvKind::Reference,
         EnvKind::Tag,
@@ -103,6 +107,7 @@ impl EnvKind {
         EnvKind::SpreadN(6),
         EnvKind::SpreadN(7),
         EnvKind::SpreadN(8),
+        EnvKind::WorldComm,
     ];
 
     /// spread with `n` agents: the paper's `spread` for 3, else `spread:n` (2..=8).
@@ -116,8 +121,9 @@ impl EnvKind {
 
     /// JaxMARL 0.2.0's return of the first agent (agent_0, adversary_0, speaker_0,
     /// eve_0) under uniform random actions, mean and std over 4096 episodes
-    /// (speaker-listener: 65,536; docs/mpe.md §7.2; spread:N from `python
-    /// tools/jaxmarl_fixtures.py --returns 4096`): what `mpeds demo` shows beside
+    /// (speaker-listener: 65,536; docs/mpe.md §7.2; spread:N and world-comm from
+    /// `python tools/jaxmarl_fixtures.py --returns 4096`; world-comm's first agent is
+    /// the leader, JaxMARL made with `action_type="Discrete"`): what `mpeds demo` shows beside
     /// mpeds' and the conformance test compares with. None where JaxMARL has no such
     /// game (tag against mpeds' evader or the paper's prey).
     pub fn jaxmarl_random_return(self) -> Option<(f64, f64)> {
@@ -136,6 +142,7 @@ impl EnvKind {
             EnvKind::SpreadN(6) => Some((-41.09, 8.56)),
             EnvKind::SpreadN(7) => Some((-45.23, 8.59)),
             EnvKind::SpreadN(8) => Some((-49.36, 8.79)),
+            EnvKind::WorldComm => Some((3.50, 8.98)),
             EnvKind::Tag | EnvKind::TagPaper | EnvKind::SpreadN(_) => None,
         }
     }
@@ -163,6 +170,7 @@ impl EnvKind {
             EnvKind::Crypto => "crypto",
             EnvKind::SpeakerListener => "speaker-listener",
             EnvKind::SpreadN(n) => SPREAD_NAMES.get(n as usize).copied().unwrap_or(""),
+            EnvKind::WorldComm => "world-comm",
         }
     }
 
@@ -188,6 +196,7 @@ impl EnvKind {
                 8 => Box::new(spread::Spread::<8>::new()),
                 _ => panic!("spread:{n} is not simulated (2 to 8 agents)"),
             },
+            EnvKind::WorldComm => Box::new(world_comm::WorldComm::new()),
         }
     }
 
@@ -279,6 +288,12 @@ impl EnvKind {
                     _ => panic!("spread:{n} is not simulated (2 to 8 agents)"),
                 }
             }
+            EnvKind::WorldComm => Box::new(VecEnv::starting_at(
+                world_comm::WorldComm::new(),
+                batch,
+                seed,
+                first_episode,
+            )),
         }
     }
 
@@ -294,6 +309,7 @@ impl EnvKind {
             "simple_adversary" => Some(EnvKind::Adversary),
             "simple_crypto" => Some(EnvKind::Crypto),
             "simple_speaker_listener" => Some(EnvKind::SpeakerListener),
+            "simple_world_comm" => Some(EnvKind::WorldComm),
             _ => None,
         }
     }
@@ -323,6 +339,7 @@ impl std::str::FromStr for EnvKind {
             "speaker-listener" | "simple_speaker_listener" | "MPE_simple_speaker_listener_v4" => {
                 EnvKind::SpeakerListener
             }
+            "world-comm" | "simple_world_comm" | "MPE_simple_world_comm_v3" => EnvKind::WorldComm,
             _ if s.starts_with("spread:") => s["spread:".len()..]
                 .parse()
                 .ok()

@@ -26,7 +26,7 @@ pub enum ReplayError {
     Json(PathBuf, serde_json::Error),
     #[error("{0}: unknown recording format {1:?}, expected \"{FORMAT}\"")]
     Format(PathBuf, String),
-    #[error("{0}: unknown scenario {1:?}, expected simple_spread, simple_reference, simple_tag, simple, simple_push, simple_adversary, simple_crypto or simple_speaker_listener")]
+    #[error("{0}: unknown scenario {1:?}, expected simple_spread, simple_reference, simple_tag, simple, simple_push, simple_adversary, simple_crypto, simple_speaker_listener or simple_world_comm")]
     Scenario(PathBuf, String),
     #[error("{0}: malformed recording: {1}")]
     Malformed(PathBuf, String),

@@ -12,7 +12,11 @@
 //!   marks the agent; adversary: both agents head for the goal, the adversary follows
 //!   their midpoint; crypto: alice says the goal, bob and eve repeat her word;
 //!   speaker-listener: the speaker says the goal's index, the listener heads for the
-//!   landmark the word names.
+//!   landmark the word names;
+//! - world-comm: the adversaries chase the nearest good agent they see (else the
+//!   forest the leader names, else the nearest forest), the leader naming the forest
+//!   that hides its quarry (word 1 + forest, 0 when in the open); the good agents head
+//!   for the nearest food, and run from an adversary closer than 0.4.
 
 use crate::env::EnvKind;
 use crate::rng::Rng;
@@ -116,6 +120,7 @@ impl Policy for Heuristic {
                         Some(l) => toward(o[2 + 2 * l], o[3 + 2 * l], o[0], o[1]),
                         None => 0,
                     },
+                    EnvKind::WorldComm => world_comm(i, o),
                     // adversary o = vel(2) pos(2) obstacles(4) others(6, prey last) prey vel(2)
                     k if k.is_tag() && i < 3 => {
                         toward(o[12] + 0.2 * o[14], o[13] + 0.2 * o[15], 0.0, 0.0)
@@ -142,6 +147,71 @@ impl Policy for Heuristic {
                     }
                 };
             }
+        }
+    }
+}
+
+/// Away from the boundary: a push inward growing past |x| = 0.7, inside the 0.9 line
+/// where the penalty starts.
+fn inward(x: f32) -> f32 {
+    if x.abs() > 0.7 {
+        -x.signum() * 4.0 * (x.abs() - 0.7)
+    } else {
+        0.0
+    }
+}
+
+/// world-comm's heuristic for agent `i` (docs/mpe.md §16). Adversary o = vel(2) pos(2)
+/// landmarks(10: obstacle, food ×2, forest ×2) others(10, the good agents last)
+/// good agents' vel(4) in-forest(2) leader's word(4); good agent o = vel(2) pos(2)
+/// landmarks(10) others(10, the 4 adversaries first) in-forest(2) other's vel(2).
+/// A hidden agent reads (0, 0).
+fn world_comm(i: usize, o: &[f32]) -> u8 {
+    let seen = |k: usize| o[k] != 0.0 || o[k + 1] != 0.0;
+    let len = |k: usize| o[k].hypot(o[k + 1]);
+    let nearest = |ks: &mut dyn Iterator<Item = usize>| {
+        ks.filter(|&k| seen(k))
+            .min_by(|&a, &b| len(a).total_cmp(&len(b)))
+    };
+    if i < 4 {
+        // the good agents at others 3 and 4 (slots 20, 22), their velocities at 24, 26
+        let target = nearest(&mut [20usize, 22].into_iter());
+        let mv = match target {
+            Some(k) => toward(o[k] + 0.2 * o[k + 4], o[k + 1] + 0.2 * o[k + 5], 0.0, 0.0),
+            None => {
+                let named = crate::env::scene::hot(&o[30..34]).filter(|&w| (1..=2).contains(&w));
+                let forest = match named {
+                    Some(w) => 10 + 2 * (w - 1),
+                    None => nearest(&mut [10usize, 12].into_iter()).unwrap_or(10),
+                };
+                toward(o[forest], o[forest + 1], o[0], o[1])
+            }
+        };
+        if i > 0 {
+            return mv;
+        }
+        // the leader sees everyone: name the forest its quarry is in (radii 0.3 + 0.045)
+        let word = target
+            .and_then(|k| {
+                (0..2).find(|&f| (o[k] - o[10 + 2 * f]).hypot(o[k + 1] - o[11 + 2 * f]) < 0.345)
+            })
+            .map_or(0, |f| f as u8 + 1);
+        return mv + 5 * word;
+    }
+    // good agent: flee an adversary closer than 0.4, else head for the nearest food
+    match nearest(&mut [14usize, 16, 18, 20].into_iter()).filter(|&k| len(k) < 0.4) {
+        Some(k) => {
+            let r = len(k).max(1e-3);
+            toward(
+                -o[k] / r + inward(o[2]),
+                -o[k + 1] / r + inward(o[3]),
+                0.0,
+                0.0,
+            )
+        }
+        None => {
+            let food = if len(6) <= len(8) { 6 } else { 8 };
+            toward(o[food], o[food + 1], o[0], o[1])
         }
     }
 }

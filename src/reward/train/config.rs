@@ -113,7 +113,8 @@ impl Config {
                 | EnvKind::Push
                 | EnvKind::Adversary
                 | EnvKind::Crypto
-                | EnvKind::SpeakerListener,
+                | EnvKind::SpeakerListener
+                | EnvKind::WorldComm,
             ) => (ModelKind::Mlp, InputKind::Joint, 64, 1.0),
             Some(EnvKind::Tag | EnvKind::TagRaw | EnvKind::TagPaper) => {
                 (ModelKind::Mlp, InputKind::PerAgent, 64, 0.0)
