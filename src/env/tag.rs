@@ -11,7 +11,7 @@
 
 use super::prey::{PreyNet, PREY_INPUT};
 use super::scene::{Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR, OBS_COLOUR};
-use super::world::{dist, move_direction, State, World};
+use super::world::{bound, dist, move_direction, State, World};
 use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 use std::sync::Arc;
 
@@ -195,17 +195,6 @@ pub fn evader_move(w: &World, s: &State) -> u8 {
         }
     }
     best.0
-}
-
-/// JaxMARL's boundary penalty on one |coordinate|.
-fn bound(x: f32) -> f32 {
-    if x < 0.9 {
-        0.0
-    } else if x < 1.0 {
-        (x - 0.9) * 10.0
-    } else {
-        (2.0 * x - 2.0).exp().min(10.0)
-    }
 }
 
 impl Scenario for Tag {

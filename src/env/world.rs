@@ -306,6 +306,18 @@ pub fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
     (dx * dx + dy * dy).sqrt()
 }
 
+/// JaxMARL's boundary penalty on one |coordinate| (tag's prey, world-comm's good
+/// agents): nothing inside 0.9, linear to 1, then exponential, capped at 10.
+pub fn bound(x: f32) -> f32 {
+    if x < 0.9 {
+        0.0
+    } else if x < 1.0 {
+        (x - 0.9) * 10.0
+    } else {
+        (2.0 * x - 2.0).exp().min(10.0)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

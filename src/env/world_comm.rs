@@ -6,7 +6,7 @@
 //! other agent's 5 moves. Competitive: the team return is the adversaries' mean.
 
 use super::scene::{Entity, EntityKind, Scene, ADVERSARY_COLOUR, AGENT_COLOUR, OBS_COLOUR};
-use super::world::{dist, State, World};
+use super::world::{bound, dist, State, World};
 use super::{EnvKind, EnvSpec, RelativePositions, Scenario, TeamReturn};
 
 const LEADER: usize = 0;
@@ -92,17 +92,6 @@ impl WorldComm {
 impl Default for WorldComm {
     fn default() -> Self {
         Self::new()
-    }
-}
-
-/// JaxMARL's boundary penalty on one |coordinate| (as tag's).
-fn bound(x: f32) -> f32 {
-    if x < 0.9 {
-        0.0
-    } else if x < 1.0 {
-        (x - 0.9) * 10.0
-    } else {
-        (2.0 * x - 2.0).exp().min(10.0)
     }
 }
 
