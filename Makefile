@@ -85,6 +85,9 @@ RES := results/$(PROFILE)
 POL := datasets/policies
 export MPEDS_STEP_LOG := $(abspath $(RUNS))/steps.tsv
 
+# The --env of env directory $(1): a path holds no colon, so spread:N lives in
+# spread-N (ENVS=spread-4 runs spread:4, with its sources in datasets/policies/spread-4).
+env_arg = $(patsubst spread-%,spread:%,$(1))
 # Seed k's value of base seed $(1): $(1) + 100·$(2).
 sd = $(shell echo $$(($(1) + 100 * $(2))))
 
@@ -139,16 +142,16 @@ install: bin
 # uniform random actions, which is `--policy random`).
 define ENV_RULES
 $(RUNS)/$(1)/src/expert/manifest.json: $(POL)/$(1)/expert/card.json | $(MPEDS_BIN)
-	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --source expert \
+	$(MPEDS) generate --env $(call env_arg,$(1)) --policy $(POL)/$(1)/expert --epsilon 0.05 --source expert \
 	  --episodes $(EPISODES) --seed 11 -o $$(@D) --force
 $(RUNS)/$(1)/src/unilateral/manifest.json: $(POL)/$(1)/expert/card.json $(POL)/$(1)/rookie1/card.json | $(MPEDS_BIN)
-	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/expert --epsilon 0.05 --deviate 0=$(POL)/$(1)/rookie1 \
+	$(MPEDS) generate --env $(call env_arg,$(1)) --policy $(POL)/$(1)/expert --epsilon 0.05 --deviate 0=$(POL)/$(1)/rookie1 \
 	  --episodes $(SOURCE_EPISODES) --seed 12 -o $$(@D) --force
 $(RUNS)/$(1)/src/rookie/manifest.json: $(POL)/$(1)/rookie2/card.json | $(MPEDS_BIN)
-	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/rookie2 --epsilon 0.05 --source rookie \
+	$(MPEDS) generate --env $(call env_arg,$(1)) --policy $(POL)/$(1)/rookie2 --epsilon 0.05 --source rookie \
 	  --episodes $(SOURCE_EPISODES) --seed 13 -o $$(@D) --force
 $(RUNS)/$(1)/src/trivial/manifest.json: $(POL)/$(1)/trivial/card.json | $(MPEDS_BIN)
-	$(MPEDS) generate --env $(1) --policy $(POL)/$(1)/trivial --epsilon 0.05 --source trivial \
+	$(MPEDS) generate --env $(call env_arg,$(1)) --policy $(POL)/$(1)/trivial --epsilon 0.05 --source trivial \
 	  --episodes $(SOURCE_EPISODES) --seed 14 -o $$(@D) --force
 
 $(RUNS)/$(1)/diversified/labelled: $(foreach s,expert unilateral rookie trivial,$(RUNS)/$(1)/src/$(s)/manifest.json)
@@ -202,13 +205,13 @@ $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)
 	  --reference $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc $(FT_UPDATES) --seed $(call sd,61,$(3)) -o $$(@D) --force
 $(RES)/$(1)/$(2)/$(4)/seed-$(3)/bc.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+	$(MPEDS) eval --env $(call env_arg,$(1)) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
 $(RES)/$(1)/$(2)/$(4)/seed-$(3)/bc-sample.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/bc/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy $$(<D) --sample --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+	$(MPEDS) eval --env $(call env_arg,$(1)) --policy $$(<D) --sample --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
 $(RES)/$(1)/$(2)/$(4)/seed-$(3)/vdn.json: $(RUNS)/$(1)/$(2)/seed-$(3)/$(4)/vdn/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
+	$(MPEDS) eval --env $(call env_arg,$(1)) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(3)) --json > $$@
 endef
 
 # ---- per env: the anchors of the normalised scores (report's aggregate) -------------
@@ -217,10 +220,10 @@ endef
 define ANCHOR_RULES
 $(RES)/$(1)/anchors/random.json: | $(MPEDS_BIN)
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy random --episodes $(EVAL_EPISODES) --json > $$@
+	$(MPEDS) eval --env $(call env_arg,$(1)) --policy random --episodes $(EVAL_EPISODES) --json > $$@
 $(RES)/$(1)/anchors/expert.json: $(POL)/$(1)/expert/card.json | $(MPEDS_BIN)
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
+	$(MPEDS) eval --env $(call env_arg,$(1)) --policy $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
 endef
 
 # tag-paper runs against the paper's learned prey, which mpeds cannot ship: say so
@@ -347,7 +350,7 @@ $(3)/precision.json: $(2)/scored
 	$(MPEDS) inspect $(2)/data --precision $(ACTIVE_RATIO) --json > $$@
 $(3)/bc.json: $(2)/$(ACTIVE_RATIO)/bc/card.json
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(4)) --json > $$@
+	$(MPEDS) eval --env $(call env_arg,$(1)) --policy $$(<D) --episodes $(EVAL_EPISODES) --seed $(call sd,1000003,$(4)) --json > $$@
 endef
 
 # The first round of env $(1), teacher $(2), seed $(3): a copy of the quick data whose
@@ -392,10 +395,10 @@ endef
 define ACTIVE_ANCHOR_RULES
 $(ACTIVE_OUT)/$(1)/anchors/random.json: | $(MPEDS_BIN)
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy random --episodes $(EVAL_EPISODES) --json > $$@
+	$(MPEDS) eval --env $(call env_arg,$(1)) --policy random --episodes $(EVAL_EPISODES) --json > $$@
 $(ACTIVE_OUT)/$(1)/anchors/expert.json: $(POL)/$(1)/expert/card.json | $(MPEDS_BIN)
 	@mkdir -p $$(@D)
-	$(MPEDS) eval --env $(1) --policy $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
+	$(MPEDS) eval --env $(call env_arg,$(1)) --policy $(POL)/$(1)/expert --episodes $(EVAL_EPISODES) --json > $$@
 endef
 
 ACTIVE_GRID := $(foreach e,$(ACTIVE_ENVS),$(foreach t,$(ACTIVE_TEACHERS),$(foreach k,$(SEEDS),$(e)/$(t)/$(k))))
