@@ -105,6 +105,10 @@ fn a_foreign_env_goes_through_the_whole_loop() {
         }
         ok(&mut cmd);
     }
+    // The card says where the env comes from and each agent's own actions.
+    let card = std::fs::read_to_string(d("best").join("README.md")).unwrap();
+    assert!(card.contains("an env mpeds does not simulate"), "{card}");
+    assert!(card.contains("`Discrete(3)`, `Discrete(5)`"), "{card}");
 
     // The filter kept better episodes than it dropped (the data mixes a scripted pair
     // with noisier ones): the learned reward carries the true one's order.

@@ -202,16 +202,21 @@ fn intro(w: &mut String, ds: &Dataset, sources: &[&str]) {
         ),
         _ => String::new(),
     };
+    // A foreign spec's env is not mpeds' port of anything: say where it comes from.
+    let what = match spec.kind {
+        Some(_) => format!("mpeds' port of JaxMARL 0.2.0's `{}`", env.jaxmarl_id),
+        None if env.jaxmarl_id.is_empty() => "an env mpeds does not simulate".to_string(),
+        None => format!("an env mpeds does not simulate (`{}`)", env.jaxmarl_id),
+    };
     let _ = writeln!(
         w,
         "Offline multi-agent trajectories: {} episodes ({} transitions) of `{}`, \
-         mpeds' port of JaxMARL 0.2.0's `{}` ({}), from {} source{}: {}.{pairs} \
+         {what} ({}), from {} source{}: {}.{pairs} \
          Made for offline multi-agent RL from human feedback; the tables are plain Parquet \
          (columns below).\n",
         m.counts.episodes,
         m.counts.steps,
         env.name,
-        env.jaxmarl_id,
         spec.summary,
         sources.len(),
         if sources.len() == 1 { "" } else { "s" },
@@ -229,11 +234,19 @@ fn environment(w: &mut String, ds: &Dataset) {
     let _ = writeln!(w, "## Environment\n");
     let _ = writeln!(w, "| | |\n|---|---|");
     let _ = writeln!(w, "| env | `{}` (mpeds) |", env.name);
-    let _ = writeln!(
-        w,
-        "| JaxMARL id | `{}` (JaxMARL 0.2.0 semantics) |",
-        env.jaxmarl_id
-    );
+    if spec.kind.is_some() {
+        let _ = writeln!(
+            w,
+            "| JaxMARL id | `{}` (JaxMARL 0.2.0 semantics) |",
+            env.jaxmarl_id
+        );
+    } else {
+        let _ = writeln!(
+            w,
+            "| origin | `{}` (a foreign spec: mpeds has its data, not a simulator) |",
+            env.jaxmarl_id
+        );
+    }
     let _ = writeln!(
         w,
         "| agents | {}: {} |",
@@ -244,10 +257,20 @@ fn environment(w: &mut String, ds: &Dataset) {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    // Each agent's own count where they differ (speaker-listener, world-comm).
+    let counts = if spec.heterogeneous_actions() {
+        let each: Vec<String> = spec
+            .actions
+            .iter()
+            .map(|a| format!("`Discrete({a})`"))
+            .collect();
+        format!("per agent {}", each.join(", "))
+    } else {
+        format!("per agent `Discrete({})`", env.num_actions)
+    };
     let _ = writeln!(
         w,
-        "| action space | discrete, per agent `Discrete({})`; `action` is u8[{}] (one per agent) |",
-        env.num_actions,
+        "| action space | discrete, {counts}; `action` is u8[{}] (one per agent) |",
         env.agents.len()
     );
     let dims: Vec<String> = env.obs_dims.iter().map(|d| d.to_string()).collect();
