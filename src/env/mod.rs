@@ -53,8 +53,9 @@ pub trait Scenario: Send + Sync {
     }
 }
 
-/// The environments mpeds knows.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// The environments mpeds knows. The derived order is [`EnvKind::ALL`]'s, so a report
+/// lists them as `env list` does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum EnvKind {
     Spread,
     Reference,
@@ -87,6 +88,10 @@ pub enum EnvKind {
 /// The names of spread:N, by N.
 const SPREAD_NAMES: [&str; 9] = [
     "", "", "spread:2", "spread", "spread:4", "spread:5", "spread:6", "spread:7", "spread:8",
+];
+/// Their directories: a path holds no colon.
+const SPREAD_DIRS: [&str; 9] = [
+    "", "", "spread-2", "spread", "spread-4", "spread-5", "spread-6", "spread-7", "spread-8",
 ];
 
 impl EnvKind {
@@ -171,6 +176,15 @@ impl EnvKind {
             EnvKind::SpeakerListener => "speaker-listener",
             EnvKind::SpreadN(n) => SPREAD_NAMES.get(n as usize).copied().unwrap_or(""),
             EnvKind::WorldComm => "world-comm",
+        }
+    }
+
+    /// Its directory under the experiment's runs and results (and datasets/policies):
+    /// the name, spread:N as spread-N.
+    pub fn dir(self) -> &'static str {
+        match self {
+            EnvKind::SpreadN(n) => SPREAD_DIRS.get(n as usize).copied().unwrap_or(""),
+            _ => self.name(),
         }
     }
 

@@ -253,7 +253,7 @@ const LAYOUT: &str = "<env>/<teacher>/<strategy>/<labels>/seed-<k>/";
 /// report with one line naming it.
 pub fn read_active(results: &Path) -> Result<ActiveResults, DataError> {
     let mut out = ActiveResults::default();
-    for env in Env::ALL {
+    for env in Env::all() {
         let env_dir = results.join(env.dir());
         for (name, teacher_dir) in subdirs(&env_dir)? {
             if name == "anchors" {
@@ -616,8 +616,7 @@ pub fn write_active(results: &Path, note: Option<&str>) -> Result<Written, DataE
             format!("no {LAYOUT}{{precision,rm,bc}}.json here (run `make active` first)"),
         ));
     }
-    let envs: Vec<Env> = Env::ALL
-        .into_iter()
+    let envs: Vec<Env> = Env::all()
         .filter(|e| res.rounds.keys().any(|k| k.env == *e))
         .collect();
     let mut teachers: Vec<Teacher> = res.rounds.keys().map(|k| k.teacher).collect();

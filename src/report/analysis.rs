@@ -53,7 +53,8 @@ pub struct EnvSets {
 impl EnvSets {
     /// tag-paper counts when it has results (the paper's tag tables were measured
     /// against its prey), tag otherwise. An env that counts is shown without results
-    /// too (the paper's numbers are there before ours); any other only with results.
+    /// too (the paper's numbers are there before ours); any other only with results,
+    /// the envs beyond the paper after the paper's.
     pub fn new(has_results: impl Fn(Env) -> bool) -> Self {
         let tag = if has_results(Env::TagPaper) {
             Env::TagPaper
@@ -64,8 +65,7 @@ impl EnvSets {
             shown: Vec::new(),
             tag,
         };
-        sets.shown = Env::ALL
-            .into_iter()
+        sets.shown = Env::all()
             .filter(|&e| has_results(e) || sets.counts(e))
             .collect();
         sets
@@ -78,7 +78,17 @@ impl EnvSets {
 
     /// Whether `env`'s cells are among the paper's 72 (counted against the paper).
     pub fn counts(&self, env: Env) -> bool {
-        env.paper() != PaperEnv::Tag || env == self.tag
+        match env.paper() {
+            Some(PaperEnv::Tag) => env == self.tag,
+            Some(_) => true,
+            None => false,
+        }
+    }
+
+    /// Whether `env` plays one of the paper's envs without counting (tag beside
+    /// tag-paper): a second set, compared on its own.
+    pub fn second(&self, env: Env) -> bool {
+        env.paper().is_some() && !self.counts(env)
     }
 
     /// The shown envs, in table order.
@@ -273,7 +283,8 @@ fn anchors(results: &Results) -> Result<BTreeMap<Env, Anchors>, Skip> {
     let mut missing = Vec::new();
     let mut flat = Vec::new();
     let mut norm = BTreeMap::new();
-    for env in Env::ALL {
+    // Envs beyond the paper have no paper cells to score: their anchors cannot skip it.
+    for env in Env::PAPERS {
         if !results.has_returns(env, &Agent::PAPER) {
             continue;
         }
@@ -331,7 +342,7 @@ pub fn aggregate(results: &Results, envs: &EnvSets) -> Aggregate {
         })
         .collect();
     let scopes = std::iter::once((Scope::All, ALL_ENVS_STREAM))
-        .chain(Env::ALL.map(|e| (Scope::Env(e), e.stream())));
+        .chain(Env::PAPERS.map(|e| (Scope::Env(e), e.stream())));
     let mut iqms = Vec::new();
     for (scope, stream) in scopes {
         let these: Vec<&ScoredCell> = cells
@@ -382,7 +393,7 @@ pub fn aggregate(results: &Results, envs: &EnvSets) -> Aggregate {
         cells: wins.len(),
     };
     // The filtering effect in expert-random units (the random offset cancels).
-    let deltas: Vec<Vec<f64>> = Env::ALL
+    let deltas: Vec<Vec<f64>> = Env::PAPERS
         .into_iter()
         .filter(|&e| envs.counts(e))
         .flat_map(|env| {
@@ -430,9 +441,11 @@ pub struct Analysis {
     pub reward_models: BTreeMap<(Env, Mix), RewardModels>,
     /// The paper's 72 cells: the envs that count.
     pub against_the_paper: Comparison,
-    /// Every shown env that does not count, on its own.
+    /// Every shown env that plays a paper's env without counting, on its own.
     pub second_sets: Vec<(Env, Comparison)>,
     pub aggregate: Aggregate,
+    /// Every env's anchors files, for the sections of envs beyond the paper.
+    pub anchors: BTreeMap<Env, super::read::AnchorFiles>,
 }
 
 impl Analysis {
@@ -471,7 +484,7 @@ impl Analysis {
         let against_the_paper = compare(&cells, |e| envs.counts(e));
         let second_sets = envs
             .shown()
-            .filter(|&e| !envs.counts(e))
+            .filter(|&e| envs.second(e))
             .map(|e| (e, compare(&cells, |x| x == e)))
             .collect();
         let aggregate = aggregate(results, &envs);
@@ -484,6 +497,7 @@ impl Analysis {
             against_the_paper,
             second_sets,
             aggregate,
+            anchors: results.anchors.clone(),
         }
     }
 }
@@ -596,20 +610,20 @@ mod tests {
     fn tag_paper_is_the_tag_that_counts_once_it_has_results() {
         assert_eq!(
             (TagPaper.paper(), Tag.paper()),
-            (PaperEnv::Tag, PaperEnv::Tag)
+            (Some(PaperEnv::Tag), Some(PaperEnv::Tag))
         );
         // the IQM streams: apart from each other and from all, prob_improvement and bc_delta
-        let mut streams: Vec<u64> = Env::ALL.iter().map(|e| e.stream()).collect();
+        let mut streams: Vec<u64> = Env::all().map(|e| e.stream()).collect();
         streams.extend([ALL_ENVS_STREAM, PROB_IMPROVEMENT_STREAM, BC_DELTA_STREAM]);
         streams.sort_unstable();
         streams.dedup();
-        assert_eq!(streams.len(), Env::ALL.len() + 3);
+        assert_eq!(streams.len(), Env::all().count() + 3);
 
         let before = EnvSets::new(|_| false);
         assert_eq!(before.tag(), Tag);
         assert_eq!(before.shown().collect::<Vec<_>>(), [Spread, Reference, Tag]);
         assert_eq!(before.title(Tag), "Simple Tag", "as before tag-paper");
-        assert!(Env::ALL
+        assert!(Env::PAPERS
             .iter()
             .all(|&e| before.counts(e) == (e != TagPaper)));
 

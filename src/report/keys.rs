@@ -2,7 +2,11 @@
 //! for. Each enum's `ALL` is in table order, and the derived `Ord` agrees with it, so
 //! a `BTreeMap<Cell, _>` walks the cells in the order the tables and CSVs list them.
 
-/// An env of the report: a directory of a results directory.
+use crate::env::EnvKind;
+
+/// An env of the report: a directory of a results directory. The paper's envs come
+/// first; any other simulated env (speaker-listener, spread:4, …) is `Beyond`: its
+/// tables have no paper numbers and it is not counted against the paper.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Env {
     Spread,
@@ -11,10 +15,35 @@ pub enum Env {
     TagPaper,
     /// Simple Tag against mpeds' scripted evader.
     Tag,
+    /// An env the paper did not run.
+    Beyond(EnvKind),
 }
 
 impl Env {
-    pub const ALL: [Env; 4] = [Env::Spread, Env::Reference, Env::TagPaper, Env::Tag];
+    /// The envs that play one of the paper's envs, in table order.
+    pub const PAPERS: [Env; 4] = [Env::Spread, Env::Reference, Env::TagPaper, Env::Tag];
+
+    /// Every env a results directory can hold, in table order: the paper's, then the
+    /// others in `env list`'s order.
+    pub fn all() -> impl Iterator<Item = Env> {
+        Env::PAPERS.into_iter().chain(
+            EnvKind::ALL
+                .into_iter()
+                .map(Env::of)
+                .filter(|e| e.paper().is_none()),
+        )
+    }
+
+    /// The report's env of a simulated env.
+    pub fn of(kind: EnvKind) -> Env {
+        match kind {
+            EnvKind::Spread => Env::Spread,
+            EnvKind::Reference => Env::Reference,
+            EnvKind::TagPaper => Env::TagPaper,
+            EnvKind::Tag => Env::Tag,
+            other => Env::Beyond(other),
+        }
+    }
 
     /// Its directory in a results directory, and cells.csv's `env`.
     pub fn dir(self) -> &'static str {
@@ -23,6 +52,7 @@ impl Env {
             Env::Reference => "reference",
             Env::TagPaper => "tag-paper",
             Env::Tag => "tag",
+            Env::Beyond(kind) => kind.dir(),
         }
     }
 
@@ -33,30 +63,54 @@ impl Env {
             Env::Reference => "Simple Reference",
             Env::TagPaper => "Simple Tag (the paper's prey)",
             Env::Tag => "Simple Tag (scripted evader)",
+            Env::Beyond(EnvKind::SpeakerListener) => "Simple Speaker Listener (beyond the paper)",
+            Env::Beyond(EnvKind::SpreadN(n)) => SPREAD_TITLES
+                .get(n as usize)
+                .copied()
+                .unwrap_or("Simple Spread"),
+            Env::Beyond(kind) => kind.name(),
         }
     }
 
     /// The env of the paper it is compared with: both tags play the paper's tag.
-    pub fn paper(self) -> PaperEnv {
+    pub fn paper(self) -> Option<PaperEnv> {
         match self {
-            Env::Spread => PaperEnv::Spread,
-            Env::Reference => PaperEnv::Reference,
-            Env::TagPaper | Env::Tag => PaperEnv::Tag,
+            Env::Spread => Some(PaperEnv::Spread),
+            Env::Reference => Some(PaperEnv::Reference),
+            Env::TagPaper | Env::Tag => Some(PaperEnv::Tag),
+            Env::Beyond(_) => None,
         }
     }
 
     /// The bootstrap stream of its IQM in the aggregate. Fixed per env rather than by
     /// position, so that tag-paper's arrival left the other envs' intervals the same
-    /// bytes; apart from the aggregate's other streams (0, 4, 5).
+    /// bytes; apart from the aggregate's other streams (0, 4, 5). An env beyond the
+    /// paper has no IQM (no paper cells); its stream is past theirs all the same.
     pub fn stream(self) -> u64 {
         match self {
             Env::Spread => 1,
             Env::Reference => 2,
             Env::TagPaper => 6,
             Env::Tag => 3,
+            Env::Beyond(kind) => {
+                100 + EnvKind::ALL.iter().position(|&k| k == kind).unwrap_or(0) as u64
+            }
         }
     }
 }
+
+/// The section titles of spread:N, by N.
+const SPREAD_TITLES: [&str; 9] = [
+    "",
+    "",
+    "Simple Spread with 2 agents (beyond the paper)",
+    "Simple Spread",
+    "Simple Spread with 4 agents (beyond the paper)",
+    "Simple Spread with 5 agents (beyond the paper)",
+    "Simple Spread with 6 agents (beyond the paper)",
+    "Simple Spread with 7 agents (beyond the paper)",
+    "Simple Spread with 8 agents (beyond the paper)",
+];
 
 /// An env of the paper (its Tables 2–7 have three).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -216,9 +270,9 @@ impl Cell {
         }
     }
 
-    /// Every cell, in table order.
+    /// Every cell of the envs that play the paper's, in table order.
     pub fn all() -> impl Iterator<Item = Cell> {
-        Env::ALL.into_iter().flat_map(|env| {
+        Env::PAPERS.into_iter().flat_map(|env| {
             Mix::ALL.into_iter().flat_map(move |mix| {
                 Ratio::ALL.into_iter().flat_map(move |ratio| {
                     Agent::ALL
@@ -265,11 +319,25 @@ mod tests {
         let all: Vec<Cell> = Cell::all().collect();
         assert_eq!(all.len(), 4 * 3 * 4 * 3);
         assert!(all.windows(2).all(|w| w[0] < w[1]));
-        assert!(Env::ALL.windows(2).all(|w| w[0] < w[1]));
+        let envs: Vec<Env> = Env::all().collect();
+        assert!(envs.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(&envs[..4], &Env::PAPERS);
         assert_eq!(
-            Env::ALL.map(Env::dir),
+            Env::PAPERS.map(Env::dir),
             ["spread", "reference", "tag-paper", "tag"]
         );
+        // Each env once, the paper's by their own variant; spread:4 in spread-4.
+        assert_eq!(envs.len(), EnvKind::ALL.len());
+        assert_eq!(Env::of(EnvKind::Spread), Env::Spread);
+        assert_eq!(Env::of(EnvKind::SpreadN(4)).dir(), "spread-4");
+        assert_eq!(Env::of(EnvKind::SpreadN(4)).paper(), None);
+        assert!(envs
+            .iter()
+            .all(|e| !e.dir().is_empty() && !e.dir().contains(':')));
+        let mut streams: Vec<u64> = envs.iter().map(|e| e.stream()).collect();
+        streams.sort_unstable();
+        streams.dedup();
+        assert_eq!(streams.len(), envs.len());
         assert_eq!(Ratio::ALL.map(Ratio::dir), ["1.0", "0.8", "0.6", "0.4"]);
         assert!(Ratio::ALL
             .iter()
@@ -291,7 +359,7 @@ mod tests {
         assert_eq!(n(PaperEnv::Tag, Agent::BcSample), None);
         assert_eq!(
             (Env::TagPaper.paper(), Env::Tag.paper()),
-            (PaperEnv::Tag, PaperEnv::Tag)
+            (Some(PaperEnv::Tag), Some(PaperEnv::Tag))
         );
     }
 }

@@ -31,11 +31,11 @@ static PAPER: LazyLock<PaperNumbers> =
     LazyLock::new(|| parse(CSV).unwrap_or_else(|e| panic!("src/report/paper.csv: {e}")));
 
 /// The paper's number for `cell` (either tag's is the paper's tag); `None` for
-/// bc-sample, which the paper does not report.
+/// bc-sample, which the paper does not report, and for envs beyond the paper.
 pub fn number(cell: Cell) -> Option<f64> {
     PAPER
         .get(&PaperCell {
-            env: cell.env.paper(),
+            env: cell.env.paper()?,
             mix: cell.mix,
             ratio: cell.ratio,
             agent: cell.agent,

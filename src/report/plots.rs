@@ -53,6 +53,9 @@ pub fn lines(a: &Analysis, env: Env, agent: Agent) -> Vec<Line> {
                 })
                 .collect(),
         });
+        if env.paper().is_none() {
+            continue;
+        }
         lines.push(Line {
             name: format!("{} (paper)", mix.label()),
             points: Ratio::ALL

@@ -215,7 +215,7 @@ pub fn read(results: &Path) -> Result<Results, DataError> {
     // Agent by agent, then env, then card and anchors: of several bad files, the
     // one named is the one reports named before.
     for agent in Agent::ALL {
-        for env in Env::ALL {
+        for env in Env::all() {
             for mix in Mix::ALL {
                 for ratio in Ratio::ALL {
                     let dir = results.join(env.dir()).join(mix.dir()).join(ratio.dir());
@@ -227,7 +227,7 @@ pub fn read(results: &Path) -> Result<Results, DataError> {
             }
         }
     }
-    for env in Env::ALL {
+    for env in Env::all() {
         for mix in Mix::ALL {
             let dir = results.join(env.dir()).join(mix.dir());
             let cards = read_seeds(&dir, "rm.json", read_card)?;

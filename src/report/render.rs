@@ -46,10 +46,14 @@ pub fn seeds_phrase(range: Option<(usize, usize)>) -> String {
 
 /// The bold title of `agent`'s table in `env`.
 fn table_title(env: Env, agent: Agent) -> String {
-    match (agent, env.paper().table(agent)) {
+    match (agent, env.paper().and_then(|p| p.table(agent))) {
         (Agent::Bc, Some(n)) => format!("Table {n}: IL agents (BC, greedy)"),
         (Agent::Vdn, Some(n)) => format!("Table {n}: VDN agents with IL as reference"),
-        _ => "IL agents, sampled actions (the reference code's protocol)".to_string(),
+        (Agent::Bc, None) => "IL agents (BC, greedy)".to_string(),
+        (Agent::Vdn, None) => "VDN agents with IL as reference".to_string(),
+        (Agent::BcSample, _) => {
+            "IL agents, sampled actions (the reference code's protocol)".to_string()
+        }
     }
 }
 
@@ -71,6 +75,21 @@ pub fn table(out: &mut String, a: &Analysis, env: Env, agent: Agent) {
         let _ = writeln!(out, "| {} | {} | {delta} |", mix.label(), cells.join(" | "));
     }
     let _ = writeln!(out);
+}
+
+/// What an env the paper did not run has instead of the paper's numbers.
+fn beyond(out: &mut String, a: &Analysis, env: Env) {
+    let anchors = a.anchors.get(&env).copied().unwrap_or_default();
+    let f = |x: Option<f64>| x.map_or("–".to_string(), |x| format!("{x:.1}"));
+    let _ = writeln!(
+        out,
+        "The paper did not run this env: no numbers in brackets, and its cells are not \
+         counted against the paper or in the aggregate. Its anchors: uniform random {}, \
+         the shipped expert {} (`{}/anchors/`).\n",
+        f(anchors.random),
+        f(anchors.expert),
+        env.dir()
+    );
 }
 
 /// `env`'s reward models, one row per mix with a card (nothing without).
@@ -289,6 +308,9 @@ pub fn tables_md(a: &Analysis, note: Option<&str>) -> String {
     );
     for env in a.envs.shown() {
         let _ = writeln!(out, "## {}\n", a.envs.title(env));
+        if env.paper().is_none() {
+            beyond(&mut out, a, env);
+        }
         for agent in [Agent::Bc, Agent::Vdn, Agent::BcSample] {
             table(&mut out, a, env, agent);
         }
@@ -575,5 +597,58 @@ mod tests {
             !md.contains("second set") && !md.contains("tag-paper"),
             "{md}"
         );
+    }
+
+    #[test]
+    fn an_env_beyond_the_paper_has_its_tables_without_the_papers_numbers() {
+        let spread4 = Env::of(crate::env::EnvKind::SpreadN(4));
+        let paper_only = Results::default()
+            .with(Cell::new(Spread, Diversified, Keep100, Bc), &[-20.0, -21.0])
+            .with(Cell::new(Spread, Diversified, Keep40, Bc), &[-15.0, -16.0])
+            .with_anchors(Spread, -27.5, -9.9);
+        let both = paper_only
+            .clone()
+            .with(
+                Cell::new(spread4, Diversified, Keep100, Bc),
+                &[-30.0, -31.0],
+            )
+            .with(Cell::new(spread4, Diversified, Keep40, Bc), &[-25.0, -27.0])
+            .with_anchors(spread4, -38.0, -19.3);
+        let (before, after) = (Analysis::new(&paper_only), Analysis::new(&both));
+        assert_eq!(
+            after.envs.shown().collect::<Vec<_>>(),
+            [Spread, Reference, Tag, spread4]
+        );
+        assert!(!after.envs.counts(spread4) && !after.envs.second(spread4));
+        // nothing of the paper's changes: the comparison, its second sets, the aggregate
+        assert_eq!(after.against_the_paper, before.against_the_paper);
+        assert!(after.second_sets.is_empty());
+        assert_eq!(after.aggregate, before.aggregate);
+
+        let md = tables_md(&after, None);
+        let section = &md[md
+            .find("## Simple Spread with 4 agents (beyond the paper)")
+            .unwrap()..];
+        let section = &section[..section.find("## Against the paper").unwrap()];
+        assert!(section.contains("**IL agents (BC, greedy)**"), "{section}");
+        assert!(
+            section.contains("**VDN agents with IL as reference**"),
+            "{section}"
+        );
+        assert!(!section.contains("Table "), "{section}");
+        assert!(section.contains("uniform random -38.0, the shipped expert -19.3"));
+        assert!(
+            section.contains("| Diversified | -30.5 ± 6.4 | – | – | -26.0 ± 12.7 | +4.5 ± 6.4 |"),
+            "no brackets: {section}"
+        );
+        assert!(
+            section.contains("![spread-4 BC](spread-4-bc.svg)"),
+            "{section}"
+        );
+        assert!(cells_csv(&after).contains("\nspread-4,diversified,0.4,bc,-26,"));
+        // its plot has our lines alone
+        let lines = plots::lines(&after, spread4, Bc);
+        assert_eq!(lines.len(), Mix::ALL.len());
+        assert!(lines.iter().all(|l| !l.dashed));
     }
 }
