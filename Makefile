@@ -4,6 +4,10 @@
 #   make paper      the full protocol: 38,400 episodes per dataset, so with the same 10
 #                   pairs per episode 10× the pairs
 #   make quick ENVS=spread          one env only
+#   make quick ENVS="speaker-listener spread-4"
+#                                   the same experiment on envs the paper did not run
+#                                   (sources in datasets/policies/<env>; spread-N runs
+#                                   spread:N): their tables have no paper column
 #   make quick SEEDS="0 1 2"        the trained steps' seeds (default 0 1 2; SEEDS=0 runs
 #                                   seed 0 alone, on the single-seed protocol's seeds)
 #   make quick JOBS=1               steps one at a time (default 2: side by side; the
@@ -268,7 +272,7 @@ times:
 	@test -f $(RUNS)/steps.tsv || { echo "no $(RUNS)/steps.tsv yet (run make $(PROFILE))"; exit 1; }
 	@awk -F'\t' '{ nw = split($$6, w, " "); v = w[2]; if (v == "reward" || v == "bc" || v == "vdn") v = v " " w[3]; \
 	  n[v]++; wall[v] += $$3; cpu[v] += $$4; W += $$3; C += $$4; \
-	  e = "-"; for (i = 1; i <= nw; i++) { if (w[i] == "--env") { e = w[i + 1]; break } \
+	  e = "-"; for (i = 1; i <= nw; i++) { if (w[i] == "--env") { e = w[i + 1]; sub(":", "-", e); break } \
 	    if (w[i] ~ /^runs\//) { split(w[i], p, "/"); e = p[3]; break } } \
 	  en[e]++; ewall[e] += $$3; ecpu[e] += $$4; \
 	  if (first == "" || $$1 < first) first = $$1; if ($$2 > last) last = $$2 } \

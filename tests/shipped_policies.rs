@@ -3,10 +3,12 @@
 //! checkpoint must load, and over 1,000 eval episodes (seed 77) its mean team return
 //! must sit where datasets/policies/README.md says:
 //! - the expert reaches at least spread −11.0, reference −11.5, tag +30.0, tag-paper
-//!   +40.0 (against the paper's prey, when it is imported);
+//!   +40.0 (against the paper's prey, when it is imported), and beyond the paper
+//!   speaker-listener −10.0 and spread:4 −16.5;
 //! - expert > rookie1 > rookie2 > rookie3 > uniform random, strictly;
 //! - trivial is where the reference code's weak checkpoint is: below uniform random
-//!   on spread and reference, between random and rookie3 on tag.
+//!   on spread and reference (and speaker-listener, spread:4), between random and
+//!   rookie3 on tag.
 
 use std::path::Path;
 
@@ -28,7 +30,7 @@ fn team_return(kind: EnvKind, policy: &str) -> f32 {
 fn check(kind: EnvKind, expert_at_least: f32, rookie_names: &[&str], trivial_below_random: bool) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("datasets/policies")
-        .join(kind.name());
+        .join(kind.dir());
     let path = |name: &str| root.join(name).to_str().unwrap().to_string();
     let expert = team_return(kind, &path("expert"));
     let rookies: Vec<f32> = rookie_names
@@ -110,4 +112,13 @@ fn shipped_tag_paper_checkpoints_against_the_paper_prey() {
 #[test]
 fn shipped_reference_checkpoints() {
     check(EnvKind::Reference, -11.5, &ROOKIES, true);
+}
+
+/// The checkpoints beyond the paper, the sources of `make quick ENVS="speaker-listener
+/// spread-4"`: expert ≥ −10.0 (the guided expert) and ≥ −16.5 (spread:4's measures
+/// −16.18 on these episodes), the ladder, trivial below random.
+#[test]
+fn shipped_speaker_listener_and_spread_4_checkpoints() {
+    check(EnvKind::SpeakerListener, -10.0, &ROOKIES, true);
+    check(EnvKind::SpreadN(4), -16.5, &ROOKIES, true);
 }
