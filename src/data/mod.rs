@@ -11,6 +11,7 @@ pub mod concat;
 pub mod export;
 pub mod filter;
 pub mod generate;
+pub mod gold;
 pub mod import;
 pub mod label;
 pub mod manifest;
