@@ -1,7 +1,7 @@
 //! `mpeds annotate`: a person compares pairs of episodes in a browser.
 //!
-//! A small HTTP server ([`http`], std::net, one thread per connection) serves one
-//! embedded page and two JSON endpoints:
+//! A small HTTP server ([`server`]: hyper on tokio, keep-alive, bounded requests)
+//! serves one embedded page and two JSON endpoints:
 //!
 //! - `GET /` the page (`page.html`: inline JS and CSS, nothing loaded from elsewhere);
 //! - `GET /api/next` the next unanswered pair: both episodes as frames of entity
@@ -21,14 +21,14 @@
 //! (`X-Mpeds-Token` header or `?token=`). POSTs must be `application/json`, which a
 //! cross-site form cannot send. No file is ever served: the routes are the three above.
 
-pub mod http;
+mod auth;
+pub mod server;
 
 use std::collections::{HashMap, HashSet};
-use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
+use std::net::{IpAddr, SocketAddr, TcpListener, ToSocketAddrs};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{SystemTime, UNIX_EPOCH};
 
 use arrow::array::{AsArray, FixedSizeListArray};
 use arrow::datatypes::{Float32Type, UInt32Type, UInt8Type};
@@ -40,13 +40,10 @@ use crate::data::{DataError, Dataset, EPISODES_FILE, STEPS_FILE};
 use crate::env::scene::{unpad, Scene};
 use crate::env::{EnvKind, EnvSpec, Scenario};
 use crate::rng::Rng;
-use http::{ReadError, Request, Response};
+use auth::{is_loopback_host, same};
+use server::{Request, Response};
 
 const PAGE: &str = include_str!("page.html");
-/// Connections served at once; more are turned away (503) rather than queued.
-const MAX_CONNECTIONS: usize = 64;
-/// Per read and per write, so a stalled client times out.
-const IO_TIMEOUT: Duration = Duration::from_secs(10);
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -327,48 +324,10 @@ impl Server {
 
     /// Serve until the process ends (Ctrl-C or a kill: every acknowledged answer is
     /// already on disk, so there is nothing to shut down).
-    pub fn run(self) {
-        let open = Arc::new(AtomicUsize::new(0));
-        for stream in self.listener.incoming() {
-            let Ok(mut stream) = stream else { continue };
-            if open.fetch_add(1, Ordering::SeqCst) >= MAX_CONNECTIONS {
-                open.fetch_sub(1, Ordering::SeqCst);
-                let _ = stream.set_write_timeout(Some(IO_TIMEOUT));
-                let _ = Response::error(503, "too many connections").write_to(&mut stream);
-                continue;
-            }
-            let (app, open) = (self.app.clone(), open.clone());
-            std::thread::spawn(move || {
-                serve(&app, &mut stream);
-                open.fetch_sub(1, Ordering::SeqCst);
-            });
-        }
-    }
-}
-
-fn serve(app: &App, stream: &mut TcpStream) {
-    let _ = stream.set_read_timeout(Some(IO_TIMEOUT));
-    let _ = stream.set_write_timeout(Some(IO_TIMEOUT));
-    let response = match http::read_request(stream) {
-        Ok(req) => route(app, &req),
-        Err(ReadError::Bad(why)) => Response::error(400, why),
-        Err(ReadError::Gone) => return,
-    };
-    if response.write_to(stream).is_err() {
-        return;
-    }
-    // Close our side, then read what the client is still sending (an oversized body
-    // we refused) for a moment: closing with unread bytes would reset the connection
-    // and could destroy the response before the client reads it.
-    let _ = stream.shutdown(std::net::Shutdown::Write);
-    let _ = stream.set_read_timeout(Some(Duration::from_millis(500)));
-    let mut sink = [0u8; 4096];
-    let until = std::time::Instant::now() + Duration::from_secs(2);
-    while std::time::Instant::now() < until {
-        match std::io::Read::read(stream, &mut sink) {
-            Ok(0) | Err(_) => break,
-            Ok(_) => {}
-        }
+    pub fn run(self) -> Result<()> {
+        let app = self.app;
+        server::run(self.listener, move |req| route(&app, req))
+            .map_err(|e| Error::Setup(format!("the server stopped: {e}")))
     }
 }
 
@@ -389,20 +348,6 @@ fn route(app: &App, req: &Request) -> Response {
         (_, "/" | "/api/next" | "/api/answer") => Response::error(405, "method not allowed"),
         _ => Response::error(404, "not found"),
     }
-}
-
-/// Compare without stopping at the first difference (the token is a secret).
-fn same(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
-fn is_loopback_host(host: &str) -> bool {
-    let name = match host.strip_prefix('[') {
-        Some(rest) => rest.split(']').next().unwrap_or(""),
-        None => host.rsplit_once(':').map_or(host, |(h, _)| h),
-    };
-    name.eq_ignore_ascii_case("localhost")
-        || name.parse::<IpAddr>().is_ok_and(|ip| ip.is_loopback())
 }
 
 fn progress_json(p: &Progress, total: usize) -> Value {
@@ -559,24 +504,5 @@ mod tests {
         let (a, b) = crate::prefs::draw_pairs(5, 1, &mut Rng::stream(3, 0))[0];
         assert_eq!((q[0].a, q[0].b), (ids[a as usize], ids[b as usize]));
         assert!(draw_queries(&ids, 11, 3).is_err());
-    }
-
-    #[test]
-    fn hosts_that_name_the_loopback() {
-        for h in [
-            "127.0.0.1:8080",
-            "localhost:1",
-            "LOCALHOST",
-            "[::1]:80",
-            "127.0.0.2",
-        ] {
-            assert!(is_loopback_host(h), "{h}");
-        }
-        for h in ["evil.example:8080", "10.0.0.1:80", "", "[::2]:80"] {
-            assert!(!is_loopback_host(h), "{h}");
-        }
-        assert!(same(b"secret-token", b"secret-token"));
-        assert!(!same(b"secret-token", b"secret-tokeN"));
-        assert!(!same(b"secret", b"secret-token"));
     }
 }

@@ -115,7 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "journal": s.journal.display().to_string(),
         });
         println!("{v}");
-        server.run();
+        server.run()?;
         return Ok(());
     }
     println!(
@@ -128,6 +128,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "open {}  (Ctrl-C stops; every answer is on disk before the page moves on)",
         s.url
     );
-    server.run();
+    server.run()?;
     Ok(())
 }
