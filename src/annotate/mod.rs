@@ -22,6 +22,8 @@
 //! cross-site form cannot send. No file is ever served: the routes are the three above.
 
 mod auth;
+mod frames;
+mod routes;
 pub mod server;
 
 use std::collections::{HashMap, HashSet};
@@ -30,20 +32,11 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use arrow::array::{AsArray, FixedSizeListArray};
-use arrow::datatypes::{Float32Type, UInt32Type, UInt8Type};
-use serde_json::{json, Value};
-
-use crate::data::annotations::{read_journal, Answer, Choice, Journal};
-use crate::data::schema as col;
-use crate::data::{DataError, Dataset, EPISODES_FILE, STEPS_FILE};
-use crate::env::scene::{unpad, Scene};
-use crate::env::{EnvKind, EnvSpec, Scenario};
+use crate::data::annotations::{read_journal, Journal};
+use crate::data::{DataError, Dataset};
+use crate::env::{EnvSpec, Scenario};
 use crate::rng::Rng;
-use auth::{is_loopback_host, same};
-use server::{Request, Response};
-
-const PAGE: &str = include_str!("page.html");
+use frames::Frames;
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -104,64 +97,6 @@ pub fn draw_queries(ids: &[u32], pairs: usize, seed: u64) -> Result<Vec<Query>, 
     Ok(out)
 }
 
-/// Every observation of the episodes in `wanted`: the steps in t order, then the
-/// final observation, each unpadded to the layout [`Scenario::observe`] writes.
-fn load_frames(
-    ds: &Dataset,
-    spec: &EnvSpec,
-    wanted: &HashSet<u32>,
-) -> Result<HashMap<u32, Vec<Vec<f32>>>> {
-    let dims = ds.dims();
-    let obs_dims = &spec.obs_dims;
-    let row_len = dims.agents * dims.obs_dim;
-    let mut frames: HashMap<u32, Vec<Vec<f32>>> = HashMap::new();
-    let mut take = |ids: &[u32], obs: &FixedSizeListArray| {
-        let values = obs.values().as_primitive::<Float32Type>().values();
-        for (r, id) in ids.iter().enumerate() {
-            if wanted.contains(id) {
-                let row = &values[r * row_len..(r + 1) * row_len];
-                frames
-                    .entry(*id)
-                    .or_default()
-                    .push(unpad(row, obs_dims, dims.obs_dim));
-            }
-        }
-    };
-    // steps.parquet is sorted by (episode, t), so rows arrive in t order.
-    for batch in ds.batches(STEPS_FILE, Some(&[col::EPISODE, col::OBS]))? {
-        let batch = batch?;
-        let ids = batch.column(0).as_primitive::<UInt32Type>().values();
-        take(ids, batch.column(1).as_fixed_size_list());
-    }
-    for batch in ds.batches(EPISODES_FILE, Some(&[col::EPISODE, col::FINAL_OBS]))? {
-        let batch = batch?;
-        let ids = batch.column(0).as_primitive::<UInt32Type>().values();
-        take(ids, batch.column(1).as_fixed_size_list());
-    }
-    Ok(frames)
-}
-
-/// The wanted episodes' actions, `[T, agents]` each, in t order.
-fn load_actions(ds: &Dataset, wanted: &HashSet<u32>) -> Result<HashMap<u32, Vec<Vec<u8>>>> {
-    let n = ds.dims().agents;
-    let mut actions: HashMap<u32, Vec<Vec<u8>>> = HashMap::new();
-    for batch in ds.batches(STEPS_FILE, Some(&[col::EPISODE, col::ACTION]))? {
-        let batch = batch?;
-        let ids = batch.column(0).as_primitive::<UInt32Type>().values();
-        let values = batch.column(1).as_fixed_size_list().values().clone();
-        let values = values.as_primitive::<UInt8Type>().values();
-        for (r, id) in ids.iter().enumerate() {
-            if wanted.contains(id) {
-                actions
-                    .entry(*id)
-                    .or_default()
-                    .push(values[r * n..(r + 1) * n].to_vec());
-            }
-        }
-    }
-    Ok(actions)
-}
-
 pub fn now_ms() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -181,9 +116,7 @@ struct App {
     check_host: bool,
     queries: Vec<Query>,
     by_id: HashMap<u32, usize>,
-    frames: HashMap<u32, Vec<Vec<f32>>>,
-    /// Each wanted episode's `[T, agents]` actions (foreign specs only).
-    actions: HashMap<u32, Vec<Vec<u8>>>,
+    frames: Frames,
     progress: Mutex<Progress>,
     /// Held (locked) while the server runs.
     _lock: std::fs::File,
@@ -270,12 +203,7 @@ impl Server {
             .map(|q| given.contains(&(q.id, q.a, q.b)))
             .collect();
         let wanted: HashSet<u32> = queries.iter().flat_map(|q| [q.a, q.b]).collect();
-        let frames = load_frames(&ds, &spec, &wanted)?;
-        let actions = if scenario.is_none() {
-            load_actions(&ds, &wanted)?
-        } else {
-            HashMap::new()
-        };
+        let frames = Frames::load(&ds, &spec, &wanted, scenario.is_none())?;
         let listener = TcpListener::bind(&addrs[..]).map_err(|e| {
             Error::Setup(format!("cannot listen on {}:{}: {e}", cfg.host, cfg.port))
         })?;
@@ -285,7 +213,6 @@ impl Server {
             app: Arc::new(App {
                 spec,
                 scenario,
-                actions,
                 annotator: cfg.annotator.clone(),
                 token: cfg.token.clone(),
                 check_host: cfg.token.is_none(),
@@ -326,159 +253,9 @@ impl Server {
     /// already on disk, so there is nothing to shut down).
     pub fn run(self) -> Result<()> {
         let app = self.app;
-        server::run(self.listener, move |req| route(&app, req))
+        server::run(self.listener, move |req| routes::route(&app, req))
             .map_err(|e| Error::Setup(format!("the server stopped: {e}")))
     }
-}
-
-fn route(app: &App, req: &Request) -> Response {
-    if let Some(t) = &app.token {
-        let given = req.header("x-mpeds-token").or_else(|| req.param("token"));
-        if !given.is_some_and(|g| same(g.as_bytes(), t.as_bytes())) {
-            return Response::error(401, "missing or wrong token");
-        }
-    }
-    if app.check_host && !req.header("host").is_some_and(is_loopback_host) {
-        return Response::error(403, "the Host header must name the loopback");
-    }
-    match (req.method.as_str(), req.path.as_str()) {
-        ("GET", "/") => Response::html(PAGE),
-        ("GET", "/api/next") => next(app),
-        ("POST", "/api/answer") => answer(app, req),
-        (_, "/" | "/api/next" | "/api/answer") => Response::error(405, "method not allowed"),
-        _ => Response::error(404, "not found"),
-    }
-}
-
-fn progress_json(p: &Progress, total: usize) -> Value {
-    json!({ "answered": p.answered(), "total": total })
-}
-
-fn next(app: &App) -> Response {
-    let p = app.progress.lock().unwrap_or_else(|e| e.into_inner());
-    let total = app.queries.len();
-    let Some(i) = p.done.iter().position(|&d| !d) else {
-        return Response::json(
-            200,
-            &json!({ "done": true, "progress": progress_json(&p, total) }),
-        );
-    };
-    let q = app.queries[i];
-    let progress = progress_json(&p, total);
-    drop(p);
-    let (left, right) = (episode_json(app, q.a), episode_json(app, q.b));
-    let first = app.frames.get(&q.a).and_then(|f| f.first());
-    let entities: Vec<Value> = first
-        .zip(app.scenario.as_ref())
-        .map(|(obs, sc)| sc.scene(obs).entities)
-        .unwrap_or_default()
-        .iter()
-        .map(|e| {
-            let [r, g, b] = e.colour;
-            json!({
-                "kind": e.kind.name(),
-                "radius": e.radius,
-                "colour": format!("#{r:02x}{g:02x}{b:02x}"),
-            })
-        })
-        .collect();
-    // The episode ids stay on the server: the labeller sees only the behaviour.
-    Response::json(
-        200,
-        &json!({
-            "done": false,
-            "query": q.id,
-            "env": app.spec.name,
-            "agents": app.spec.agents,
-            "actions": app.spec.actions,
-            "obs_dims": app.spec.obs_dims,
-            "annotator": app.annotator,
-            "entities": entities,
-            "left": left,
-            "right": right,
-            "progress": progress,
-        }),
-    )
-}
-
-/// One episode's frames: `pos` is per frame `[x0, y0, x1, y1, ...]` in entity order;
-/// reference adds each frame's words and the episode's goals. A foreign spec's
-/// episode is `actions` `[T, agents]` and `obs` (each frame's observations, the
-/// agents' concatenated without padding), which the page draws as strips and
-/// sparklines.
-fn episode_json(app: &App, episode: u32) -> Value {
-    let Some(scenario) = app.scenario.as_ref() else {
-        return json!({
-            "actions": app.actions.get(&episode).cloned().unwrap_or_default(),
-            "obs": app.frames.get(&episode).cloned().unwrap_or_default(),
-        });
-    };
-    let scenes: Vec<Scene> = app
-        .frames
-        .get(&episode)
-        .map(|f| f.iter().map(|obs| scenario.scene(obs)).collect())
-        .unwrap_or_default();
-    let pos: Vec<Vec<f32>> = scenes
-        .iter()
-        .map(|s| s.entities.iter().flat_map(|e| e.pos).collect())
-        .collect();
-    let mut out = json!({ "pos": pos });
-    if app.spec.kind == Some(EnvKind::Reference) {
-        let words: Vec<&Vec<Option<u8>>> = scenes.iter().map(|s| &s.words).collect();
-        out["words"] = json!(words);
-        out["goals"] = json!(scenes.first().map(|s| s.goals.clone()).unwrap_or_default());
-    }
-    out
-}
-
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct AnswerBody {
-    query: u32,
-    choice: Choice,
-    shown_at_ms: i64,
-}
-
-fn answer(app: &App, req: &Request) -> Response {
-    // A cross-site form can post text/plain but not application/json (that needs a
-    // CORS preflight this server never grants).
-    if !req.header("content-type").is_some_and(|c| {
-        c.split(';')
-            .next()
-            .is_some_and(|m| m.trim() == "application/json")
-    }) {
-        return Response::error(415, "send the answer as application/json");
-    }
-    let body: AnswerBody = match serde_json::from_slice(&req.body) {
-        Ok(b) => b,
-        Err(e) => return Response::error(400, &format!("bad answer: {e}")),
-    };
-    let Some(&i) = app.by_id.get(&body.query) else {
-        return Response::error(400, "no such query");
-    };
-    let q = app.queries[i];
-    let mut p = app.progress.lock().unwrap_or_else(|e| e.into_inner());
-    if p.done[i] {
-        return Response::error(409, "this pair is already answered");
-    }
-    let record = Answer {
-        query: q.id,
-        a: q.a,
-        b: q.b,
-        choice: body.choice,
-        annotator: app.annotator.clone(),
-        shown_at_ms: body.shown_at_ms,
-        answered_at_ms: now_ms(),
-    };
-    // Synced to disk when it returns: only then may the page move on.
-    if let Err(e) = p.journal.append(&record) {
-        return Response::error(500, &format!("the answer was not stored: {e}"));
-    }
-    p.done[i] = true;
-    Response::json(
-        200,
-        &json!({ "ok": true, "progress": progress_json(&p, app.queries.len()) }),
-    )
 }
 
 #[cfg(test)]

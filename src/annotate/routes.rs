@@ -1,0 +1,121 @@
+//! The routes: who may ask (token, then Host), then the page, the next pair, an
+//! answer.
+
+use serde_json::{json, Value};
+
+use super::auth::{is_loopback_host, same};
+use super::server::{Request, Response};
+use super::{now_ms, App, Progress};
+use crate::data::annotations::{Answer, Choice};
+
+const PAGE: &str = include_str!("page.html");
+
+pub(super) fn route(app: &App, req: &Request) -> Response {
+    if let Some(t) = &app.token {
+        let given = req.header("x-mpeds-token").or_else(|| req.param("token"));
+        if !given.is_some_and(|g| same(g.as_bytes(), t.as_bytes())) {
+            return Response::error(401, "missing or wrong token");
+        }
+    }
+    if app.check_host && !req.header("host").is_some_and(is_loopback_host) {
+        return Response::error(403, "the Host header must name the loopback");
+    }
+    match (req.method.as_str(), req.path.as_str()) {
+        ("GET", "/") => Response::html(PAGE),
+        ("GET", "/api/next") => next(app),
+        ("POST", "/api/answer") => answer(app, req),
+        (_, "/" | "/api/next" | "/api/answer") => Response::error(405, "method not allowed"),
+        _ => Response::error(404, "not found"),
+    }
+}
+
+fn progress_json(p: &Progress, total: usize) -> Value {
+    json!({ "answered": p.answered(), "total": total })
+}
+
+fn next(app: &App) -> Response {
+    let p = app.progress.lock().unwrap_or_else(|e| e.into_inner());
+    let total = app.queries.len();
+    let Some(i) = p.done.iter().position(|&d| !d) else {
+        return Response::json(
+            200,
+            &json!({ "done": true, "progress": progress_json(&p, total) }),
+        );
+    };
+    let q = app.queries[i];
+    let progress = progress_json(&p, total);
+    drop(p);
+    let scenario = app.scenario.as_deref();
+    let (left, right) = (
+        app.frames.episode_json(&app.spec, scenario, q.a),
+        app.frames.episode_json(&app.spec, scenario, q.b),
+    );
+    let entities = app.frames.entities_json(scenario, q.a);
+    // The episode ids stay on the server: the labeller sees only the behaviour.
+    Response::json(
+        200,
+        &json!({
+            "done": false,
+            "query": q.id,
+            "env": app.spec.name,
+            "agents": app.spec.agents,
+            "actions": app.spec.actions,
+            "obs_dims": app.spec.obs_dims,
+            "annotator": app.annotator,
+            "entities": entities,
+            "left": left,
+            "right": right,
+            "progress": progress,
+        }),
+    )
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AnswerBody {
+    query: u32,
+    choice: Choice,
+    shown_at_ms: i64,
+}
+
+fn answer(app: &App, req: &Request) -> Response {
+    // A cross-site form can post text/plain but not application/json (that needs a
+    // CORS preflight this server never grants).
+    if !req.header("content-type").is_some_and(|c| {
+        c.split(';')
+            .next()
+            .is_some_and(|m| m.trim() == "application/json")
+    }) {
+        return Response::error(415, "send the answer as application/json");
+    }
+    let body: AnswerBody = match serde_json::from_slice(&req.body) {
+        Ok(b) => b,
+        Err(e) => return Response::error(400, &format!("bad answer: {e}")),
+    };
+    let Some(&i) = app.by_id.get(&body.query) else {
+        return Response::error(400, "no such query");
+    };
+    let q = app.queries[i];
+    let mut p = app.progress.lock().unwrap_or_else(|e| e.into_inner());
+    if p.done[i] {
+        return Response::error(409, "this pair is already answered");
+    }
+    let record = Answer {
+        query: q.id,
+        a: q.a,
+        b: q.b,
+        choice: body.choice,
+        annotator: app.annotator.clone(),
+        shown_at_ms: body.shown_at_ms,
+        answered_at_ms: now_ms(),
+    };
+    // Synced to disk when it returns: only then may the page move on.
+    if let Err(e) = p.journal.append(&record) {
+        return Response::error(500, &format!("the answer was not stored: {e}"));
+    }
+    p.done[i] = true;
+    Response::json(
+        200,
+        &json!({ "ok": true, "progress": progress_json(&p, app.queries.len()) }),
+    )
+}
