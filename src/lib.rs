@@ -12,7 +12,7 @@
 //! train             →  reward, scaffold, data, policy, nn, env (and plot, stats)
 //! reward            →  scaffold, data, nn, env               (and stats)
 //! scaffold          →  data, nn, env
-//! data              →  policy, env                           (and prefs, plot)
+//! data              →  policy, env                           (and prefs, plot, stats)
 //! policy            →  nn, env
 //! nn, env, prefs    →  rng
 //! ```

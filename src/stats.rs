@@ -208,6 +208,62 @@ pub fn stratified_bootstrap_ci(
     )
 }
 
+/// Cohen's κ of two raters who rated the same items into K categories:
+/// `table[i][j]` counts the items the first put in category i and the second in j.
+/// κ = (p_o − p_e) / (1 − p_e), p_o the share on the diagonal, p_e the share two
+/// independent raters with these margins would agree on. None below two items or
+/// when p_e = 1 (both raters always chose one and the same category: κ undefined).
+pub fn cohen_kappa<const K: usize>(table: &[[u64; K]; K]) -> Option<f64> {
+    let n: u64 = table.iter().flatten().sum();
+    if n < 2 {
+        return None;
+    }
+    let n = n as f64;
+    let p_o = (0..K).map(|c| table[c][c]).sum::<u64>() as f64 / n;
+    let p_e = (0..K)
+        .map(|c| {
+            let row: u64 = table[c].iter().sum();
+            let col: u64 = table.iter().map(|r| r[c]).sum();
+            row as f64 * col as f64
+        })
+        .sum::<f64>()
+        / (n * n);
+    (p_e < 1.0).then(|| (p_o - p_e) / (1.0 - p_e))
+}
+
+/// Fleiss' κ over items rated by several raters into K categories: `counts[i][j]`
+/// raters who put item i in category j. An item rated by fewer than two says
+/// nothing of agreement and is left out; the number of raters may differ per item
+/// (each item's agreement P_i = Σ_j n_ij (n_ij − 1) / (n_i (n_i − 1)), P̄ their mean,
+/// P_e = Σ_j p_j² from the pooled shares), which with equal numbers is Fleiss (1971).
+/// None without such an item or when P_e = 1.
+pub fn fleiss_kappa<const K: usize>(counts: &[[u64; K]]) -> Option<f64> {
+    let rated: Vec<&[u64; K]> = counts
+        .iter()
+        .filter(|c| c.iter().sum::<u64>() >= 2)
+        .collect();
+    if rated.is_empty() {
+        return None;
+    }
+    let mut pooled = [0u64; K];
+    let mut p_bar = 0.0;
+    for c in &rated {
+        let n: u64 = c.iter().sum();
+        let same: u64 = c.iter().map(|&x| x * x.saturating_sub(1)).sum();
+        p_bar += same as f64 / (n * (n - 1)) as f64;
+        for (p, x) in pooled.iter_mut().zip(c.iter()) {
+            *p += x;
+        }
+    }
+    p_bar /= rated.len() as f64;
+    let total: u64 = pooled.iter().sum();
+    let p_e: f64 = pooled
+        .iter()
+        .map(|&x| (x as f64 / total as f64).powi(2))
+        .sum();
+    (p_e < 1.0).then(|| (p_bar - p_e) / (1.0 - p_e))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -309,5 +365,52 @@ mod tests {
         let fixed = stratified_bootstrap_ci(&[vec![4.0; 3]], 100, &mut Rng::new(1), mean_all);
         assert_eq!(fixed, (4.0, 4.0));
         assert_eq!(quantile_sorted(&[0.0, 10.0], 0.25), 2.5);
+    }
+
+    #[test]
+    fn cohens_kappa_matches_the_textbook() {
+        // 50 items, two raters, yes/no: p_o = 0.7, p_e = 0.5, κ = 0.4.
+        let k = cohen_kappa(&[[20, 5], [10, 15]]).unwrap();
+        assert!((k - 0.4).abs() < 1e-12, "{k}");
+        // The same table with an empty third category: unchanged.
+        let k3 = cohen_kappa(&[[20, 5, 0], [10, 15, 0], [0, 0, 0]]).unwrap();
+        assert!((k3 - 0.4).abs() < 1e-12, "{k3}");
+        assert_eq!(cohen_kappa(&[[3, 0, 0], [0, 4, 0], [0, 0, 2]]), Some(1.0));
+        // Independent raters: the diagonal is what chance gives, κ = 0.
+        assert!(cohen_kappa(&[[4, 4], [4, 4]]).unwrap().abs() < 1e-12);
+        // Systematic disagreement: below 0.
+        assert_eq!(cohen_kappa(&[[0, 5], [5, 0]]), Some(-1.0));
+        assert_eq!(cohen_kappa(&[[5, 0], [0, 0]]), None, "p_e = 1");
+        assert_eq!(cohen_kappa(&[[1, 0], [0, 0]]), None, "one item");
+    }
+
+    #[test]
+    fn fleiss_kappa_matches_fleiss_worked_example() {
+        // Fleiss (1971) as Wikipedia works it: 10 subjects, 14 raters, 5 categories;
+        // P̄ = 0.378, P_e = 0.213, κ = 0.210.
+        let table = [
+            [0, 0, 0, 0, 14],
+            [0, 2, 6, 4, 2],
+            [0, 0, 3, 5, 6],
+            [0, 3, 9, 2, 0],
+            [2, 2, 8, 1, 1],
+            [7, 7, 0, 0, 0],
+            [3, 2, 6, 3, 0],
+            [2, 5, 3, 2, 2],
+            [6, 5, 2, 1, 0],
+            [0, 2, 2, 3, 7],
+        ];
+        let k = fleiss_kappa(&table).unwrap();
+        assert!((k - 0.20993).abs() < 1e-4, "{k}");
+        // Two raters each: perfect agreement is 1, items rated once are left out.
+        assert_eq!(fleiss_kappa(&[[2, 0, 0], [0, 2, 0], [0, 0, 1]]), Some(1.0));
+        // Always split between two categories: below 0.
+        assert_eq!(fleiss_kappa(&[[1, 1, 0], [1, 1, 0]]), Some(-1.0));
+        assert_eq!(fleiss_kappa(&[[1, 0, 0], [0, 1, 0]]), None, "nobody twice");
+        assert_eq!(fleiss_kappa(&[[2, 0, 0], [3, 0, 0]]), None, "P_e = 1");
+        // Items with different numbers of raters: P_i weighs each item alike.
+        // Items (a,a,a), (a,b): P = (1 + 0)/2; pooled a 4/5, b 1/5: P_e = 0.68.
+        let k = fleiss_kappa(&[[3, 0], [1, 1]]).unwrap();
+        assert!((k - (0.5 - 0.68) / 0.32).abs() < 1e-12, "{k}");
     }
 }

@@ -32,6 +32,7 @@ fn answer(who: &str, query: u32, a: u32, b: u32, choice: Choice) -> Answer {
         annotator: who.into(),
         shown_at_ms: 1_765_000_000_000 + query as i64 * 1000,
         answered_at_ms: 1_765_000_000_500 + query as i64 * 1000,
+        gold: false,
     }
 }
 
@@ -268,5 +269,149 @@ fn version_one_datasets_are_read_and_upgraded_by_a_new_label() {
     assert!(
         err.contains("schema version 3 is not supported") && err.contains("a newer mpeds"),
         "{err}"
+    );
+}
+
+#[test]
+fn inspect_reports_the_journals_quality() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = dataset(tmp.path(), 30);
+    // Ten pairs both answered (bob sees the odd ones the other way round), as
+    // (alice, bob) categories first/second/tie of the smaller id: 4× (0,0),
+    // 2× (1,1), (2,2), 2× (0,1), (1,0): agreement 0.7, Cohen's κ 0.27/0.57.
+    let plan: [(usize, usize); 10] = [
+        (0, 0),
+        (0, 0),
+        (0, 0),
+        (0, 0),
+        (1, 1),
+        (1, 1),
+        (2, 2),
+        (0, 1),
+        (0, 1),
+        (1, 0),
+    ];
+    let pick = |c: usize, flipped: bool| match (c, flipped) {
+        (0, false) | (1, true) => Choice::A,
+        (1, false) | (0, true) => Choice::B,
+        _ => Choice::Tie,
+    };
+    let mut alice = Journal::open(&dir, "alice").unwrap();
+    let mut bob = Journal::open(&dir, "bob").unwrap();
+    for (i, &(ca, cb)) in plan.iter().enumerate() {
+        let (x, y) = (2 * i as u32, 2 * i as u32 + 1);
+        let mut a = answer("alice", i as u32, x, y, pick(ca, false));
+        // alice takes 1, 2, ... 10 s; bob 3 s each.
+        a.answered_at_ms = a.shown_at_ms + 1000 * (i as i64 + 1);
+        alice.append(&a).unwrap();
+        let mut b = if i % 2 == 0 {
+            answer("bob", i as u32, x, y, pick(cb, false))
+        } else {
+            answer("bob", i as u32, y, x, pick(cb, true))
+        };
+        b.answered_at_ms = b.shown_at_ms + 3000;
+        bob.append(&b).unwrap();
+    }
+    let mut skip = answer("alice", 10, 20, 21, Choice::Skip);
+    skip.answered_at_ms = skip.shown_at_ms + 20_000;
+    alice.append(&skip).unwrap();
+    // Old journals are read and written as they were: no `gold` unless true.
+    let line = std::fs::read_to_string(dir.join("annotations/alice.jsonl")).unwrap();
+    assert!(!line.contains("gold"), "{line}");
+
+    let out = mpeds()
+        .arg("inspect")
+        .arg(&dir)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let q = &v["journals"];
+    let kappa = 0.27 / 0.57;
+    let pair = &q["pairwise"][0];
+    assert_eq!(
+        (pair["first"].as_str(), pair["shared"].as_u64()),
+        (Some("alice"), Some(10))
+    );
+    assert!((pair["agreement"].as_f64().unwrap() - 0.7).abs() < 1e-12);
+    assert!((pair["cohen_kappa"].as_f64().unwrap() - kappa).abs() < 1e-12);
+    let (a, b) = (&q["annotators"][0], &q["annotators"][1]);
+    assert_eq!(a["annotator"], "alice");
+    assert_eq!(
+        (
+            a["answers"].as_u64(),
+            a["ties"].as_u64(),
+            a["skips"].as_u64()
+        ),
+        (Some(11), Some(1), Some(1))
+    );
+    assert!((a["tie_rate"].as_f64().unwrap() - 1.0 / 11.0).abs() < 1e-12);
+    assert!((a["skip_rate"].as_f64().unwrap() - 1.0 / 11.0).abs() < 1e-12);
+    // 1..10 s and 20 s: the median of eleven is 6 s.
+    assert_eq!(a["median_answer_ms"], 6000.0);
+    assert_eq!(b["median_answer_ms"], 3000.0);
+    assert!((a["kappa"].as_f64().unwrap() - kappa).abs() < 1e-12);
+    assert_eq!(a["gold_accuracy"], serde_json::Value::Null, "no gold set");
+    assert_eq!(q["team"]["pairs_rated_twice"], 10);
+    let text =
+        String::from_utf8(mpeds().arg("inspect").arg(&dir).output().unwrap().stdout).unwrap();
+    assert!(text.contains("Fleiss' kappa"), "{text}");
+    let row = text.lines().find(|l| l.starts_with("alice ")).unwrap();
+    assert!(
+        row.contains("0.474") && row.contains("70.0%") && row.contains("6.0"),
+        "{row}"
+    );
+
+    // Gold answers are scored against gold.json and kept out of κ.
+    let mut g = answer("bob", 99, 25, 26, Choice::B);
+    g.gold = true;
+    bob.append(&g).unwrap();
+    let mut g = answer("bob", 98, 27, 28, Choice::B);
+    g.gold = true;
+    bob.append(&g).unwrap();
+    let bob_line = std::fs::read_to_string(dir.join("annotations/bob.jsonl")).unwrap();
+    assert!(
+        bob_line.trim_end().ends_with(r#""gold":true}"#),
+        "{bob_line}"
+    );
+    std::fs::write(
+        dir.join("annotations/gold.json"),
+        r#"{"seed":0,"margin":1.0,"pairs":[{"id":99,"a":25,"b":26,"better":"b"},{"id":98,"a":27,"b":28,"better":"a"}]}"#,
+    )
+    .unwrap();
+    let out = mpeds()
+        .arg("inspect")
+        .arg(&dir)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let b = &v["journals"]["annotators"][1];
+    assert_eq!(
+        (b["gold_answered"].as_u64(), b["gold_correct"].as_u64()),
+        (Some(2), Some(1))
+    );
+    assert_eq!(b["gold_accuracy"], 0.5);
+    assert!(
+        (v["journals"]["pairwise"][0]["cohen_kappa"]
+            .as_f64()
+            .unwrap()
+            - kappa)
+            .abs()
+            < 1e-12
+    );
+    // Nor are they labels: the merge takes the 20 decided answers, not the gold ones.
+    let s = merge(&Dataset::open(&dir).unwrap(), &[]).unwrap();
+    assert_eq!((s.added, s.skips), (20, 1));
+    // A gold set that repeats a pair: one line naming the file.
+    std::fs::write(
+        dir.join("annotations/gold.json"),
+        r#"{"seed":0,"margin":1.0,"pairs":[{"id":0,"a":25,"b":26,"better":"a"},{"id":1,"a":26,"b":25,"better":"a"}]}"#,
+    )
+    .unwrap();
+    fails(
+        mpeds().arg("inspect").arg(&dir),
+        &["gold.json", "repeats a pair"],
     );
 }

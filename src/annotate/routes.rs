@@ -108,6 +108,7 @@ fn answer(app: &App, req: &Request) -> Response {
         annotator: app.annotator.clone(),
         shown_at_ms: body.shown_at_ms,
         answered_at_ms: now_ms(),
+        gold: false,
     };
     // Synced to disk when it returns: only then may the page move on.
     if let Err(e) = p.journal.append(&record) {

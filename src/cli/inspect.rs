@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use crate::data::annotations::label_stats;
+use crate::data::quality::QualityReport;
 use crate::data::returns::{episode_column, kept_precision, return_stats};
 use crate::data::{parquet_rows, schema, Dataset, TableState, PAIRS_FILE};
 
@@ -18,7 +19,10 @@ use crate::data::{parquet_rows, schema, Dataset, TableState, PAIRS_FILE};
 /// real row count; `mpeds import --from` adopts it. A labelled dataset also shows its
 /// labels per annotator ("simulated" for `mpeds label`): labels, ties, skips, the
 /// share that agree with the true returns, and how often two annotators agree on the
-/// pairs both labelled.
+/// pairs both labelled. A dataset with journals (`mpeds annotate`) also shows, from
+/// the journals alone, each annotator's answers, accuracy on gold pairs (with a gold
+/// set), Cohen's κ and raw agreement with the others on shared pairs, median answer
+/// time and tie and skip rates, and the team's Fleiss' κ.
 ///
 /// --precision R asks one question instead, of a scored dataset: how many of the
 /// episodes `filter --ratio R` keeps (the top round(R·n) by pred_return) are among
@@ -34,7 +38,7 @@ pub struct Args {
     /// The dataset directory.
     dir: PathBuf,
     /// Print one JSON object on stdout's last line: path, env, counts, sources,
-    /// tables, table_states, table_rows, labels (instead of tables); with
+    /// tables, table_states, table_rows, labels, journals (instead of tables); with
     /// --precision: ratio, episodes, kept, in_true_top, precision.
     #[arg(long)]
     json: bool,
@@ -97,6 +101,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         None
     };
+    let journals = QualityReport::of_dataset(&ds.dir)?;
     if args.json {
         let v = serde_json::json!({
             "path": ds.dir.display().to_string(),
@@ -107,6 +112,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "table_states": states,
             "table_rows": rows,
             "labels": labels,
+            "journals": journals,
         });
         println!("{}", serde_json::to_string(&v)?);
         return Ok(());
@@ -216,11 +222,41 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
     }
+    if let Some(q) = &journals {
+        print_journals(q);
+    }
     if args.histogram || std::io::stdout().is_terminal() {
         let r = episode_column(&ds, schema::TRUE_RETURN)?;
         print_histogram(&r, 16);
     }
     Ok(())
+}
+
+fn print_journals(q: &QualityReport) {
+    let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or_else(|| "-".into(), f);
+    println!(
+        "{:<14} {:>8} {:>9} {:>7} {:>7} {:>9} {:>6} {:>6}",
+        "journal", "answers", "gold acc", "kappa", "agree", "median s", "ties", "skips"
+    );
+    for a in &q.annotators {
+        println!(
+            "{:<14} {:>8} {:>9} {:>7} {:>7} {:>9} {:>6} {:>6}",
+            a.annotator,
+            a.answers,
+            opt(a.gold_accuracy, &|v| format!("{:.1}%", 100.0 * v)),
+            opt(a.kappa, &|v| format!("{v:.3}")),
+            opt(a.agreement, &|v| format!("{:.1}%", 100.0 * v)),
+            opt(a.median_answer_ms, &|v| format!("{:.1}", v / 1000.0)),
+            format!("{:.1}%", 100.0 * a.tie_rate),
+            format!("{:.1}%", 100.0 * a.skip_rate),
+        );
+    }
+    if let Some(k) = q.team.fleiss_kappa {
+        println!(
+            "Fleiss' kappa {k:.3} over the {} pairs answered by two or more",
+            q.team.pairs_rated_twice
+        );
+    }
 }
 
 fn print_histogram(values: &[f32], bins: usize) {

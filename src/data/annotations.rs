@@ -69,6 +69,10 @@ pub struct Answer {
     /// When the pair was shown and when it was answered, in ms since the Unix epoch.
     pub shown_at_ms: i64,
     pub answered_at_ms: i64,
+    /// A gold pair's answer ([`super::gold`]): measures the annotator, never a label.
+    /// Written only when true, so journals without gold read and write as before.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub gold: bool,
 }
 
 /// An annotator name is a file name: letters, digits, `-`, `_` and `.`, not leading.
@@ -233,7 +237,7 @@ fn merged_keys(batches: &[RecordBatch]) -> (HashSet<LabelKey>, u32) {
 
 /// Append every journal's labels that pairs.parquet does not hold yet (skips are
 /// counted in the manifest), so merging twice adds nothing twice. Simulated pairs
-/// stay as they are.
+/// stay as they are; answers to gold pairs are never merged.
 pub fn merge(ds: &Dataset, args: &[String]) -> Result<MergeSummary> {
     let files = journals(&ds.dir)?;
     let annotations = ds.dir.join(ANNOTATIONS_DIR);
@@ -282,6 +286,10 @@ pub fn merge(ds: &Dataset, args: &[String]) -> Result<MergeSummary> {
             }
             if ans.a == ans.b {
                 return Err(bad(format!("compares episode {} with itself", ans.a)));
+            }
+            // A gold answer measures the annotator (data::quality), never a label.
+            if ans.gold {
+                continue;
             }
             let Some(target) = ans.choice.target() else {
                 c.skips += 1;
@@ -484,6 +492,7 @@ mod tests {
             annotator: "ann".into(),
             shown_at_ms: 1_000,
             answered_at_ms: 2_000 + query as i64,
+            gold: false,
         }
     }
 

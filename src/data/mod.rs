@@ -18,6 +18,7 @@ pub mod manifest;
 pub mod mix;
 pub mod normalize;
 pub mod pairs;
+pub mod quality;
 pub mod queries;
 pub mod returns;
 pub mod schema;
