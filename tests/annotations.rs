@@ -102,7 +102,7 @@ fn journals_merge_once_beside_simulated_pairs() {
     bob.append(&answer("bob", 1, 3, 4, Choice::A)).unwrap();
 
     let ds = Dataset::open(&dir).unwrap();
-    let s = merge(&ds, &["annotate".into(), "--merge".into()]).unwrap();
+    let s = merge(&ds, &["annotate".into(), "--merge".into()], None).unwrap();
     assert_eq!((s.added, s.skips, s.journals), (5, 1, 2));
     let merged = rows(&dir);
     assert_eq!(&merged[..80], &simulated[..], "simulated pairs stay");
@@ -135,14 +135,14 @@ fn journals_merge_once_beside_simulated_pairs() {
         .iter()
         .map(|f| std::fs::read(dir.join(f)).unwrap())
         .collect();
-    let again = merge(&ds, &[]).unwrap();
+    let again = merge(&ds, &[], None).unwrap();
     assert_eq!((again.added, again.already_merged), (0, 5));
     for (f, b) in ["pairs.parquet", "manifest.json"].iter().zip(&before) {
         assert_eq!(&std::fs::read(dir.join(f)).unwrap(), b, "{f}");
     }
     // A new answer later merges alone.
     alice.append(&answer("alice", 4, 9, 10, Choice::A)).unwrap();
-    let third = merge(&Dataset::open(&dir).unwrap(), &[]).unwrap();
+    let third = merge(&Dataset::open(&dir).unwrap(), &[], None).unwrap();
     assert_eq!((third.added, third.already_merged), (1, 5));
     mpeds().arg("verify").arg(&dir).assert().success();
 
@@ -203,7 +203,7 @@ fn bad_journals_are_refused_with_file_and_line() {
     let mut j = Journal::open(&dir, "carol").unwrap();
     j.append(&answer("carol", 0, 1, 2, Choice::A)).unwrap();
     j.append(&answer("carol", 1, 3, 99, Choice::A)).unwrap();
-    let err = merge(&Dataset::open(&dir).unwrap(), &[])
+    let err = merge(&Dataset::open(&dir).unwrap(), &[], None)
         .unwrap_err()
         .to_string();
     assert!(
@@ -214,7 +214,7 @@ fn bad_journals_are_refused_with_file_and_line() {
     assert!(!dir.join("pairs.parquet").exists());
     let empty = tempfile::tempdir().unwrap();
     let dir = dataset(empty.path(), 10);
-    let err = merge(&Dataset::open(&dir).unwrap(), &[])
+    let err = merge(&Dataset::open(&dir).unwrap(), &[], None)
         .unwrap_err()
         .to_string();
     assert!(err.contains("no journals to merge"), "{err}");
@@ -402,7 +402,7 @@ fn inspect_reports_the_journals_quality() {
             < 1e-12
     );
     // Nor are they labels: the merge takes the 20 decided answers, not the gold ones.
-    let s = merge(&Dataset::open(&dir).unwrap(), &[]).unwrap();
+    let s = merge(&Dataset::open(&dir).unwrap(), &[], None).unwrap();
     assert_eq!((s.added, s.skips), (20, 1));
     // A gold set that repeats a pair: one line naming the file.
     std::fs::write(
@@ -414,4 +414,117 @@ fn inspect_reports_the_journals_quality() {
         mpeds().arg("inspect").arg(&dir),
         &["gold.json", "repeats a pair"],
     );
+}
+
+/// `--merge --min-gold`: annotators below the gold bar, or with too few gold answers,
+/// are left out with the reason; gold answers are never labels; an earlier merge's
+/// rows of a left-out annotator stay and are counted.
+#[test]
+fn merge_leaves_out_annotators_below_the_gold_bar_and_says_why() {
+    use mpeds::data::gold::{Better, GoldPair, GoldSet};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = dataset(tmp.path(), 40);
+    let merge_cmd = |extra: &[&str]| {
+        let mut c = mpeds();
+        c.arg("annotate").arg(&dir).arg("--merge").args(extra);
+        c
+    };
+    let mut alice = Journal::open(&dir, "alice").unwrap();
+    alice.append(&answer("alice", 0, 1, 2, Choice::A)).unwrap();
+    fails(
+        &mut merge_cmd(&["--min-gold", "0.7"]),
+        &["gold.json", "no gold set"],
+    );
+    // bob's first label is merged before any gold exists
+    let mut bob = Journal::open(&dir, "bob").unwrap();
+    bob.append(&answer("bob", 0, 1, 2, Choice::B)).unwrap();
+    ok(&mut merge_cmd(&[]));
+    assert_eq!(rows(&dir).len(), 2);
+
+    let gold = GoldSet {
+        seed: 0,
+        margin: 1.0,
+        pairs: (0..5)
+            .map(|k| GoldPair {
+                id: k,
+                a: 20 + 2 * k,
+                b: 21 + 2 * k,
+                better: Better::A,
+            })
+            .collect(),
+    };
+    gold.write(&dir).unwrap();
+    let gold_answer = |who: &str, k: u32, choice| Answer {
+        gold: true,
+        ..answer(who, 100 + k, 20 + 2 * k, 21 + 2 * k, choice)
+    };
+    // alice: 5 of 5 right; bob: 2 of 5 (a tie is wrong); carol: right on the 3 she gave
+    for k in 0..5 {
+        alice.append(&gold_answer("alice", k, Choice::A)).unwrap();
+        let bobs = [Choice::A, Choice::B, Choice::Tie, Choice::A, Choice::B][k as usize];
+        bob.append(&gold_answer("bob", k, bobs)).unwrap();
+    }
+    alice.append(&answer("alice", 1, 3, 4, Choice::B)).unwrap();
+    bob.append(&answer("bob", 1, 3, 4, Choice::A)).unwrap();
+    let mut carol = Journal::open(&dir, "carol").unwrap();
+    for k in 0..3 {
+        carol.append(&gold_answer("carol", k, Choice::A)).unwrap();
+    }
+    carol.append(&answer("carol", 2, 5, 6, Choice::A)).unwrap();
+
+    fails(&mut merge_cmd(&["--min-gold", "1.5"]), &["within 0 and 1"]);
+    let out = merge_cmd(&["--min-gold", "0.7", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(
+        err.lines().collect::<Vec<_>>(),
+        [
+            "left out bob: gold accuracy 0.40 (2 of 5) below 0.7 (1 of their labels were merged before and stay)",
+            "left out carol: answered 3 gold pairs, fewer than 5",
+        ]
+    );
+    let s: serde_json::Value = serde_json::from_str(
+        String::from_utf8(out.stdout)
+            .unwrap()
+            .lines()
+            .last()
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(s["added"], 1, "alice's one new label, no gold: {s}");
+    assert_eq!(s["left_out"][0]["annotator"], "bob");
+    assert_eq!(s["left_out"][0]["gold_correct"], 2);
+    assert_eq!(s["left_out"][1]["gold_answered"], 3);
+    let people: Vec<(u32, u32, String)> = rows(&dir)
+        .into_iter()
+        .map(|r| (r.1, r.2, r.4.unwrap()))
+        .collect();
+    assert_eq!(
+        people,
+        [
+            (1, 2, "alice".to_string()),
+            (1, 2, "bob".to_string()),
+            (3, 4, "alice".to_string())
+        ]
+    );
+    let m = Dataset::open(&dir).unwrap().manifest;
+    assert_eq!(
+        m.annotators["bob"].labels, 1,
+        "bob's counts stay the first merge's"
+    );
+    assert!(!m.annotators.contains_key("carol"));
+    // a lower bar takes carol in too
+    ok(&mut merge_cmd(&[
+        "--min-gold",
+        "0.7",
+        "--min-gold-answers",
+        "3",
+    ]));
+    assert_eq!(rows(&dir).len(), 4);
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use crate::annotate::{Config, Queries, Server};
-use crate::data::annotations::merge;
+use crate::data::annotations::{merge, MinGold, DEFAULT_MIN_GOLD_ANSWERS};
 use crate::data::Dataset;
 
 /// Label pairs of episodes yourself: a page in the browser shows two episodes side
@@ -32,10 +32,13 @@ use crate::data::Dataset;
 ///   mpeds annotate ds/spread/diversified --annotator bob --queries q.parquet --port 8081
 ///   mpeds annotate ds/tag/diversified --annotator carol --host 0.0.0.0 --token "$(openssl rand -hex 16)"
 ///   mpeds annotate ds/spread/diversified --merge      # every journal's labels → pairs.parquet
+///   mpeds annotate ds/spread/diversified --merge --min-gold 0.7   # only annotators right on 70 % of gold pairs
 ///
 /// --merge appends the journals' labels to pairs.parquet (y = 1 left better, 0 right,
 /// 0.5 equally good; with annotator and labelled_at), beside any simulated pairs;
-/// skips are counted in the manifest. Merging again adds nothing twice.
+/// skips are counted in the manifest. Merging again adds nothing twice. Answers to
+/// gold pairs (annotations/gold.json) are never labels; with --min-gold they decide
+/// whose labels are merged.
 #[derive(ClapArgs, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
@@ -65,8 +68,17 @@ pub struct Args {
     /// Append the answers of every journal to pairs.parquet instead of serving.
     #[arg(long, conflicts_with_all = ["annotator", "pairs", "queries", "token"])]
     merge: bool,
+    /// With --merge: leave out every annotator whose accuracy on the gold pairs is
+    /// below this (0–1), or who answered fewer than --min-gold-answers of them; says
+    /// whom and why. Needs annotations/gold.json.
+    #[arg(long, requires = "merge", value_name = "ACCURACY")]
+    min_gold: Option<f64>,
+    /// With --min-gold: the fewest decided gold answers that judge a person.
+    #[arg(long, requires = "min_gold", default_value_t = DEFAULT_MIN_GOLD_ANSWERS, value_name = "N")]
+    min_gold_answers: u64,
     /// Print one JSON object on stdout's last line: with --merge: path, journals, added,
-    /// already_merged, skips, cut_lines, total_rows; serving: url, annotator, answered,
+    /// already_merged, skips, cut_lines, total_rows, left_out (annotator, reason,
+    /// gold_answered, gold_correct, already_merged); serving: url, annotator, answered,
     /// total, journal (printed once the server listens).
     #[arg(long)]
     json: bool,
@@ -75,7 +87,18 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.merge {
         let ds = Dataset::open(&args.dir)?;
-        let s = merge(&ds, &super::command_line())?;
+        let bar = args.min_gold.map(|accuracy| MinGold {
+            accuracy,
+            answers: args.min_gold_answers,
+        });
+        let s = merge(&ds, &super::command_line(), bar)?;
+        for out in &s.left_out {
+            let before = match out.already_merged {
+                0 => String::new(),
+                n => format!(" ({n} of their labels were merged before and stay)"),
+            };
+            eprintln!("left out {}: {}{before}", out.annotator, out.reason);
+        }
         if args.json {
             println!("{}", serde_json::to_string(&s)?);
             return Ok(());

@@ -202,6 +202,75 @@ pub struct MergeSummary {
     /// Journals whose last line a crash had cut short (that answer is not merged).
     pub cut_lines: usize,
     pub total_rows: u64,
+    /// Annotators whose answers this merge left out (`--min-gold`), and why.
+    pub left_out: Vec<LeftOut>,
+}
+
+/// The bar an annotator's gold answers must clear for their labels to be merged
+/// (`annotate --merge --min-gold`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MinGold {
+    /// Gold accuracy at least this (0–1).
+    pub accuracy: f64,
+    /// Decided gold answers at least this many: fewer say too little of a person.
+    pub answers: u64,
+}
+
+/// The default of [`MinGold::answers`].
+pub const DEFAULT_MIN_GOLD_ANSWERS: u64 = 5;
+
+/// An annotator `merge` left out.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LeftOut {
+    pub annotator: String,
+    pub reason: String,
+    pub gold_answered: u64,
+    pub gold_correct: u64,
+    /// Labels of theirs that an earlier merge had already added (a merge only appends:
+    /// they stay in pairs.parquet).
+    pub already_merged: u64,
+}
+
+/// The annotators below `bar` on the dataset's gold set, by name, with why.
+fn below_the_bar(ds: &Dataset, bar: MinGold) -> Result<BTreeMap<String, LeftOut>> {
+    let gold_path = super::gold::GoldSet::path(&ds.dir);
+    if !(0.0..=1.0).contains(&bar.accuracy) {
+        return Err(DataError::new(
+            &gold_path,
+            format!("--min-gold must be within 0 and 1, not {}", bar.accuracy),
+        ));
+    }
+    if super::gold::GoldSet::read(&ds.dir)?.is_none() {
+        return Err(DataError::new(
+            &gold_path,
+            "--min-gold scores annotators on gold pairs, and this dataset has no gold set",
+        ));
+    }
+    let report = super::quality::QualityReport::of_dataset(&ds.dir)?.unwrap_or_default();
+    let mut out = BTreeMap::new();
+    for q in report.annotators {
+        let (n, k) = (q.gold_answered, q.gold_correct);
+        let reason = if n < bar.answers {
+            format!("answered {n} gold pairs, fewer than {}", bar.answers)
+        } else {
+            let acc = k as f64 / n as f64;
+            if acc >= bar.accuracy {
+                continue;
+            }
+            format!("gold accuracy {acc:.2} ({k} of {n}) below {}", bar.accuracy)
+        };
+        out.insert(
+            q.annotator.clone(),
+            LeftOut {
+                annotator: q.annotator,
+                reason,
+                gold_answered: n,
+                gold_correct: k,
+                already_merged: 0,
+            },
+        );
+    }
+    Ok(out)
 }
 
 /// What makes a human label the same label on a second merge.
@@ -238,7 +307,7 @@ fn merged_keys(batches: &[RecordBatch]) -> (HashSet<LabelKey>, u32) {
 /// Append every journal's labels that pairs.parquet does not hold yet (skips are
 /// counted in the manifest), so merging twice adds nothing twice. Simulated pairs
 /// stay as they are; answers to gold pairs are never merged.
-pub fn merge(ds: &Dataset, args: &[String]) -> Result<MergeSummary> {
+pub fn merge(ds: &Dataset, args: &[String], min_gold: Option<MinGold>) -> Result<MergeSummary> {
     let files = journals(&ds.dir)?;
     let annotations = ds.dir.join(ANNOTATIONS_DIR);
     if files.is_empty() {
@@ -254,6 +323,10 @@ pub fn merge(ds: &Dataset, args: &[String]) -> Result<MergeSummary> {
         Vec::new()
     };
     let (mut keys, mut next) = merged_keys(&old);
+    let mut left_out = match min_gold {
+        Some(bar) => below_the_bar(ds, bar)?,
+        None => BTreeMap::new(),
+    };
     let mut summary = MergeSummary {
         path: ds.path(PAIRS_FILE).display().to_string(),
         journals: files.len(),
@@ -291,6 +364,11 @@ pub fn merge(ds: &Dataset, args: &[String]) -> Result<MergeSummary> {
             if ans.gold {
                 continue;
             }
+            if let Some(out) = left_out.get_mut(&name) {
+                let key = (name.clone(), ans.a, ans.b, ans.answered_at_ms);
+                out.already_merged += keys.contains(&key) as u64;
+                continue;
+            }
             let Some(target) = ans.choice.target() else {
                 c.skips += 1;
                 summary.skips += 1;
@@ -316,6 +394,14 @@ pub fn merge(ds: &Dataset, args: &[String]) -> Result<MergeSummary> {
             sha256: sha256_file(file)?,
         });
     }
+    // A left-out annotator's counts stay what earlier merges made them.
+    for name in left_out.keys() {
+        match ds.manifest.annotators.get(name) {
+            Some(before) => counts.insert(name.clone(), before.clone()),
+            None => counts.remove(name),
+        };
+    }
+    summary.left_out = left_out.into_values().collect();
     let rows = y.len();
     summary.added = rows as u64;
     let old_rows: u64 = old.iter().map(|b| b.num_rows() as u64).sum();
