@@ -21,6 +21,7 @@
 //! (`X-Mpeds-Token` header or `?token=`). POSTs must be `application/json`, which a
 //! cross-site form cannot send. No file is ever served: the routes are the three above.
 
+pub mod assign;
 mod auth;
 mod frames;
 mod routes;
