@@ -1,7 +1,8 @@
 //! The annotation server's HTTP bounds, over raw sockets: keep-alive, refused
 //! framings, oversized requests whose refusal must still reach the client, slow
-//! clients cut at the deadline, and the connection cap. (The routes' own rules are
-//! in tests/browser.rs, `the_server_refuses_what_it_should`.)
+//! clients and idle keep-alive connections cut at the deadline, and the connection
+//! cap. (The routes' own rules are in tests/browser.rs,
+//! `the_server_refuses_what_it_should`.)
 
 use std::io::{Read, Write};
 use std::net::TcpStream;
@@ -212,6 +213,16 @@ fn a_trickled_request_is_cut_at_the_deadline() {
         );
         trickle(port, &start, b" ")
     });
+    // A keep-alive connection left idle after a request: closed at the same deadline,
+    // so idle holders do not keep connection slots.
+    let idle = std::thread::spawn(move || {
+        let mut c = Client::connect(port);
+        c.send(&get(port, "/api/next"));
+        assert_eq!(c.reply().unwrap().0, 200);
+        let t0 = Instant::now();
+        assert!(c.reply().is_none(), "no second reply without a request");
+        t0.elapsed()
+    });
     // Meanwhile others are served.
     std::thread::sleep(Duration::from_secs(2));
     assert_eq!(
@@ -230,6 +241,11 @@ fn a_trickled_request_is_cut_at_the_deadline() {
         "body trickle cut after {took:?}"
     );
     assert_eq!(status, Some(408));
+    let took = idle.join().unwrap();
+    assert!(
+        took >= Duration::from_secs(9) && took < Duration::from_secs(20),
+        "idle keep-alive connection closed after {took:?}"
+    );
 }
 
 #[test]
