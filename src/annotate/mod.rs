@@ -22,8 +22,9 @@
 //! cross-site form cannot send. No file is ever served: the routes are the three above.
 
 pub mod assign;
-mod auth;
+pub mod auth;
 mod frames;
+pub mod journals;
 mod routes;
 pub mod server;
 
