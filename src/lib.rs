@@ -8,7 +8,7 @@
 //! report            →  eval, data, stats, plot
 //! eval              →  policy, env
 //! active            →  reward, data                          (and prefs)
-//! annotate          →  data, env, prefs
+//! annotate          →  active, reward, data, env, prefs       (and scaffold)
 //! train             →  reward, scaffold, data, policy, nn, env (and plot, stats)
 //! reward            →  scaffold, data, nn, env               (and stats)
 //! scaffold          →  data, nn, env

@@ -25,6 +25,7 @@ pub mod assign;
 pub mod auth;
 mod frames;
 pub mod journals;
+pub mod rounds;
 mod routes;
 pub mod server;
 

@@ -1,0 +1,234 @@
+//! The rounds of people in the active loop (`annotate --active`): after every N new
+//! answers the labels so far train a reward ensemble and the next pairs are chosen by
+//! its disagreement, while the page keeps serving the previous round's pairs.
+//!
+//! A round never touches the dataset it serves. Round k is built in
+//! `DIR/annotations/rounds/k.tmp/` and renamed to `rounds/k/` when whole, so a crash
+//! leaves only a `.tmp` that the next start removes and redoes:
+//!
+//! - `data/`: the dataset as the round saw it: its tables hard-linked (a merge
+//!   replaces files by rename, so the links never change under DIR), the journals and
+//!   the gold set copied as they were, then `annotate --merge` into it;
+//! - `model/`: `reward train --ensemble K` on that data;
+//! - `queries.parquet`: `mpeds query --strategy disagreement` with that model, among
+//!   the pairs nobody has labelled yet;
+//! - `round.json`: what it was built from and how long it took.
+//!
+//! So every round can be replayed and measured like `make active`: the same journals
+//! and settings give the same model, byte for byte, and the same queries, at any
+//! thread count (the queries file's metadata also names where it was made).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::active::{query_dataset, QueryConfig, QueryError, Strategy};
+use crate::data::annotations::{journals, merge, MinGold, ANNOTATIONS_DIR};
+use crate::data::gold::{GoldSet, GOLD_FILE};
+use crate::data::manifest::sha256_file;
+use crate::data::{DataError, Dataset};
+use crate::reward::model::{ModelError, RewardModel};
+use crate::reward::train::{train_dataset, Config as TrainConfig};
+use crate::scaffold::TrainError;
+
+/// The rounds' directory under a dataset's annotations.
+pub const ROUNDS_DIR: &str = "rounds";
+/// What a round record is called in its directory.
+pub const ROUND_FILE: &str = "round.json";
+/// The share a round's query assumes the filter keeps (only `cut`/`info-gain` use it).
+const QUERY_RATIO: f64 = 0.6;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RoundError {
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Query(#[from] QueryError),
+}
+
+/// The settings of every round of a session.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoundConfig {
+    /// Ensemble members (at least 2: disagreement needs them).
+    pub ensemble: usize,
+    /// Pairs each round asks.
+    pub pairs: usize,
+    /// Round k's model and queries take seed + k.
+    pub seed: u64,
+    /// The reward model's update budget (`reward train --max-updates`).
+    pub max_updates: u64,
+    /// Whose labels a round trains on (`--merge --min-gold`).
+    pub min_gold: Option<(f64, u64)>,
+}
+
+/// round.json.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoundRecord {
+    pub k: u32,
+    pub config: RoundConfig,
+    /// Human labels the round trained on (the merge's rows from journals).
+    pub labels: u64,
+    /// Pairs in the round's pairs.parquet (simulated ones included).
+    pub pairs_total: u64,
+    /// The journals it read: file name and sha256.
+    pub journals: Vec<(String, String)>,
+    pub queries: usize,
+    pub model_sha256: String,
+    pub queries_sha256: String,
+    pub seconds: f64,
+}
+
+/// The rounds directory of `dataset`.
+pub fn rounds_dir(dataset: &Path) -> PathBuf {
+    dataset.join(ANNOTATIONS_DIR).join(ROUNDS_DIR)
+}
+
+/// The directory of round k.
+pub fn round_dir(dataset: &Path, k: u32) -> PathBuf {
+    rounds_dir(dataset).join(k.to_string())
+}
+
+/// The complete rounds of `dataset`, in k order (1, 2, …; a gap ends them), after
+/// removing any half-built `k.tmp` a crash left.
+pub fn completed(dataset: &Path) -> Result<Vec<RoundRecord>, RoundError> {
+    let dir = rounds_dir(dataset);
+    if let Ok(entries) = std::fs::read_dir(&dir) {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().ends_with(".tmp") {
+                std::fs::remove_dir_all(e.path()).map_err(|err| DataError::new(e.path(), err))?;
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for k in 1.. {
+        let path = round_dir(dataset, k).join(ROUND_FILE);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => break,
+            Err(e) => return Err(DataError::new(&path, e).into()),
+        };
+        let record: RoundRecord = serde_json::from_str(&text)
+            .map_err(|e| DataError::new(&path, format!("not a round record: {e}")))?;
+        if record.k != k {
+            return Err(DataError::new(&path, format!("says round {}, not {k}", record.k)).into());
+        }
+        out.push(record);
+    }
+    Ok(out)
+}
+
+/// Hard-links `from` to `to`, copying where a link cannot be made (another
+/// filesystem).
+fn link_or_copy(from: &Path, to: &Path) -> Result<(), DataError> {
+    std::fs::hard_link(from, to)
+        .or_else(|_| std::fs::copy(from, to).map(|_| ()))
+        .map_err(|e| DataError::new(to, format!("from {}: {e}", from.display())))
+}
+
+/// The dataset as round k sees it, in `data`: tables linked, journals and gold set
+/// copied as they are now.
+fn snapshot(dataset: &Path, data: &Path) -> Result<Vec<(String, String)>, DataError> {
+    let mkdir = |d: &Path| std::fs::create_dir_all(d).map_err(|e| DataError::new(d, e));
+    mkdir(&data.join(ANNOTATIONS_DIR))?;
+    let entries = std::fs::read_dir(dataset).map_err(|e| DataError::new(dataset, e))?;
+    let mut files: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    for f in files {
+        let name = f.file_name().expect("a file name");
+        if name == crate::data::MANIFEST_FILE {
+            // Copied, not linked: the round's merge rewrites it.
+            std::fs::copy(&f, data.join(name)).map_err(|e| DataError::new(&f, e))?;
+        } else {
+            link_or_copy(&f, &data.join(name))?;
+        }
+    }
+    let mut read = Vec::new();
+    for j in journals(dataset)? {
+        let name = j
+            .file_name()
+            .expect("a journal")
+            .to_string_lossy()
+            .to_string();
+        let to = data.join(ANNOTATIONS_DIR).join(&name);
+        std::fs::copy(&j, &to).map_err(|e| DataError::new(&j, e))?;
+        read.push((name, sha256_file(&to)?));
+    }
+    let gold = GoldSet::path(dataset);
+    if gold.exists() {
+        let to = data.join(ANNOTATIONS_DIR).join(GOLD_FILE);
+        std::fs::copy(&gold, &to).map_err(|e| DataError::new(&gold, e))?;
+    }
+    Ok(read)
+}
+
+/// Builds round k of the session on `dataset` and returns its record; round k's
+/// directory must not exist yet. The training runs on the calling thread's rayon
+/// pool (the server gives it fewer threads than cores).
+pub fn run_round(dataset: &Path, k: u32, cfg: &RoundConfig) -> Result<RoundRecord, RoundError> {
+    let start = Instant::now();
+    let done = round_dir(dataset, k);
+    if done.exists() {
+        return Err(DataError::new(&done, "this round exists already").into());
+    }
+    let tmp = rounds_dir(dataset).join(format!("{k}.tmp"));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| DataError::new(&tmp, e))?;
+    }
+    let data = tmp.join("data");
+    let journals = snapshot(dataset, &data)?;
+    let args = vec![format!("annotate --active (round {k})")];
+    let min_gold = cfg
+        .min_gold
+        .map(|(accuracy, answers)| MinGold { accuracy, answers });
+    let merged = merge(&Dataset::open(&data)?, &args, min_gold)?;
+    let ds = Dataset::open(&data)?;
+
+    let mut train = TrainConfig::for_env(ds.spec());
+    train.ensemble = cfg.ensemble;
+    train.seed = cfg.seed + k as u64;
+    train.updates = cfg.max_updates;
+    let model_dir = tmp.join("model");
+    train_dataset(&ds, train, &model_dir, false, &|_, _| {})?;
+    let model = RewardModel::load(&model_dir)?;
+
+    let queries = tmp.join("queries.parquet");
+    let q = query_dataset(
+        &ds,
+        Some(&model),
+        &QueryConfig {
+            strategy: Strategy::Disagreement,
+            n: cfg.pairs,
+            pool: None,
+            seed: cfg.seed + k as u64,
+            include_labelled: false,
+            ratio: QUERY_RATIO,
+        },
+        &queries,
+        false,
+    )?;
+    let record = RoundRecord {
+        k,
+        config: cfg.clone(),
+        labels: merged.added + merged.already_merged,
+        pairs_total: merged.total_rows,
+        journals,
+        queries: q.queries,
+        model_sha256: sha256_file(&model_dir.join("model.safetensors"))?,
+        queries_sha256: sha256_file(&queries)?,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    let text = serde_json::to_string_pretty(&record).expect("a round record serialises");
+    crate::data::atomic_write(&tmp.join(ROUND_FILE), format!("{text}\n").as_bytes())?;
+    std::fs::rename(&tmp, &done).map_err(|e| DataError::new(&done, e))?;
+    Ok(record)
+}
