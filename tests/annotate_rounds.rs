@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use arrow::array::AsArray;
 use arrow::datatypes::UInt32Type;
-use mpeds::annotate::rounds::{completed, round_dir, run_round, RoundConfig};
+use mpeds::annotate::rounds::{completed, round_dir, run_round, RoundConfig, Runner};
 use mpeds::data::annotations::{Answer, Choice, Journal};
 use mpeds::data::gold::{Better, GoldPair, GoldSet};
 use mpeds::data::label::true_returns;
@@ -115,7 +115,7 @@ fn a_round_trains_on_the_journals_and_asks_new_pairs_without_touching_the_datase
     copy_dir(&dir, &twin.join("d"));
     let manifest = std::fs::read(dir.join("manifest.json")).unwrap();
 
-    let r = run_round(&dir, 1, &config()).unwrap();
+    let r = run_round(&dir, 1, 0, &config()).unwrap();
     let k1 = round_dir(&dir, 1);
     for f in [
         "data/manifest.json",
@@ -150,7 +150,7 @@ fn a_round_trains_on_the_journals_and_asks_new_pairs_without_touching_the_datase
         .build()
         .unwrap();
     let again = one
-        .install(|| run_round(&twin.join("d"), 1, &config()))
+        .install(|| run_round(&twin.join("d"), 1, 0, &config()))
         .unwrap();
     assert_eq!(again.model_sha256, r.model_sha256);
     // (the queries file's metadata names its dataset's path, so compare the pairs)
@@ -165,7 +165,7 @@ fn a_round_trains_on_the_journals_and_asks_new_pairs_without_touching_the_datase
     assert_eq!(done.len(), 1);
     assert_eq!(done[0].queries_sha256, r.queries_sha256);
     assert!(!dir.join("annotations/rounds/2.tmp").exists());
-    let err = run_round(&dir, 1, &config()).unwrap_err().to_string();
+    let err = run_round(&dir, 1, 0, &config()).unwrap_err().to_string();
     assert!(
         err.contains("rounds/1") && err.contains("exists already"),
         "{err}"
@@ -205,4 +205,37 @@ fn copy_dir(from: &Path, to: &Path) {
             std::fs::copy(&p, to.join(e.file_name())).unwrap();
         }
     }
+}
+
+/// The runner starts a round once `every` answers are in, one at a time, in the
+/// background; a new runner continues after the rounds on disk.
+#[test]
+fn the_runner_trains_rounds_in_the_background_when_answers_are_due() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = dataset(tmp.path());
+    let (_, count) = label(&dir);
+    let wait = |r: &mut Runner| loop {
+        if let Some(done) = r.finished() {
+            break done;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut runner = Runner::spawn(dir.clone(), config(), 30, 1).unwrap();
+    assert_eq!(runner.answered(29), None, "not yet due");
+    assert_eq!(runner.answered(count), Some(1));
+    assert_eq!(runner.training(), Some(1));
+    assert_eq!(runner.answered(count + 100), None, "one round at a time");
+    let first = wait(&mut runner).unwrap();
+    assert_eq!((first.k, runner.training()), (1, None));
+    assert_eq!(runner.answered(count + 29), None);
+    assert_eq!(runner.answered(count + 30), Some(2));
+    assert_eq!(wait(&mut runner).unwrap().k, 2);
+    drop(runner);
+
+    // after a restart: round 3 next, due 30 answers after round 2's start
+    let mut again = Runner::spawn(dir.clone(), config(), 30, 1).unwrap();
+    assert_eq!(again.answered(count + 30 + 29), None);
+    assert_eq!(again.answered(count + 60), Some(3));
+    assert_eq!(wait(&mut again).unwrap().k, 3);
+    assert_eq!(completed(&dir).unwrap().len(), 3);
 }

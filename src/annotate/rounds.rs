@@ -72,6 +72,8 @@ pub struct RoundConfig {
 pub struct RoundRecord {
     pub k: u32,
     pub config: RoundConfig,
+    /// The (non-gold) answers in when it started: the next is due `every` after.
+    pub started_at: u64,
     /// Human labels the round trained on (the merge's rows from journals).
     pub labels: u64,
     /// Pairs in the round's pairs.parquet (simulated ones included).
@@ -171,10 +173,16 @@ fn snapshot(dataset: &Path, data: &Path) -> Result<Vec<(String, String)>, DataEr
     Ok(read)
 }
 
-/// Builds round k of the session on `dataset` and returns its record; round k's
-/// directory must not exist yet. The training runs on the calling thread's rayon
-/// pool (the server gives it fewer threads than cores).
-pub fn run_round(dataset: &Path, k: u32, cfg: &RoundConfig) -> Result<RoundRecord, RoundError> {
+/// Builds round k of the session on `dataset`, started when `started_at` answers
+/// were in, and returns its record; round k's directory must not exist yet. The
+/// training runs on the calling thread's rayon pool (the server gives it fewer
+/// threads than cores).
+pub fn run_round(
+    dataset: &Path,
+    k: u32,
+    started_at: u64,
+    cfg: &RoundConfig,
+) -> Result<RoundRecord, RoundError> {
     let start = Instant::now();
     let done = round_dir(dataset, k);
     if done.exists() {
@@ -219,6 +227,7 @@ pub fn run_round(dataset: &Path, k: u32, cfg: &RoundConfig) -> Result<RoundRecor
     let record = RoundRecord {
         k,
         config: cfg.clone(),
+        started_at,
         labels: merged.added + merged.already_merged,
         pairs_total: merged.total_rows,
         journals,
@@ -231,4 +240,83 @@ pub fn run_round(dataset: &Path, k: u32, cfg: &RoundConfig) -> Result<RoundRecor
     crate::data::atomic_write(&tmp.join(ROUND_FILE), format!("{text}\n").as_bytes())?;
     std::fs::rename(&tmp, &done).map_err(|e| DataError::new(&done, e))?;
     Ok(record)
+}
+
+/// Rounds in the background, one at a time, while the server keeps answering: it
+/// starts round k + 1 once `every` more answers have come in since round k's, on a
+/// thread of its own with a rayon pool of `threads` (fewer than the cores, so that
+/// one stays with the server).
+pub struct Runner {
+    start: std::sync::mpsc::Sender<(u32, u64)>,
+    done: std::sync::mpsc::Receiver<Result<RoundRecord, String>>,
+    training: Option<u32>,
+    next: u32,
+    every: u64,
+    /// The answer count the last round started at.
+    last_at: u64,
+}
+
+impl Runner {
+    /// A runner for `dataset`'s session, continuing after its completed rounds (a
+    /// restart resumes at the next k, due `every` answers after the last one started).
+    pub fn spawn(
+        dataset: PathBuf,
+        cfg: RoundConfig,
+        every: u64,
+        threads: usize,
+    ) -> Result<Runner, RoundError> {
+        let done_rounds = completed(&dataset)?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .build()
+            .map_err(|e| DataError::new(&dataset, format!("a thread pool for rounds: {e}")))?;
+        let (start, start_rx) = std::sync::mpsc::channel::<(u32, u64)>();
+        let (done_tx, done) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for (k, at) in start_rx {
+                let r = pool
+                    .install(|| run_round(&dataset, k, at, &cfg))
+                    .map_err(|e| e.to_string());
+                if done_tx.send(r).is_err() {
+                    break;
+                }
+            }
+        });
+        Ok(Runner {
+            start,
+            done,
+            training: None,
+            next: done_rounds.len() as u32 + 1,
+            every: every.max(1),
+            last_at: done_rounds.last().map_or(0, |r| r.started_at),
+        })
+    }
+
+    /// Tells it `answers` (non-gold) are in; starts the next round when due and none
+    /// is training. Returns the round started, if one was.
+    pub fn answered(&mut self, answers: u64) -> Option<u32> {
+        if self.training.is_some() || answers < self.last_at + self.every {
+            return None;
+        }
+        let k = self.next;
+        self.start.send((k, answers)).ok()?;
+        self.training = Some(k);
+        self.last_at = answers;
+        Some(k)
+    }
+
+    /// The round being trained, if any.
+    pub fn training(&self) -> Option<u32> {
+        self.training
+    }
+
+    /// A round that finished since the last call (its record, or why it failed).
+    pub fn finished(&mut self) -> Option<Result<RoundRecord, String>> {
+        let r = self.done.try_recv().ok()?;
+        self.training = None;
+        if r.is_ok() {
+            self.next += 1;
+        }
+        Some(r)
+    }
 }
