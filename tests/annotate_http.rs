@@ -274,3 +274,20 @@ fn connections_over_the_cap_get_503_and_slots_come_back() {
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+/// A client that shuts its sending side after its request (nc -N, a script) still
+/// gets the reply, and the answer it sent is stored once.
+#[test]
+fn a_half_closed_client_still_gets_its_reply() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (server, ds) = server(tmp.path(), "max");
+    let port = server.port;
+    let mut c = Client::connect(port);
+    c.send(&post(port, r#"{"query":0,"choice":"a","shown_at_ms":1}"#));
+    c.s.shutdown(std::net::Shutdown::Write).unwrap();
+    let (status, _, body) = c.reply().expect("a reply after the half-close");
+    assert_eq!(status, 200, "{body}");
+    drop(server);
+    let (answers, _) = read_journal(&journal_path(&ds, "max")).unwrap();
+    assert_eq!(answers.len(), 1);
+}

@@ -84,7 +84,8 @@ fn config() -> RoundConfig {
 fn a_round_trains_on_the_journals_and_asks_new_pairs_without_touching_the_dataset() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = dataset(tmp.path());
-    let (answered, count) = label(&dir);
+    let (mut answered, count) = label(&dir);
+    answered.insert((1, 2)); // the gold pair below: never asked either
     GoldSet {
         seed: 0,
         margin: 1.0,
@@ -115,7 +116,11 @@ fn a_round_trains_on_the_journals_and_asks_new_pairs_without_touching_the_datase
     copy_dir(&dir, &twin.join("d"));
     let manifest = std::fs::read(dir.join("manifest.json")).unwrap();
 
-    let r = run_round(&dir, 1, 0, &config()).unwrap();
+    let three = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap();
+    let r = three.install(|| run_round(&dir, 1, 0, &config())).unwrap();
     let k1 = round_dir(&dir, 1);
     for f in [
         "data/manifest.json",
@@ -214,11 +219,18 @@ fn the_runner_trains_rounds_in_the_background_when_answers_are_due() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = dataset(tmp.path());
     let (_, count) = label(&dir);
-    let wait = |r: &mut Runner| loop {
-        if let Some(done) = r.finished() {
-            break done;
+    let wait = |r: &mut Runner| {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+        loop {
+            if let Some(done) = r.finished() {
+                break done;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "no round finished in 300 s"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(20));
         }
-        std::thread::sleep(std::time::Duration::from_millis(20));
     };
     let mut runner = Runner::spawn(dir.clone(), config(), 30, 1).unwrap();
     assert_eq!(runner.answered(29), None, "not yet due");

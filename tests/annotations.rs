@@ -473,6 +473,10 @@ fn merge_leaves_out_annotators_below_the_gold_bar_and_says_why() {
     carol.append(&answer("carol", 2, 5, 6, Choice::A)).unwrap();
 
     fails(&mut merge_cmd(&["--min-gold", "1.5"]), &["within 0 and 1"]);
+    fails(
+        &mut merge_cmd(&["--min-gold", "0.7", "--min-gold-answers", "0"]),
+        &["--min-gold-answers", "not in 1.."],
+    );
     let out = merge_cmd(&["--min-gold", "0.7", "--json"])
         .output()
         .unwrap();

@@ -92,6 +92,9 @@ pub struct QueryConfig {
     pub include_labelled: bool,
     /// The share of episodes the filter will keep (`cut`, `info-gain`).
     pub ratio: f64,
+    /// Pairs of episode ids (either order) never to ask, beside the labelled ones:
+    /// what a labelling session already asked, and its gold pairs.
+    pub exclude: Vec<(u32, u32)>,
 }
 
 impl QueryConfig {
@@ -302,11 +305,16 @@ pub fn query_dataset(
         .enumerate()
         .map(|(i, &id)| (id, i as u32))
         .collect();
-    let exclude = if ds.has_pairs() && !cfg.include_labelled {
+    let mut exclude = if ds.has_pairs() && !cfg.include_labelled {
         labelled_pairs(ds, &position)?
     } else {
         HashSet::new()
     };
+    for &(a, b) in &cfg.exclude {
+        if let (Some(&i), Some(&j)) = (position.get(&a), position.get(&b)) {
+            exclude.insert(key(i, j));
+        }
+    }
     let pool =
         candidate_pool(ids.len(), cfg.pool(), &exclude, cfg.seed).map_err(QueryError::Config)?;
 

@@ -410,6 +410,7 @@ mod tests {
             seed: 0,
             include_labelled: false,
             ratio: 0.6,
+            exclude: Vec::new(),
         }
         .validate()
         .unwrap_err()

@@ -24,10 +24,10 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::active::{query_dataset, QueryConfig, QueryError, Strategy};
-use crate::data::annotations::{journals, merge, MinGold, ANNOTATIONS_DIR};
+use crate::data::annotations::{journals, merge, read_journal, MinGold, ANNOTATIONS_DIR};
 use crate::data::gold::{GoldSet, GOLD_FILE};
 use crate::data::manifest::sha256_file;
-use crate::data::{DataError, Dataset};
+use crate::data::{DataError, Dataset, PAIRS_FILE};
 use crate::reward::model::{ModelError, RewardModel};
 use crate::reward::train::{train_dataset, Config as TrainConfig};
 use crate::scaffold::TrainError;
@@ -74,7 +74,8 @@ pub struct RoundRecord {
     pub config: RoundConfig,
     /// The (non-gold) answers in when it started: the next is due `every` after.
     pub started_at: u64,
-    /// Human labels the round trained on (the merge's rows from journals).
+    /// Human labels the round trained on: the journals' rows of the annotators not
+    /// left out (merged now or before).
     pub labels: u64,
     /// Pairs in the round's pairs.parquet (simulated ones included).
     pub pairs_total: u64,
@@ -173,6 +174,45 @@ fn snapshot(dataset: &Path, data: &Path) -> Result<Vec<(String, String)>, DataEr
     Ok(read)
 }
 
+/// Every pair a journal of the round's data answered (gold, skips and left-out
+/// annotators included) and every gold pair: never asked again.
+fn asked(data: &Path) -> Result<Vec<(u32, u32)>, DataError> {
+    let mut pairs = Vec::new();
+    for j in journals(data)? {
+        pairs.extend(read_journal(&j)?.0.iter().map(|a| (a.a, a.b)));
+    }
+    if let Some(gold) = GoldSet::read(data)? {
+        pairs.extend(gold.pairs.iter().map(|p| (p.a, p.b)));
+    }
+    Ok(pairs)
+}
+
+/// Removes the rows of `names` from the round's pairs.parquet: a left-out annotator's
+/// labels from an earlier merge of the served dataset, which the round must not
+/// train on either.
+fn drop_rows_of(ds: &Dataset, names: &[&str]) -> Result<(), DataError> {
+    use arrow::array::{Array, AsArray, BooleanArray};
+    let mut kept = Vec::new();
+    for b in ds.read_all(PAIRS_FILE)? {
+        let who = b
+            .column_by_name(crate::data::schema::ANNOTATOR)
+            .expect("a canonical column")
+            .as_string::<i32>();
+        let keep: BooleanArray = (0..b.num_rows())
+            .map(|i| Some(!(who.is_valid(i) && names.contains(&who.value(i)))))
+            .collect();
+        kept.push(
+            arrow::compute::filter_record_batch(&b, &keep)
+                .map_err(|e| DataError::new(ds.path(PAIRS_FILE), e))?,
+        );
+    }
+    let written = crate::data::label::write_pairs(ds, &kept)?;
+    let mut m = ds.manifest.clone();
+    m.counts.pairs = Some(written);
+    m.record_table(&ds.dir, PAIRS_FILE, written)?;
+    m.write(&ds.path(crate::data::MANIFEST_FILE))
+}
+
 /// Builds round k of the session on `dataset`, started when `started_at` answers
 /// were in, and returns its record; round k's directory must not exist yet. The
 /// training runs on the calling thread's rayon pool (the server gives it fewer
@@ -199,7 +239,16 @@ pub fn run_round(
         .min_gold
         .map(|(accuracy, answers)| MinGold { accuracy, answers });
     let merged = merge(&Dataset::open(&data)?, &args, min_gold)?;
+    if !merged.left_out.is_empty() {
+        let names: Vec<&str> = merged
+            .left_out
+            .iter()
+            .map(|o| o.annotator.as_str())
+            .collect();
+        drop_rows_of(&Dataset::open(&data)?, &names)?;
+    }
     let ds = Dataset::open(&data)?;
+    let exclude = asked(&data)?;
 
     let mut train = TrainConfig::for_env(ds.spec());
     train.ensemble = cfg.ensemble;
@@ -220,6 +269,7 @@ pub fn run_round(
             seed: cfg.seed + k as u64,
             include_labelled: false,
             ratio: QUERY_RATIO,
+            exclude,
         },
         &queries,
         false,
@@ -274,9 +324,17 @@ impl Runner {
         let (done_tx, done) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             for (k, at) in start_rx {
-                let r = pool
-                    .install(|| run_round(&dataset, k, at, &cfg))
-                    .map_err(|e| e.to_string());
+                // A panic in a round is that round's failure, not the end of all rounds.
+                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    pool.install(|| run_round(&dataset, k, at, &cfg))
+                }))
+                .unwrap_or_else(|_| {
+                    Err(RoundError::Data(DataError::new(
+                        round_dir(&dataset, k),
+                        "the round panicked (a bug: please report it)",
+                    )))
+                })
+                .map_err(|e| e.to_string());
                 if done_tx.send(r).is_err() {
                     break;
                 }
@@ -312,7 +370,14 @@ impl Runner {
 
     /// A round that finished since the last call (its record, or why it failed).
     pub fn finished(&mut self) -> Option<Result<RoundRecord, String>> {
-        let r = self.done.try_recv().ok()?;
+        let r = match self.done.try_recv() {
+            Ok(r) => r,
+            Err(std::sync::mpsc::TryRecvError::Empty) => return None,
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                self.training.take()?;
+                Err("the rounds' thread has stopped".to_string())
+            }
+        };
         self.training = None;
         if r.is_ok() {
             self.next += 1;

@@ -6,7 +6,8 @@
 //! declared by Content-Length (any Transfer-Encoding is a 400), and must arrive
 //! within the same deadline after its head (else 408). At most [`MAX_CONNECTIONS`]
 //! are open at once; more get a 503 rather than a queue. Connections are kept alive
-//! between requests, and none lives longer than [`CONNECTION_LIMIT`].
+//! between requests; one older than [`CONNECTION_LIMIT`] ends once the request in
+//! flight is answered.
 //!
 //! The routes themselves are synchronous code (`super::route`): each request runs
 //! on tokio's blocking pool, where the journal's fsync may take milliseconds without
@@ -46,6 +47,9 @@ const CONNECTION_LIMIT: Duration = Duration::from_secs(600);
 /// for this long (at most): closing a socket with unread bytes resets it, and the
 /// reset can destroy the 400 or 431 before the client has read it.
 const LINGER: Duration = Duration::from_secs(2);
+/// 503s being written at once; a flood past it is closed without a reply, so it
+/// cannot use up the file descriptors the listener needs.
+const MAX_REFUSALS: usize = 64;
 
 #[derive(Debug)]
 pub struct Request {
@@ -169,11 +173,17 @@ where
     F: Fn(&Request) -> Response + Send + Sync + 'static,
 {
     let slots = Arc::new(Semaphore::new(MAX_CONNECTIONS));
+    let refusals = Arc::new(Semaphore::new(MAX_REFUSALS));
     let mut builder = http1::Builder::new();
     builder
         .timer(TokioTimer::new())
         .header_read_timeout(REQUEST_DEADLINE)
-        .max_header_size(MAX_HEAD);
+        .max_header_size(MAX_HEAD)
+        // A connection buffers one head and a little more, not a pipeline of them.
+        .max_buf_size(MAX_HEAD + 1024)
+        // A client that shuts its side after sending (nc -N, a script) still gets its
+        // reply: the answer it sent is stored either way.
+        .half_close(true);
     let builder = Arc::new(builder);
     loop {
         let stream = match listener.accept().await {
@@ -186,7 +196,13 @@ where
             }
         };
         let Ok(permit) = slots.clone().try_acquire_owned() else {
-            tokio::spawn(refuse(stream));
+            // Refusals are bounded too: past that, a connection is just closed.
+            if let Ok(refusing) = refusals.clone().try_acquire_owned() {
+                tokio::spawn(async move {
+                    refuse(stream).await;
+                    drop(refusing);
+                });
+            }
             continue;
         };
         let (route, builder) = (route.clone(), builder.clone());
@@ -196,8 +212,16 @@ where
                 permit: Some(permit),
             });
             let service = service_fn(move |req| handle(route.clone(), req));
-            let conn = builder.serve_connection(io, service);
-            let _ = tokio::time::timeout(CONNECTION_LIMIT, conn).await;
+            let mut conn = std::pin::pin!(builder.serve_connection(io, service));
+            if tokio::time::timeout(CONNECTION_LIMIT, conn.as_mut())
+                .await
+                .is_err()
+            {
+                // Old enough: finish the request in flight (its reply says
+                // Connection: close) rather than cut an answer off from its 200.
+                conn.as_mut().graceful_shutdown();
+                let _ = tokio::time::timeout(2 * REQUEST_DEADLINE, conn).await;
+            }
         });
     }
 }

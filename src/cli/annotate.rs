@@ -74,7 +74,8 @@ pub struct Args {
     #[arg(long, requires = "merge", value_name = "ACCURACY")]
     min_gold: Option<f64>,
     /// With --min-gold: the fewest decided gold answers that judge a person.
-    #[arg(long, requires = "min_gold", default_value_t = DEFAULT_MIN_GOLD_ANSWERS, value_name = "N")]
+    #[arg(long, requires = "min_gold", default_value_t = DEFAULT_MIN_GOLD_ANSWERS, value_name = "N",
+          value_parser = clap::value_parser!(u64).range(1..))]
     min_gold_answers: u64,
     /// Print one JSON object on stdout's last line: with --merge: path, journals, added,
     /// already_merged, skips, cut_lines, total_rows, left_out (annotator, reason,

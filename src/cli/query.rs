@@ -77,6 +77,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         include_labelled: args.include_labelled,
         ratio: args.ratio,
+        exclude: Vec::new(),
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
     let ds = Dataset::open(&args.dir)?;

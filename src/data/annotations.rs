@@ -102,6 +102,9 @@ pub fn journal_path(dataset: &Path, annotator: &str) -> PathBuf {
 pub struct Journal {
     path: PathBuf,
     file: File,
+    /// Set when a failed append could not be undone: the file may end in a fragment
+    /// or an unacknowledged line, so nothing more is written to it.
+    broken: bool,
 }
 
 impl Journal {
@@ -125,19 +128,43 @@ impl Journal {
             .append(true)
             .open(&path)
             .at(&path)?;
-        Ok(Journal { path, file })
+        Ok(Journal {
+            path,
+            file,
+            broken: false,
+        })
     }
 
     pub fn path(&self) -> &Path {
         &self.path
     }
 
-    /// Append one answer and sync it to disk.
+    /// Append one answer and sync it to disk. On failure the journal is cut back to
+    /// where it was, so a retried answer is neither written twice nor written after
+    /// a fragment; if even that fails, the journal refuses every later append.
     pub fn append(&mut self, answer: &Answer) -> Result<()> {
+        if self.broken {
+            return Err(DataError::new(
+                &self.path,
+                "a failed write could not be undone: nothing more is written here until mpeds annotate restarts",
+            ));
+        }
         let mut line = serde_json::to_string(answer).expect("answer serialises");
         line.push('\n');
-        self.file.write_all(line.as_bytes()).at(&self.path)?;
-        self.file.sync_data().at(&self.path)
+        let before = self.file.metadata().at(&self.path)?.len();
+        let written = self
+            .file
+            .write_all(line.as_bytes())
+            .and_then(|()| self.file.sync_data());
+        if let Err(e) = written {
+            let undone = self
+                .file
+                .set_len(before)
+                .and_then(|()| self.file.sync_data());
+            self.broken = undone.is_err();
+            return Err(DataError::new(&self.path, e));
+        }
+        Ok(())
     }
 }
 
@@ -250,7 +277,7 @@ fn below_the_bar(ds: &Dataset, bar: MinGold) -> Result<BTreeMap<String, LeftOut>
     let mut out = BTreeMap::new();
     for q in report.annotators {
         let (n, k) = (q.gold_answered, q.gold_correct);
-        let reason = if n < bar.answers {
+        let reason = if n < bar.answers.max(1) {
             format!("answered {n} gold pairs, fewer than {}", bar.answers)
         } else {
             let acc = k as f64 / n as f64;
@@ -567,6 +594,33 @@ pub fn label_stats(ds: &Dataset) -> Result<LabelStats> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_failed_append_is_undone_or_stops_the_journal() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut j = super::Journal::open(dir.path(), "alice").unwrap();
+        let answer = super::Answer {
+            query: 0,
+            a: 1,
+            b: 2,
+            choice: super::Choice::A,
+            annotator: "alice".into(),
+            shown_at_ms: 1,
+            answered_at_ms: 2,
+            gold: false,
+        };
+        j.append(&answer).unwrap();
+        let path = j.path().to_path_buf();
+        // A handle that cannot write: the append fails, and so does the undo.
+        j.file = std::fs::File::open(&path).unwrap();
+        assert!(j.append(&answer).is_err());
+        let err = j.append(&answer).unwrap_err().to_string();
+        assert!(
+            err.contains("alice.jsonl") && err.contains("nothing more is written"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 1);
+    }
+
     use super::*;
 
     fn answer(query: u32, choice: Choice) -> Answer {

@@ -11,6 +11,7 @@
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
+use arrow::array::Array;
 use serde::{Deserialize, Serialize};
 
 use super::annotations::{Choice, ANNOTATIONS_DIR};
@@ -138,6 +139,18 @@ pub fn pick(
     exclude: &HashSet<(u32, u32)>,
     seed: u64,
 ) -> Result<GoldSet> {
+    let episodes = dataset.path(super::EPISODES_FILE);
+    for b in dataset.read_all(super::EPISODES_FILE)? {
+        let nulls = b
+            .column_by_name(super::schema::TRUE_RETURN)
+            .map_or(b.num_rows(), |c| c.null_count());
+        if nulls > 0 {
+            return Err(DataError::new(
+                &episodes,
+                "gold pairs need every episode's true_return, and some are null",
+            ));
+        }
+    }
     let (ids, team, _) = true_returns(dataset)?;
     let pairs = pick_from(&ids, &team, n, margin, exclude, seed)
         .map_err(|e| DataError::new(&dataset.dir, e))?;
