@@ -713,3 +713,106 @@ fn a_queries_file_is_asked_exactly_in_its_order() {
         "{err}"
     );
 }
+
+impl Browser {
+    /// Type `name` into the team page's name form (waiting for it) and press Enter.
+    fn sign_in(&self, name: &str) {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while self.state().0 != "name" {
+            assert!(Instant::now() < deadline, "no name form on the page");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        for c in name.chars().map(String::from).chain(["\u{E007}".into()]) {
+            self.key(&c);
+        }
+    }
+
+    /// After an answer: ("ready", a pair other than `previous`), ("waiting", _) or
+    /// ("done", _).
+    fn settle(&self, previous: Option<u32>) -> (String, Option<u32>) {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let (s, q) = self.state();
+            if s == "done" || s == "waiting" || (s == "ready" && q.is_some() && q != previous) {
+                return (s, q);
+            }
+            assert!(Instant::now() < deadline, "the page did not move on");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+/// Both people answer (by key) until both pages are done; the tickets each saw.
+fn label_together(people: &[(&Browser, &str)]) -> Vec<Vec<u32>> {
+    let mut shown = vec![Vec::new(); people.len()];
+    let mut last: Vec<Option<u32>> = vec![None; people.len()];
+    let mut done = vec![false; people.len()];
+    while done.iter().any(|d| !d) {
+        for (i, (browser, key)) in people.iter().enumerate() {
+            if done[i] {
+                continue;
+            }
+            match browser.settle(last[i]) {
+                (s, _) if s == "done" => done[i] = true,
+                (s, q) if s == "ready" => {
+                    shown[i].push(q.unwrap());
+                    browser.key(key);
+                    last[i] = q;
+                }
+                _ => std::thread::sleep(Duration::from_millis(50)), // pairs held by others
+            }
+        }
+    }
+    shown
+}
+
+#[test]
+#[ignore = "needs chromium and chromedriver (apt-get install chromium chromium-driver); .ci/run installs them and runs it"]
+fn two_annotators_through_the_name_page() {
+    let (chromium, chromedriver) = browser_tools().unwrap_or_else(|why| panic!("{why}"));
+    // Two sessions, two profiles: each its own localStorage, so its own name.
+    let alice = Browser::start(&chromium, &chromedriver);
+    let bob = Browser::start(&chromium, &chromedriver);
+    let pairs_of = |ds: &Path, who: &str| -> Vec<(u32, u32)> {
+        let (rows, _) = read_journal(&journal_path(ds, who)).unwrap();
+        assert!(rows.iter().all(|r| r.annotator == who));
+        rows.iter().map(|r| (r.a.min(r.b), r.a.max(r.b))).collect()
+    };
+    for overlap in [1usize, 2] {
+        let tmp = tempfile::tempdir().unwrap();
+        let ds = generate(tmp.path(), "spread", "random", &[]);
+        let k = overlap.to_string();
+        let server = Annotate::start(&[ds.to_str().unwrap(), "--pairs", "4", "--overlap", &k]);
+        alice.goto(&server.url);
+        alice.sign_in("alice");
+        let held = alice.wait_for_pair(None);
+        // A reload keeps the name and the leased pair.
+        alice.refresh();
+        assert_eq!(
+            alice.wait_for_pair(None),
+            held,
+            "the lease survives a reload"
+        );
+        bob.goto(&server.url);
+        bob.sign_in("bob");
+        let shown = label_together(&[(&alice, "1"), (&bob, "2")]);
+        let (pa, pb) = (pairs_of(&ds, "alice"), pairs_of(&ds, "bob"));
+        let distinct = |p: &[(u32, u32)]| p.iter().collect::<std::collections::HashSet<_>>().len();
+        assert_eq!(
+            (distinct(&pa), distinct(&pb)),
+            (pa.len(), pb.len()),
+            "never twice"
+        );
+        if overlap == 1 {
+            assert_eq!((pa.len(), pb.len()), (2, 2), "{shown:?}");
+            assert!(
+                pa.iter().all(|p| !pb.contains(p)),
+                "disjoint: {pa:?} {pb:?}"
+            );
+            assert!(shown[0].iter().all(|t| !shown[1].contains(t)));
+        } else {
+            assert_eq!((pa.len(), pb.len()), (4, 4), "{shown:?}");
+            assert!(pa.iter().all(|p| pb.contains(p)), "the same pairs");
+        }
+    }
+}

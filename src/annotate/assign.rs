@@ -129,6 +129,22 @@ impl Assigner {
         self.answered[i]
     }
 
+    /// Answers stored in all (each item's count, up to K).
+    pub fn total_answered(&self) -> u64 {
+        self.answered.iter().map(|&n| n as u64).sum()
+    }
+
+    /// Pairs of the list `name` has answered or is storing an answer to.
+    pub fn answered_by(&self, name: &str) -> usize {
+        self.by_name.get(name).map_or(0, |&p| {
+            self.people[p]
+                .seen
+                .iter()
+                .filter(|pair| self.by_pair.contains_key(pair))
+                .count()
+        })
+    }
+
     fn person(&mut self, name: &str) -> usize {
         if let Some(&p) = self.by_name.get(name) {
             return p;

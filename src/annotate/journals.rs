@@ -20,23 +20,25 @@ pub const SERVER_LOCK: &str = ".server.lock";
 
 /// One person's open journal and the lock on it.
 pub struct Held {
-    journal: Mutex<Journal>,
+    /// The journal and how many lines it holds (an answer's line number is its
+    /// receipt).
+    journal: Mutex<(Journal, u64)>,
     _lock: File,
 }
 
 impl Held {
     /// Append one answer, synced to disk when it returns (blocking: call it off the
-    /// async workers).
-    pub fn append(&self, answer: &Answer) -> Result<()> {
-        self.journal
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .append(answer)
+    /// async workers); its line number in the journal (from 1).
+    pub fn append(&self, answer: &Answer) -> Result<u64> {
+        let mut j = self.journal.lock().unwrap_or_else(|e| e.into_inner());
+        j.0.append(answer)?;
+        j.1 += 1;
+        Ok(j.1)
     }
 
     pub fn path(&self) -> PathBuf {
         let j = self.journal.lock().unwrap_or_else(|e| e.into_inner());
-        j.path().to_path_buf()
+        j.0.path().to_path_buf()
     }
 }
 
@@ -98,8 +100,14 @@ impl Journals {
             format!("another `mpeds annotate` is labelling as {name} (one server per annotator)")
         })?;
         let journal = Journal::open(&self.dataset, name)?;
+        // Opening dropped a cut last line: every line left ends in a newline.
+        let lines = std::fs::read(&path)
+            .at(&path)?
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count() as u64;
         let held = Arc::new(Held {
-            journal: Mutex::new(journal),
+            journal: Mutex::new((journal, lines)),
             _lock: lock,
         });
         open.insert(name.to_string(), held.clone());
@@ -133,11 +141,13 @@ mod tests {
         assert!(err.contains("one team server per dataset"), "{err}");
         // Opened on first use, the same one after.
         let alice = team.get("alice").unwrap();
-        alice.append(&answer("alice", 0)).unwrap();
-        team.get("alice")
-            .unwrap()
-            .append(&answer("alice", 1))
-            .unwrap();
+        assert_eq!(alice.append(&answer("alice", 0)).unwrap(), 1);
+        let again = team.get("alice").unwrap();
+        assert_eq!(
+            again.append(&answer("alice", 1)).unwrap(),
+            2,
+            "line numbers"
+        );
         let (got, _) = read_journal(&journal_path(dir.path(), "alice")).unwrap();
         assert_eq!(got, vec![answer("alice", 0), answer("alice", 1)]);
         // A single-annotator server holds bob's journal: the team cannot write it.

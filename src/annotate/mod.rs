@@ -12,14 +12,22 @@
 //!   to disk before the 200 goes out, so the page never moves on from an answer that
 //!   is not stored, and a crash loses at most the answer in flight.
 //!
-//! A restart reads the journal and skips every query already answered (matched by
-//! query id *and* episodes, so another query set never collides). Several annotators
-//! run one server each, on the same dataset, on different ports.
+//! Two modes. Single (`--annotator NAME`): one queue, every pair in order; a restart
+//! reads the journal and skips every query already answered (matched by query id
+//! *and* episodes, so another query set never collides). Team (the default,
+//! [`team`]): each person is named by the page (`X-Mpeds-Annotator`) or by their
+//! own token, has their own journal, and is given pairs by the [`assign::Assigner`]
+//! (each pair to K people, never twice to one, leases); `query` is then a ticket,
+//! the answer may carry `elapsed_ms` (both times go on the server's clock) and its
+//! 200 names the journal `line`; `/api/next` may say `{"done": false, "wait_ms"}`.
+//! A restart rebuilds the assigner from every journal.
 //!
 //! Security: loopback by default, where the Host header must name the loopback
 //! (DNS rebinding); any other address needs a token, checked on every request
-//! (`X-Mpeds-Token` header or `?token=`). POSTs must be `application/json`, which a
-//! cross-site form cannot send. No file is ever served: the routes are the three above.
+//! (`X-Mpeds-Token` header or `?token=`): one shared, or one per person
+//! (`--annotators`). POSTs must be `application/json`, which a cross-site form
+//! cannot send, and the name header cannot be sent cross-site either (no CORS is
+//! ever granted). No file is ever served: the routes are the three above.
 
 pub mod assign;
 pub mod auth;
@@ -27,14 +35,15 @@ mod frames;
 pub mod journals;
 mod routes;
 pub mod server;
+mod team;
 
 use std::collections::{HashMap, HashSet};
 use std::net::{IpAddr, SocketAddr, TcpListener, ToSocketAddrs};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
-use crate::data::annotations::{read_journal, Journal};
+use crate::data::annotations::{check_annotator, journal_path, journals, read_journal, Journal};
 use crate::data::{DataError, Dataset};
 use crate::env::{EnvSpec, Scenario};
 use crate::rng::Rng;
@@ -64,12 +73,25 @@ pub enum Queries {
 #[derive(Clone, Debug)]
 pub struct Config {
     pub dir: PathBuf,
-    pub annotator: String,
+    /// `Some`: one annotator, every pair in order (single mode). `None`: a team,
+    /// each person named by the page or by their token.
+    pub annotator: Option<String>,
     pub queries: Queries,
     pub host: String,
     pub port: u16,
+    /// One token for everyone.
     pub token: Option<String>,
+    /// Team mode: each pair goes to this many different people.
+    pub overlap: usize,
+    /// Team mode: `(name, token)` per person; the token names them.
+    pub annotators: Option<Vec<(String, String)>>,
+    /// Team mode: how long a pair handed out stays held for its person.
+    pub lease_ms: u64,
 }
+
+/// A pair handed out and not answered is held this long (team mode), so a reload
+/// or a short break finds the same pair, and a person who leaves frees it.
+pub const DEFAULT_LEASE_MS: u64 = 15 * 60 * 1000;
 
 /// `pairs` pairs of distinct episodes, no pair (in either order) twice: the draws of
 /// [`crate::prefs::draw_pairs`] on stream (seed, 0) with repeats passed over. The
@@ -112,13 +134,34 @@ struct App {
     /// The built-in env's scene decoder; `None` for a foreign spec, whose episodes
     /// the page shows as action strips and observation sparklines.
     scenario: Option<Box<dyn Scenario>>,
-    annotator: String,
-    token: Option<String>,
-    /// Without a token (loopback), the Host header must name the loopback.
+    access: Access,
+    /// On the loopback without a shared token, the Host header must name the
+    /// loopback (DNS rebinding).
     check_host: bool,
     queries: Vec<Query>,
     by_id: HashMap<u32, usize>,
     frames: Frames,
+    mode: Mode,
+}
+
+/// Who may ask.
+enum Access {
+    /// The loopback, no token.
+    Open,
+    /// One token for everyone (`--token`).
+    Shared(String),
+    /// `--annotators FILE`: each person's token names them.
+    PerAnnotator(Vec<(String, String)>),
+}
+
+enum Mode {
+    Single(Single),
+    Team(Box<team::Team>),
+}
+
+/// `--annotator NAME`: one queue, every pair in order.
+struct Single {
+    annotator: String,
     progress: Mutex<Progress>,
     /// Held (locked) while the server runs.
     _lock: std::fs::File,
@@ -146,9 +189,16 @@ pub struct Server {
 pub struct Status {
     pub addr: SocketAddr,
     pub url: String,
+    /// Team mode with `--annotators`: each person's URL (with their token).
+    pub urls: Vec<(String, String)>,
     pub total: usize,
+    /// Single mode: answers given; team mode: answers stored for the pairs (each
+    /// pair counts up to its overlap).
     pub answered: usize,
+    /// Single mode: the journal; team mode: the directory of the journals.
     pub journal: PathBuf,
+    /// Team mode: how many people answer each pair.
+    pub overlap: Option<usize>,
 }
 
 impl Server {
@@ -158,12 +208,6 @@ impl Server {
             .map_err(|e| Error::Setup(format!("--host {}: {e}", cfg.host)))?
             .collect();
         let loopback = !addrs.is_empty() && addrs.iter().all(|a| a.ip().is_loopback());
-        if !loopback && cfg.token.is_none() {
-            return Err(Error::Setup(format!(
-                "--host {} is reachable from other machines: give --token T (the page then opens as http://HOST:PORT/?token=T)",
-                cfg.host
-            )));
-        }
         if cfg
             .token
             .as_deref()
@@ -173,56 +217,89 @@ impl Server {
                 "--token must be at least 8 printable characters without spaces".into(),
             ));
         }
+        if cfg.annotator.is_some() && cfg.annotators.is_some() {
+            return Err(Error::Setup(
+                "--annotators names a team: leave out --annotator".into(),
+            ));
+        }
+        if cfg.token.is_some() && cfg.annotators.is_some() {
+            return Err(Error::Setup(
+                "--annotators gives each person a token: leave out --token".into(),
+            ));
+        }
+        if cfg.annotator.is_some() && cfg.overlap != 1 {
+            return Err(Error::Setup(
+                "--overlap is for a team: leave out --annotator".into(),
+            ));
+        }
+        if cfg.overlap == 0 {
+            return Err(Error::Setup("--overlap must be at least 1".into()));
+        }
+        let access = match (&cfg.token, &cfg.annotators) {
+            (Some(t), _) => Access::Shared(t.clone()),
+            (None, Some(people)) => Access::PerAnnotator(people.clone()),
+            (None, None) => Access::Open,
+        };
+        if !loopback && matches!(access, Access::Open) {
+            return Err(Error::Setup(format!(
+                "--host {} is reachable from other machines: give --token T (the page then opens as http://HOST:PORT/?token=T)",
+                cfg.host
+            )));
+        }
         let ds = Dataset::open(&cfg.dir)?;
         let spec = ds.spec().clone();
         let scenario = spec.kind.map(|k| k.scenario());
         let ids = ds.episode_ids()?;
-        let queries = match &cfg.queries {
+        let mut queries = match &cfg.queries {
             Queries::Drawn { pairs, seed } => {
                 draw_queries(&ids, *pairs, *seed).map_err(Error::Setup)?
             }
             Queries::File(path) => read_queries(path, &ds, &ids.iter().copied().collect())?,
         };
-        let journal = Journal::open(&cfg.dir, &cfg.annotator)?;
-        // One server per annotator and dataset: two would ask the same pairs and both
-        // append them. The lock goes with the process, however it ends.
-        let lock =
-            std::fs::File::open(journal.path()).map_err(|e| DataError::new(journal.path(), e))?;
-        if let Err(std::fs::TryLockError::WouldBlock) = lock.try_lock() {
-            return Err(Error::Data(DataError::new(
-                journal.path(),
-                format!(
-                    "another `mpeds annotate` is labelling as {} (one server per annotator)",
-                    cfg.annotator
-                ),
-            )));
-        }
-        // Opening dropped a cut last line, so everything left is a whole answer.
-        let (answers, _) = read_journal(journal.path())?;
-        let given: HashSet<(u32, u32, u32)> = answers.iter().map(|a| (a.query, a.a, a.b)).collect();
-        let done: Vec<bool> = queries
-            .iter()
-            .map(|q| given.contains(&(q.id, q.a, q.b)))
-            .collect();
+        let mode = match &cfg.annotator {
+            Some(name) => Mode::Single(open_single(&cfg.dir, name, &queries)?),
+            None => {
+                // A pair is asked once per person: a file's second copy of a pair
+                // (under another id) would never fill up.
+                let mut pairs = HashSet::new();
+                queries.retain(|q| pairs.insert((q.a.min(q.b), q.a.max(q.b))));
+                let seed = match cfg.queries {
+                    Queries::Drawn { seed, .. } => seed,
+                    Queries::File(_) => 0,
+                };
+                Mode::Team(Box::new(team::Team::open(
+                    &cfg.dir,
+                    &queries,
+                    cfg.overlap,
+                    cfg.lease_ms,
+                    seed,
+                )?))
+            }
+        };
         let wanted: HashSet<u32> = queries.iter().flat_map(|q| [q.a, q.b]).collect();
         let frames = Frames::load(&ds, &spec, &wanted, scenario.is_none())?;
         let listener = TcpListener::bind(&addrs[..]).map_err(|e| {
             Error::Setup(format!("cannot listen on {}:{}: {e}", cfg.host, cfg.port))
         })?;
         let by_id = queries.iter().enumerate().map(|(i, q)| (q.id, i)).collect();
+        // A shared token is checked instead of the Host (as before teams); personal
+        // tokens on the loopback keep the Host rule too.
+        let check_host = match access {
+            Access::Shared(_) => false,
+            Access::Open => true,
+            Access::PerAnnotator(_) => loopback,
+        };
         Ok(Server {
             listener,
             app: Arc::new(App {
                 spec,
                 scenario,
-                annotator: cfg.annotator.clone(),
-                token: cfg.token.clone(),
-                check_host: cfg.token.is_none(),
+                access,
+                check_host,
                 queries,
                 by_id,
                 frames,
-                progress: Mutex::new(Progress { journal, done }),
-                _lock: lock,
+                mode,
             }),
         })
     }
@@ -232,22 +309,45 @@ impl Server {
             .listener
             .local_addr()
             .expect("bound socket has an address");
-        let p = self.app.progress.lock().unwrap_or_else(|e| e.into_inner());
         let host = match addr.ip() {
             IpAddr::V6(ip) => format!("[{ip}]"),
             ip => ip.to_string(),
         };
-        let token = self
-            .app
-            .token
-            .as_ref()
-            .map_or(String::new(), |t| format!("?token={t}"));
-        Status {
-            addr,
-            url: format!("http://{host}:{}/{token}", addr.port()),
-            total: self.app.queries.len(),
-            answered: p.answered(),
-            journal: p.journal.path().to_path_buf(),
+        let base = format!("http://{host}:{}/", addr.port());
+        let (url, urls) = match &self.app.access {
+            Access::Open => (base, Vec::new()),
+            Access::Shared(t) => (format!("{base}?token={t}"), Vec::new()),
+            Access::PerAnnotator(people) => {
+                let urls: Vec<(String, String)> = people
+                    .iter()
+                    .map(|(name, t)| (name.clone(), format!("{base}?token={t}")))
+                    .collect();
+                (urls[0].1.clone(), urls)
+            }
+        };
+        let total = self.app.queries.len();
+        match &self.app.mode {
+            Mode::Single(one) => {
+                let p = one.progress.lock().unwrap_or_else(|e| e.into_inner());
+                Status {
+                    addr,
+                    url,
+                    urls,
+                    total,
+                    answered: p.answered(),
+                    journal: p.journal.path().to_path_buf(),
+                    overlap: None,
+                }
+            }
+            Mode::Team(t) => Status {
+                addr,
+                url,
+                urls,
+                total,
+                answered: t.total_answered(),
+                journal: t.dir(),
+                overlap: Some(t.overlap()),
+            },
         }
     }
 
@@ -258,6 +358,68 @@ impl Server {
         server::run(self.listener, move |req| routes::route(&app, req))
             .map_err(|e| Error::Setup(format!("the server stopped: {e}")))
     }
+}
+
+/// Single mode: `name`'s journal, locked, and which queries it has answered.
+fn open_single(dir: &std::path::Path, name: &str, queries: &[Query]) -> Result<Single> {
+    check_annotator(name).map_err(|e| DataError::new(dir, e))?;
+    let path = journal_path(dir, name);
+    let parent = path.parent().expect("journal has a parent");
+    std::fs::create_dir_all(parent).map_err(|e| DataError::new(parent, e))?;
+    // One server per annotator and dataset: two would ask the same pairs and both
+    // append them. The lock goes with the process, however it ends. It is taken
+    // before Journal::open, which drops a cut last line: the answer another server
+    // is writing must not look like one.
+    let lock = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .map_err(|e| DataError::new(&path, e))?;
+    match lock.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            return Err(Error::Data(DataError::new(
+                &path,
+                format!(
+                    "another `mpeds annotate` is labelling as {name} (one server per annotator)"
+                ),
+            )))
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(Error::Data(DataError::new(&path, e))),
+    }
+    let journal = Journal::open(dir, name)?;
+    // Opening dropped a cut last line, so everything left is a whole answer.
+    let (answers, _) = read_journal(journal.path())?;
+    let given: HashSet<(u32, u32, u32)> = answers.iter().map(|a| (a.query, a.a, a.b)).collect();
+    let done = queries
+        .iter()
+        .map(|q| given.contains(&(q.id, q.a, q.b)))
+        .collect();
+    Ok(Single {
+        annotator: name.to_string(),
+        progress: Mutex::new(Progress { journal, done }),
+        _lock: lock,
+    })
+}
+
+/// Every answer in `dir`'s journals, with the journal's name (the file stem, which
+/// merge insists equals the annotator field).
+fn all_answers(dir: &std::path::Path) -> Result<Vec<(String, crate::data::annotations::Answer)>> {
+    let mut out = Vec::new();
+    for path in journals(dir)? {
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default();
+        // A cut last line is skipped here; the journal's first use drops it.
+        let (answers, _) = read_journal(&path)?;
+        out.extend(answers.into_iter().map(|a| (name.clone(), a)));
+    }
+    Ok(out)
+}
+
+fn clock_ms(start: Instant) -> u64 {
+    start.elapsed().as_millis() as u64
 }
 
 #[cfg(test)]

@@ -1,10 +1,11 @@
 //! `mpeds annotate`: label pairs of episodes yourself, in a browser.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use crate::annotate::{Config, Queries, Server};
+use crate::annotate::{Config, Queries, Server, DEFAULT_LEASE_MS};
 use crate::data::annotations::{merge, MinGold, DEFAULT_MIN_GOLD_ANSWERS};
 use crate::data::Dataset;
 
@@ -16,18 +17,29 @@ use crate::data::Dataset;
 /// pauses, r replays. No true return is shown or sent to the page. Each answer is
 /// appended to DIR/annotations/NAME.jsonl and synced to disk before the page moves
 /// on; stop at any time (Ctrl-C), run the same command again and it resumes where
-/// NAME stopped, never asking a pair twice. Several annotators label the same
-/// dataset at once with one server each (different --annotator and --port).
+/// NAME stopped, never asking a pair twice.
+///
+/// A team by default: everyone opens the one URL and types a name (kept by the
+/// browser), and each person gets their own queue and journal. Each pair goes to
+/// --overlap K different people before anyone gets a fresh pair beyond it, never
+/// twice to one person; a pair handed out is held for its person for 15 minutes
+/// (a reload shows it again), then freed for others. --annotators FILE gives each
+/// person a token instead (NAME<TAB>TOKEN lines, tokens of 16+ characters): the
+/// token names them, and one URL per person is printed. --annotator NAME labels
+/// alone instead: one queue, every pair in order.
 ///
 /// The pairs: --pairs N distinct pairs drawn uniformly with --seed S (the same for
 /// every annotator given the same N and S, so their answers can be compared), or
 /// exactly the pairs of a --queries file (`mpeds query`), in its order.
 ///
 /// Security: only this machine can connect by default. --host 0.0.0.0 (or any
-/// address other than the loopback) needs --token T, checked on every request; open
-/// the printed URL, which carries it. No file is ever served.
+/// address other than the loopback) needs --token T or --annotators FILE, checked
+/// on every request; open the printed URL, which carries the token. No file is ever
+/// served.
 ///
 /// Examples:
+///   mpeds annotate ds/spread/diversified --pairs 200 --overlap 2   # a team, each pair twice
+///   mpeds annotate ds/tag/diversified --host 0.0.0.0 --annotators team.tsv
 ///   mpeds annotate ds/spread/diversified --annotator alice --pairs 200 --seed 0
 ///   mpeds annotate ds/spread/diversified --annotator bob --queries q.parquet --port 8081
 ///   mpeds annotate ds/tag/diversified --annotator carol --host 0.0.0.0 --token "$(openssl rand -hex 16)"
@@ -44,9 +56,22 @@ use crate::data::Dataset;
 pub struct Args {
     /// The dataset directory (answers go to DIR/annotations/NAME.jsonl).
     dir: PathBuf,
-    /// Your name: letters, digits, '-', '_', '.' (the journal's file name).
-    #[arg(long, required_unless_present = "merge")]
+    /// Label alone under this name: letters, digits, '-', '_', '.' (the journal's
+    /// file name). Without it, a team labels (each person names themselves).
+    #[arg(long)]
     annotator: Option<String>,
+    /// Team mode: how many different people answer each pair.
+    #[arg(
+        long,
+        default_value_t = 1,
+        conflicts_with = "annotator",
+        value_name = "K"
+    )]
+    overlap: usize,
+    /// Team mode: NAME<TAB>TOKEN lines, one per person; each opens their own URL,
+    /// whose token names them (instead of --token, also off the loopback).
+    #[arg(long, conflicts_with_all = ["annotator", "token"], value_name = "FILE")]
+    annotators: Option<PathBuf>,
     /// Distinct pairs to draw (default 100).
     #[arg(long, conflicts_with = "queries")]
     pairs: Option<usize>,
@@ -66,7 +91,7 @@ pub struct Args {
     #[arg(long)]
     token: Option<String>,
     /// Append the answers of every journal to pairs.parquet instead of serving.
-    #[arg(long, conflicts_with_all = ["annotator", "pairs", "queries", "token"])]
+    #[arg(long, conflicts_with_all = ["annotator", "pairs", "queries", "token", "annotators", "overlap"])]
     merge: bool,
     /// With --merge: leave out every annotator whose accuracy on the gold pairs is
     /// below this (0–1), or who answered fewer than --min-gold-answers of them; says
@@ -78,8 +103,10 @@ pub struct Args {
     min_gold_answers: u64,
     /// Print one JSON object on stdout's last line: with --merge: path, journals, added,
     /// already_merged, skips, cut_lines, total_rows, left_out (annotator, reason,
-    /// gold_answered, gold_correct, already_merged); serving: url, annotator, answered,
-    /// total, journal (printed once the server listens).
+    /// gold_answered, gold_correct, already_merged); serving alone: url, annotator,
+    /// answered, total, journal; serving a team: url, urls (name, url; with
+    /// --annotators), overlap, answered, total, journals (printed once the server
+    /// listens).
     #[arg(long)]
     json: bool,
 }
@@ -115,7 +142,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let annotator = args.annotator.expect("clap requires it without --merge");
     let queries = match args.queries {
         Some(path) => Queries::File(path),
         None => Queries::Drawn {
@@ -123,15 +149,64 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seed: args.seed,
         },
     };
+    let annotators = match &args.annotators {
+        Some(path) => Some(crate::annotate::auth::read_annotators(path)?),
+        None => None,
+    };
     let server = Server::new(&Config {
         dir: args.dir.clone(),
-        annotator: annotator.clone(),
+        annotator: args.annotator.clone(),
         queries,
         host: args.host,
         port: args.port,
         token: args.token,
+        overlap: args.overlap,
+        annotators,
+        lease_ms: DEFAULT_LEASE_MS,
     })?;
     let s = server.status();
+    let Some(annotator) = args.annotator else {
+        let urls: Vec<serde_json::Value> = s
+            .urls
+            .iter()
+            .map(|(name, url)| serde_json::json!({ "annotator": name, "url": url }))
+            .collect();
+        // One write: a reader that stops at the first `open` line must not turn the
+        // later ones into a broken pipe.
+        let text = if args.json {
+            let v = serde_json::json!({
+                "url": s.url, "urls": urls, "overlap": args.overlap,
+                "answered": s.answered, "total": s.total,
+                "journals": s.journal.display().to_string(),
+            });
+            format!("{v}\n")
+        } else {
+            let mut t = format!(
+                "team: {} pairs, each to {} annotator(s); {} answers so far; journals in {}\n",
+                s.total,
+                args.overlap,
+                s.answered,
+                s.journal.display()
+            );
+            if s.urls.is_empty() {
+                t += &format!(
+                    "open {}  (each person types a name; Ctrl-C stops; every answer is on disk before the page moves on)\n",
+                    s.url
+                );
+            } else {
+                for (name, url) in &s.urls {
+                    t += &format!("open {url}  ({name})\n");
+                }
+            }
+            t
+        };
+        let mut out = std::io::stdout().lock();
+        out.write_all(text.as_bytes())?;
+        out.flush()?;
+        drop(out);
+        server.run()?;
+        return Ok(());
+    };
     if args.json {
         let v = serde_json::json!({
             "url": s.url, "annotator": annotator, "answered": s.answered, "total": s.total,
