@@ -291,3 +291,32 @@ fn a_half_closed_client_still_gets_its_reply() {
     let (answers, _) = read_journal(&journal_path(&ds, "max")).unwrap();
     assert_eq!(answers.len(), 1);
 }
+
+/// A request refused for its token (or its Host) closes the connection, so clients
+/// without access cannot hold connection slots by asking again and again.
+#[test]
+fn a_refused_token_closes_its_connection() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = generate(tmp.path(), "tag", "random", &[]);
+    let server = Annotate::start(&[
+        ds.to_str().unwrap(),
+        "--annotator",
+        "ola",
+        "--pairs",
+        "2",
+        "--token",
+        "a-long-enough-secret",
+    ]);
+    let port = server.port;
+    let mut c = Client::connect(port);
+    c.send(&get(port, "/api/next"));
+    let (status, head, _) = c.reply().unwrap();
+    assert_eq!(status, 401);
+    assert!(head.contains("connection: close"), "{head}");
+    c.send(&get(port, "/api/next"));
+    assert!(c.reply().is_none(), "the connection should be closed");
+    // with the token, served as before
+    let mut ok = Client::connect(port);
+    ok.send(&get(port, "/api/next?token=a-long-enough-secret"));
+    assert_eq!(ok.reply().unwrap().0, 200);
+}

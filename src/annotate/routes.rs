@@ -10,6 +10,8 @@ use crate::data::annotations::{Answer, Choice};
 
 const PAGE: &str = include_str!("page.html");
 
+/// A refused credential or Host closes its connection: a client without access
+/// cannot hold one of the server's connection slots by asking again and again.
 pub(super) fn route(app: &App, req: &Request) -> Response {
     let given = req.header("x-mpeds-token").or_else(|| req.param("token"));
     // A personal token is also the person's name.
@@ -17,17 +19,17 @@ pub(super) fn route(app: &App, req: &Request) -> Response {
         Access::Open => None,
         Access::Shared(t) => {
             if !given.is_some_and(|g| same(g.as_bytes(), t.as_bytes())) {
-                return Response::error(401, "missing or wrong token");
+                return Response::error(401, "missing or wrong token").closing();
             }
             None
         }
         Access::PerAnnotator(people) => match given.and_then(|g| token_owner(people, g)) {
             Some(name) => Some(name),
-            None => return Response::error(401, "missing or wrong token"),
+            None => return Response::error(401, "missing or wrong token").closing(),
         },
     };
     if app.check_host && !req.header("host").is_some_and(is_loopback_host) {
-        return Response::error(403, "the Host header must name the loopback");
+        return Response::error(403, "the Host header must name the loopback").closing();
     }
     match (req.method.as_str(), req.path.as_str(), &app.mode) {
         ("GET", "/", _) => Response::html(PAGE),

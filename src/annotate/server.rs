@@ -113,7 +113,8 @@ impl Response {
         }
     }
 
-    fn closing(mut self) -> Response {
+    /// This response, then close the connection.
+    pub fn closing(mut self) -> Response {
         self.close = true;
         self
     }
