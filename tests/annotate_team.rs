@@ -10,6 +10,9 @@ use std::process::{Command, Stdio};
 use mpeds::data::annotations::{journal_path, read_journal, Answer};
 use serde_json::{json, Value};
 
+mod common;
+use common::{fails, mpeds};
+
 #[path = "common/annotate.rs"]
 mod annotate;
 use annotate::{generate, raw, Annotate, BIN};
@@ -278,37 +281,18 @@ fn names_are_checked_and_the_loopback_rules_still_apply() {
         "{r}"
     );
     drop(single);
-    // One team server per dataset.
-    let out = Command::new(BIN)
-        .args([
-            "annotate",
-            ds.to_str().unwrap(),
-            "--pairs",
-            "3",
-            "--port",
-            "0",
-        ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("one team server per dataset"), "{err}");
-    // Off the loopback, a team needs --token or --annotators.
-    let out = Command::new(BIN)
-        .args([
-            "annotate",
-            ds.to_str().unwrap(),
-            "--host",
-            "0.0.0.0",
-            "--port",
-            "0",
-        ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("--token"), "{err}");
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    // One team server per dataset; off the loopback, a team needs --token or
+    // --annotators.
+    let annotate = |extra: &[&str]| {
+        let mut c = mpeds();
+        c.arg("annotate").arg(&ds).args(extra).args(["--port", "0"]);
+        c
+    };
+    fails(
+        &mut annotate(&["--pairs", "3"]),
+        &["one team server per dataset"],
+    );
+    fails(&mut annotate(&["--host", "0.0.0.0"]), &["--token"]);
 }
 
 #[test]
