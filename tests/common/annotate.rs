@@ -13,10 +13,15 @@ use serde_json::Value;
 pub const BIN: &str = env!("CARGO_BIN_EXE_mpeds");
 
 pub fn generate(dir: &Path, env: &str, policy: &str, extra: &[&str]) -> PathBuf {
+    generate_n(dir, env, policy, 20, extra)
+}
+
+/// [`generate`] with `episodes` episodes (a team of many needs more distinct pairs).
+pub fn generate_n(dir: &Path, env: &str, policy: &str, episodes: u32, extra: &[&str]) -> PathBuf {
     let out = dir.join(format!("{env}-ds"));
     let status = Command::new(BIN)
         .args(["generate", "--env", env, "--policy", policy])
-        .args(["--episodes", "20", "--seed", "1", "-o"])
+        .args(["--episodes", &episodes.to_string(), "--seed", "1", "-o"])
         .arg(&out)
         .args(extra)
         .stdout(Stdio::null())
@@ -35,10 +40,16 @@ pub struct Annotate {
 
 impl Annotate {
     pub fn start(args: &[&str]) -> Annotate {
+        Annotate::try_start(args, 0).expect("annotate exited before printing its URL")
+    }
+
+    /// On `port` (0: any); `None` if the server exited before listening (e.g. the
+    /// port is still taken).
+    pub fn try_start(args: &[&str], port: u16) -> Option<Annotate> {
         let mut child = Command::new(BIN)
             .arg("annotate")
             .args(args)
-            .args(["--port", "0"])
+            .args(["--port", &port.to_string()])
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
@@ -46,10 +57,10 @@ impl Annotate {
         // The server prints the URL it listens on (port 0: the OS picked it).
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
         let url = loop {
-            let line = lines
-                .next()
-                .expect("annotate exited before printing its URL")
-                .unwrap();
+            let Some(Ok(line)) = lines.next() else {
+                let _ = child.wait();
+                return None;
+            };
             if let Some(rest) = line.strip_prefix("open ") {
                 break rest.split_whitespace().next().unwrap().to_string();
             }
@@ -64,7 +75,7 @@ impl Annotate {
             .unwrap()
             .parse()
             .unwrap();
-        Annotate { child, url, port }
+        Some(Annotate { child, url, port })
     }
 
     /// SIGKILL: no chance to flush or clean anything up.

@@ -1,0 +1,428 @@
+//! Team mode of `mpeds annotate` under load, with a SIGKILL in the middle: 50
+//! simulated annotators, each on one keep-alive connection, answer 10,000 pairs
+//! (overlap 3) while the server is killed and restarted on the same port halfway.
+//! Afterwards every acknowledged answer must be in its journal on the line its
+//! receipt named, no pair past its overlap or twice to one person, at most the
+//! answer in flight per person stored without a receipt, and `--merge` must turn
+//! exactly the labels into pairs.parquet rows.
+//!
+//! Latencies and throughput are printed, never asserted: speed is reported, not
+//! tested (the machine may be busy with anything else).
+
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+use mpeds::data::annotations::{journal_path, Answer, Choice};
+use mpeds::data::{Dataset, PAIRS_FILE};
+use serde_json::Value;
+
+mod common;
+use common::{json, mpeds, ok};
+
+#[path = "common/annotate.rs"]
+mod annotate;
+use annotate::{free_port, generate_n, Annotate};
+
+#[path = "common/http.rs"]
+mod http;
+use http::{KeepAlive, Reply};
+
+const CLIENTS: usize = 50;
+const TARGET: usize = 10_000;
+const KILL_AT: usize = 5_000;
+const PAIRS: usize = 3400;
+const OVERLAP: usize = 3;
+/// The whole run, restart included; a hang fails here instead of stalling CI.
+const DEADLINE: Duration = Duration::from_secs(240);
+/// How long a client keeps retrying a connection that fails (the restart takes
+/// well under a second; this is for a server that never comes back).
+const RETRY_FOR: Duration = Duration::from_secs(30);
+const BACKOFF: Duration = Duration::from_millis(20);
+/// Shorter than the server's 3 s: the test is about the server, not about waiting.
+const WAIT: Duration = Duration::from_millis(50);
+
+/// What the clients share with the main thread.
+struct Shared {
+    port: u16,
+    acked: AtomicUsize,
+    /// Set when a client fails, so the others stop instead of running to the deadline.
+    abort: AtomicBool,
+    deadline: Instant,
+    killed_at: OnceLock<Instant>,
+    /// The first 200 to a request sent after the kill: the restart gap's end.
+    first_after_kill: Mutex<Option<Instant>>,
+}
+
+/// One receipt: the journal line (from 1) and the choice sent.
+struct Ack {
+    line: usize,
+    choice: Choice,
+}
+
+#[derive(Default)]
+struct Client {
+    name: String,
+    acks: Vec<Ack>,
+    next_ms: Vec<f64>,
+    answer_ms: Vec<f64>,
+    /// 409s: the pair went to someone else (its lease was lost in the restart).
+    conflicts: usize,
+    /// A POST whose reply was lost and whose resend found it answered: stored
+    /// without a receipt.
+    unreceipted: usize,
+    waits: usize,
+    connects: usize,
+    last_ack: Option<Instant>,
+}
+
+/// splitmix64: each client's choices are its own, and the same every run.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+}
+
+fn choice_name(c: Choice) -> &'static str {
+    match c {
+        Choice::A => "a",
+        Choice::B => "b",
+        Choice::Tie => "tie",
+        Choice::Skip => "skip",
+    }
+}
+
+/// A reply, resending through connection errors (the kill) for up to
+/// [`RETRY_FOR`]; also how many attempts it took and how long the last one did.
+fn send(
+    conn: &mut KeepAlive,
+    sh: &Shared,
+    method: &str,
+    path: &str,
+    body: Option<&[u8]>,
+) -> Result<(Reply, Instant, f64, usize), String> {
+    let mut failing_since: Option<Instant> = None;
+    let mut attempts = 0;
+    loop {
+        if sh.abort.load(Ordering::Relaxed) {
+            return Err("stopped: another client failed".into());
+        }
+        if Instant::now() > sh.deadline {
+            return Err(format!("the {} s deadline passed", DEADLINE.as_secs()));
+        }
+        attempts += 1;
+        let sent = Instant::now();
+        match conn.request(method, path, body) {
+            Ok(r) => return Ok((r, sent, sent.elapsed().as_secs_f64() * 1e3, attempts)),
+            Err(e) => {
+                let since = *failing_since.get_or_insert(sent);
+                if since.elapsed() > RETRY_FOR {
+                    return Err(format!(
+                        "{method} {path}: no reply for {} s: {e}",
+                        RETRY_FOR.as_secs()
+                    ));
+                }
+                std::thread::sleep(BACKOFF);
+            }
+        }
+    }
+}
+
+fn run_client(i: usize, sh: &Shared) -> Result<Client, String> {
+    let name = format!("sim-{i:02}");
+    let mut c = Client {
+        name: name.clone(),
+        ..Default::default()
+    };
+    let mut conn = KeepAlive::new(sh.port, &[("X-Mpeds-Annotator", &name)]);
+    let mut rng = Rng(1000 + i as u64);
+    let text = |r: &Reply| String::from_utf8_lossy(&r.body).to_string();
+    while sh.acked.load(Ordering::SeqCst) < TARGET {
+        let (r, _, ms, _) = send(&mut conn, sh, "GET", "/api/next", None)?;
+        if r.status != 200 {
+            return Err(format!("{name}: GET /api/next: {} {}", r.status, text(&r)));
+        }
+        let v: Value = serde_json::from_slice(&r.body).map_err(|e| format!("{name}: {e}"))?;
+        if v["done"] == Value::Bool(true) {
+            break;
+        }
+        if v.get("wait_ms").is_some() {
+            c.waits += 1;
+            std::thread::sleep(WAIT);
+            continue;
+        }
+        c.next_ms.push(ms);
+        let ticket = v["query"]
+            .as_u64()
+            .ok_or_else(|| format!("{name}: no ticket in {v}"))?;
+        // Mostly a decision, as people answer; ties and skips are rarer.
+        let choice = match rng.next() % 10 {
+            0..=3 => Choice::A,
+            4..=7 => Choice::B,
+            8 => Choice::Tie,
+            _ => Choice::Skip,
+        };
+        let elapsed = 500 + rng.next() % 5000;
+        let body = format!(
+            r#"{{"query":{ticket},"choice":"{}","elapsed_ms":{elapsed}}}"#,
+            choice_name(choice)
+        );
+        // Resent after a lost reply, as the page does: a second copy is refused (409)
+        // if the first was stored, so nothing is stored twice.
+        let (r, sent, ms, attempts) =
+            send(&mut conn, sh, "POST", "/api/answer", Some(body.as_bytes()))?;
+        match r.status {
+            200 => {
+                let v: Value =
+                    serde_json::from_slice(&r.body).map_err(|e| format!("{name}: {e}"))?;
+                let line = v["line"]
+                    .as_u64()
+                    .ok_or_else(|| format!("{name}: no line in {v}"))?;
+                c.acks.push(Ack {
+                    line: line as usize,
+                    choice,
+                });
+                c.answer_ms.push(ms);
+                let now = Instant::now();
+                c.last_ack = Some(now);
+                sh.acked.fetch_add(1, Ordering::SeqCst);
+                if sh.killed_at.get().is_some_and(|&k| sent > k) {
+                    let mut first = sh.first_after_kill.lock().unwrap();
+                    if first.is_none_or(|f| now < f) {
+                        *first = Some(now);
+                    }
+                }
+            }
+            409 if text(&r).contains("already answered") && attempts > 1 => c.unreceipted += 1,
+            409 if text(&r).contains("someone else") => c.conflicts += 1,
+            s => return Err(format!("{name}: POST /api/answer: {s} {}", text(&r))),
+        }
+    }
+    c.connects = conn.connects;
+    Ok(c)
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+fn sorted(v: impl Iterator<Item = f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = v.collect();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+fn pair(a: &Answer) -> (u32, u32) {
+    (a.a.min(a.b), a.a.max(a.b))
+}
+
+/// Every line of a journal, each parsed on its own: a cut or garbled line anywhere
+/// (the kill hit an append) fails here.
+fn journal_lines(ds: &Path, name: &str) -> Vec<Answer> {
+    let path = journal_path(ds, name);
+    let text = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        text.is_empty() || text.ends_with('\n'),
+        "{name}: the journal ends in a cut line"
+    );
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            serde_json::from_str(l)
+                .unwrap_or_else(|e| panic!("{name}.jsonl line {}: {e}: {l}", i + 1))
+        })
+        .collect()
+}
+
+#[test]
+fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = generate_n(tmp.path(), "spread", "random", 120, &[]);
+    let dir = ds.to_str().unwrap();
+    let pairs = PAIRS.to_string();
+    let overlap = OVERLAP.to_string();
+    let args = [dir, "--pairs", &pairs, "--overlap", &overlap];
+    let port = free_port();
+    let server = Annotate::try_start(&args, port).expect("annotate starts");
+    let begun = Instant::now();
+    let sh = Arc::new(Shared {
+        port,
+        acked: AtomicUsize::new(0),
+        abort: AtomicBool::new(false),
+        deadline: begun + DEADLINE,
+        killed_at: OnceLock::new(),
+        first_after_kill: Mutex::new(None),
+    });
+    let clients: Vec<_> = (0..CLIENTS)
+        .map(|i| {
+            let sh = sh.clone();
+            std::thread::spawn(move || {
+                let r = run_client(i, &sh);
+                if r.is_err() {
+                    sh.abort.store(true, Ordering::SeqCst);
+                }
+                r
+            })
+        })
+        .collect();
+
+    while sh.acked.load(Ordering::SeqCst) < KILL_AT {
+        assert!(
+            !sh.abort.load(Ordering::SeqCst) && Instant::now() < sh.deadline,
+            "the run stopped before the kill at {KILL_AT} answers"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let killed_at = Instant::now();
+    sh.killed_at.set(killed_at).unwrap();
+    let acked_at_kill = sh.acked.load(Ordering::SeqCst);
+    server.kill();
+    // The port is free once the process is gone; a retry covers a slow release.
+    let server = loop {
+        if let Some(s) = Annotate::try_start(&args, port) {
+            break s;
+        }
+        assert!(
+            killed_at.elapsed() < Duration::from_secs(10),
+            "annotate does not restart on port {port}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let restarted_in = killed_at.elapsed();
+
+    let mut results = Vec::new();
+    let mut failures = Vec::new();
+    for h in clients {
+        match h.join().expect("a client panicked") {
+            Ok(c) => results.push(c),
+            Err(e) => failures.push(e),
+        }
+    }
+    assert!(failures.is_empty(), "clients failed: {failures:#?}");
+    drop(server);
+    let sum = |f: fn(&Client) -> usize| results.iter().map(f).sum::<usize>();
+    let acked = sum(|c| c.acks.len());
+    assert!(acked >= TARGET, "only {acked} answers acknowledged");
+
+    // Every receipt is its line, holding the choice sent; nothing else is stored
+    // but at most one answer per person whose reply the kill cut off.
+    let ids = Dataset::open(&ds).unwrap().episode_ids().unwrap();
+    let queries = mpeds::annotate::draw_queries(&ids, PAIRS, 0).unwrap();
+    let mut per_pair: HashMap<(u32, u32), usize> = HashMap::new();
+    let (mut labels, mut skips, mut unreceipted) = (0usize, 0usize, 0usize);
+    for c in &results {
+        let rows = journal_lines(&ds, &c.name);
+        let mut lines = HashSet::new();
+        for ack in &c.acks {
+            assert!(
+                lines.insert(ack.line),
+                "{}: line {} twice",
+                c.name,
+                ack.line
+            );
+            let row = rows
+                .get(ack.line - 1)
+                .unwrap_or_else(|| panic!("{}: no line {}", c.name, ack.line));
+            assert_eq!(row.choice, ack.choice, "{} line {}", c.name, ack.line);
+        }
+        let extra = rows.len() - c.acks.len();
+        assert!(
+            extra <= 1 && c.unreceipted <= extra,
+            "{}: {} lines for {} receipts ({} stored with the reply lost)",
+            c.name,
+            rows.len(),
+            c.acks.len(),
+            c.unreceipted
+        );
+        unreceipted += extra;
+        let mut seen = HashSet::new();
+        for row in &rows {
+            assert_eq!(row.annotator, c.name);
+            assert!(!row.gold);
+            let q = queries[row.query as usize];
+            assert_eq!((row.a, row.b), (q.a, q.b), "{}: query {}", c.name, q.id);
+            assert!(seen.insert(pair(row)), "{}: {:?} twice", c.name, pair(row));
+            *per_pair.entry(pair(row)).or_default() += 1;
+            match row.choice {
+                Choice::Skip => skips += 1,
+                _ => labels += 1,
+            }
+        }
+    }
+    // Each was found when its POST was resent after the restart: the new server
+    // read it back from the journal and refused the copy.
+    assert_eq!(
+        unreceipted,
+        sum(|c| c.unreceipted),
+        "stored without a receipt"
+    );
+    let most = per_pair.values().copied().max().unwrap_or(0);
+    assert!(most <= OVERLAP, "a pair answered {most} times");
+    let full = per_pair.values().filter(|&&n| n == OVERLAP).count();
+
+    // The merge turns exactly the labels into rows (skips are counted, not rows).
+    let before = Dataset::open(&ds).unwrap();
+    let old_rows: usize = if before.has_pairs() {
+        before
+            .read_all(PAIRS_FILE)
+            .unwrap()
+            .iter()
+            .map(|b| b.num_rows())
+            .sum()
+    } else {
+        0
+    };
+    let out = json(&ok(mpeds().args(["annotate", dir, "--merge", "--json"])));
+    assert_eq!(out["added"], labels as u64, "{out}");
+    assert_eq!(out["skips"], skips as u64, "{out}");
+    assert_eq!(out["cut_lines"], 0, "{out}");
+    let rows: usize = Dataset::open(&ds)
+        .unwrap()
+        .read_all(PAIRS_FILE)
+        .unwrap()
+        .iter()
+        .map(|b| b.num_rows())
+        .sum();
+    assert_eq!(rows, old_rows + labels);
+
+    let first_after = sh
+        .first_after_kill
+        .lock()
+        .unwrap()
+        .expect("an answer after the restart");
+    let gap = first_after - killed_at;
+    let last = results.iter().filter_map(|c| c.last_ack).max().unwrap();
+    let busy = (last - begun).saturating_sub(gap).as_secs_f64();
+    let answer = sorted(results.iter().flat_map(|c| c.answer_ms.iter().copied()));
+    let next = sorted(results.iter().flat_map(|c| c.next_ms.iter().copied()));
+    println!(
+        "annotate load: {CLIENTS} annotators, {acked} answers ({labels} labels, {skips} skips; \
+         {full} of {PAIRS} pairs full at overlap {OVERLAP}) in {:.1} s, {:.0} answers/s \
+         excluding the restart gap; answer p50 {:.1} ms p99 {:.1} ms; next p50 {:.1} ms \
+         p99 {:.1} ms; restart gap {:.2} s (kill at {acked_at_kill} answers, listening \
+         again after {:.2} s); {unreceipted} stored without a receipt, {} conflicts, {} \
+         waits, {} connections",
+        (last - begun).as_secs_f64(),
+        acked as f64 / busy,
+        percentile(&answer, 0.5),
+        percentile(&answer, 0.99),
+        percentile(&next, 0.5),
+        percentile(&next, 0.99),
+        gap.as_secs_f64(),
+        restarted_in.as_secs_f64(),
+        sum(|c| c.conflicts),
+        sum(|c| c.waits),
+        sum(|c| c.connects),
+    );
+}
