@@ -75,6 +75,8 @@ struct Client {
     unreceipted: usize,
     waits: usize,
     connects: usize,
+    /// Bytes of the pairs sent (`/api/next` bodies that ask something).
+    next_bytes: usize,
     last_ack: Option<Instant>,
 }
 
@@ -160,6 +162,7 @@ fn run_client(i: usize, sh: &Shared) -> Result<Client, String> {
             continue;
         }
         c.next_ms.push(ms);
+        c.next_bytes += r.body.len();
         let ticket = v["query"]
             .as_u64()
             .ok_or_else(|| format!("{name}: no ticket in {v}"))?;
@@ -360,6 +363,16 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
             }
         }
     }
+    // Only the pair a person held at the kill can have gone to someone else: the
+    // restart forgot its lease. Every other pair was held for its person.
+    for c in &results {
+        assert!(
+            c.conflicts <= 1,
+            "{}: {} pairs went to others",
+            c.name,
+            c.conflicts
+        );
+    }
     // Each was found when its POST was resent after the restart: the new server
     // read it back from the journal and refused the copy.
     assert_eq!(
@@ -412,7 +425,7 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
          excluding the restart gap; answer p50 {:.1} ms p99 {:.1} ms; next p50 {:.1} ms \
          p99 {:.1} ms; restart gap {:.2} s (kill at {acked_at_kill} answers, listening \
          again after {:.2} s); {unreceipted} stored without a receipt, {} conflicts, {} \
-         waits, {} connections",
+         waits, {} connections, {:.1} KB per pair sent",
         (last - begun).as_secs_f64(),
         acked as f64 / busy,
         percentile(&answer, 0.5),
@@ -424,5 +437,6 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
         sum(|c| c.conflicts),
         sum(|c| c.waits),
         sum(|c| c.connects),
+        sum(|c| c.next_bytes) as f64 / next.len() as f64 / 1024.0,
     );
 }
