@@ -280,29 +280,35 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
         })
         .collect();
 
+    let mut reached = true;
     while sh.acked.load(Ordering::SeqCst) < KILL_AT {
-        assert!(
-            !sh.abort.load(Ordering::SeqCst) && Instant::now() < sh.deadline,
-            "the run stopped before the kill at {KILL_AT} answers"
-        );
+        if sh.abort.load(Ordering::SeqCst)
+            || Instant::now() > sh.deadline
+            || clients.iter().all(|h| h.is_finished())
+        {
+            reached = false;
+            break;
+        }
         std::thread::sleep(Duration::from_millis(1));
     }
-    let killed_at = Instant::now();
-    sh.killed_at.set(killed_at).unwrap();
-    let acked_at_kill = sh.acked.load(Ordering::SeqCst);
-    server.kill();
-    // The port is free once the process is gone; a retry covers a slow release.
-    let server = loop {
-        if let Some(s) = Annotate::try_start(&args, port) {
-            break s;
-        }
-        assert!(
-            killed_at.elapsed() < Duration::from_secs(10),
-            "annotate does not restart on port {port}"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    let restarted_in = killed_at.elapsed();
+    let restart = reached.then(|| {
+        let killed_at = Instant::now();
+        sh.killed_at.set(killed_at).unwrap();
+        let acked_at_kill = sh.acked.load(Ordering::SeqCst);
+        server.kill();
+        // The port is free once the process is gone; a retry covers a slow release.
+        let server = loop {
+            if let Some(s) = Annotate::try_start(&args, port) {
+                break s;
+            }
+            assert!(
+                killed_at.elapsed() < Duration::from_secs(10),
+                "annotate does not restart on port {port}"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        (server, killed_at, killed_at.elapsed(), acked_at_kill)
+    });
 
     let mut results = Vec::new();
     let mut failures = Vec::new();
@@ -313,6 +319,8 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
         }
     }
     assert!(failures.is_empty(), "clients failed: {failures:#?}");
+    let (server, killed_at, restarted_in, acked_at_kill) =
+        restart.unwrap_or_else(|| panic!("the run ended before the kill at {KILL_AT} answers"));
     drop(server);
     let sum = |f: fn(&Client) -> usize| results.iter().map(f).sum::<usize>();
     let acked = sum(|c| c.acks.len());
