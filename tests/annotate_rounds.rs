@@ -11,7 +11,9 @@ use std::path::{Path, PathBuf};
 
 use arrow::array::AsArray;
 use arrow::datatypes::UInt32Type;
-use mpeds::annotate::rounds::{completed, round_dir, run_round, RoundConfig, Runner};
+use mpeds::annotate::rounds::{
+    completed, round_dir, round_queries, run_round, RoundConfig, Runner,
+};
 use mpeds::data::annotations::{Answer, Choice, Journal};
 use mpeds::data::gold::{Better, GoldPair, GoldSet};
 use mpeds::data::label::true_returns;
@@ -238,16 +240,19 @@ fn the_runner_trains_rounds_in_the_background_when_answers_are_due() {
     assert_eq!(runner.training(), Some(1));
     assert_eq!(runner.answered(count + 100), None, "one round at a time");
     let first = wait(&mut runner).unwrap();
-    assert_eq!((first.k, runner.training()), (1, None));
+    assert_eq!((first.record.k, runner.training()), (1, None));
+    // The round's queries come with it, as written in its directory.
+    assert_eq!(first.queries.len(), first.record.queries);
+    assert_eq!(first.queries, round_queries(&dir, 1).unwrap());
     assert_eq!(runner.answered(count + 29), None);
     assert_eq!(runner.answered(count + 30), Some(2));
-    assert_eq!(wait(&mut runner).unwrap().k, 2);
+    assert_eq!(wait(&mut runner).unwrap().record.k, 2);
     drop(runner);
 
     // after a restart: round 3 next, due 30 answers after round 2's start
     let mut again = Runner::spawn(dir.clone(), config(), 30, 1).unwrap();
     assert_eq!(again.answered(count + 30 + 29), None);
     assert_eq!(again.answered(count + 60), Some(3));
-    assert_eq!(wait(&mut again).unwrap().k, 3);
+    assert_eq!(wait(&mut again).unwrap().record.k, 3);
     assert_eq!(completed(&dir).unwrap().len(), 3);
 }

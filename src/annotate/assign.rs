@@ -17,16 +17,26 @@
 //! and answers recorded from an earlier query list count for the same pairs in
 //! this one.
 //!
+//! Gold pairs (quality control) ride beside the list: a share of each person's
+//! pairs, given when that person's share falls behind, each at most once to a
+//! person, never bounded by K and never counted as the list's answers.
+//!
+//! The active loop refills the list ([`Assigner::refill`]): the new pairs go at its
+//! end, and pairs nobody has started yet are retired, so everyone moves on to the
+//! new ones once the pairs already started have their K answers.
+//!
 //! Time is the caller's: milliseconds on any monotonic clock.
 
 use std::collections::{HashMap, HashSet};
 
-/// One pair to ask: `id` is what the page is sent, `a` and `b` the episodes.
+/// One pair to ask: `id` is what its journal line names, `a` and `b` the episodes;
+/// a `gold` pair is quality control, not a query.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Item {
     pub id: u32,
     pub a: u32,
     pub b: u32,
+    pub gold: bool,
 }
 
 impl Item {
@@ -78,6 +88,25 @@ struct Person {
     seen: HashSet<(u32, u32)>,
     /// The item handed out and when the lease lapses.
     lease: Option<(usize, u64)>,
+    /// Answers to the list's items (gold included), and to gold items.
+    answers: u32,
+    gold: u32,
+}
+
+/// How the list stands, for the status page.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Counts {
+    /// Pairs of the list (gold and retired ones left out).
+    pub pairs: usize,
+    /// With K answers.
+    pub full: usize,
+    /// Started: some answers, or held, but not full.
+    pub started: usize,
+    /// Pairs a refill retired before anyone started them.
+    pub retired: usize,
+    /// Answers to the list's pairs, and to gold pairs.
+    pub answers: u64,
+    pub gold_answers: u64,
 }
 
 pub struct Assigner {
@@ -95,6 +124,10 @@ pub struct Assigner {
     frontier: usize,
     people: Vec<Person>,
     by_name: HashMap<String, usize>,
+    /// The gold items' indices, and the share of each person's pairs that are gold.
+    gold: Vec<usize>,
+    gold_share: f64,
+    retired: Vec<bool>,
 }
 
 impl Assigner {
@@ -106,7 +139,8 @@ impl Assigner {
             by_pair.entry(it.pair()).or_insert(i);
         }
         let n = items.len();
-        Assigner {
+        let gold = (0..n).filter(|&i| items[i].gold).collect();
+        let mut s = Assigner {
             overlap: overlap.max(1) as u32,
             lease_ms,
             items,
@@ -117,7 +151,117 @@ impl Assigner {
             frontier: 0,
             people: Vec::new(),
             by_name: HashMap::new(),
+            gold,
+            gold_share: 0.0,
+            retired: vec![false; n],
+        };
+        s.advance();
+        s
+    }
+
+    /// Gold items (those marked `gold`) make up this share (0–1) of each person's
+    /// pairs.
+    pub fn with_gold_share(mut self, share: f64) -> Assigner {
+        self.gold_share = share.clamp(0.0, 1.0);
+        self
+    }
+
+    /// Whether the item counts as the list's: not gold, not retired.
+    fn listed(&self, i: usize) -> bool {
+        !self.items[i].gold && !self.retired[i]
+    }
+
+    /// A gold pair is due when the person's gold answers fall behind their share of
+    /// the pairs they will have answered with the next one.
+    fn gold_due(&self, p: usize) -> bool {
+        let person = &self.people[p];
+        let due = (self.gold_share * (person.answers + 1) as f64).round();
+        (person.gold as f64) < due
+    }
+
+    /// Appends `items` (pairs already in the list are passed over) and retires the
+    /// list's pairs nobody has started: no answer, none being stored, no live lease.
+    /// Returns how many were added.
+    pub fn refill(&mut self, items: &[Item], now: u64) -> usize {
+        for i in 0..self.items.len() {
+            if self.listed(i)
+                && self.answered[i] == 0
+                && self.storing[i] == 0
+                && self.live_leases(i, now) == 0
+            {
+                self.retired[i] = true;
+            }
         }
+        self.append(items)
+    }
+
+    /// Refills as a restart rebuilds them, once every stored answer is recorded:
+    /// `items` appended, and the pairs before them that have no answer retired.
+    pub fn rebuild_refill(&mut self, items: &[Item]) -> usize {
+        for i in 0..self.items.len() {
+            if self.listed(i) && self.answered[i] == 0 {
+                self.retired[i] = true;
+            }
+        }
+        self.append(items)
+    }
+
+    fn append(&mut self, items: &[Item]) -> usize {
+        let before = self.items.len();
+        for it in items {
+            let it = Item { gold: false, ..*it };
+            if self.by_pair.contains_key(&it.pair()) || it.a == it.b {
+                continue;
+            }
+            self.by_pair.insert(it.pair(), self.items.len());
+            self.items.push(it);
+            self.answered.push(0);
+            self.storing.push(0);
+            self.leases.push(Vec::new());
+            self.retired.push(false);
+        }
+        // Answers recorded earlier to the new pairs (another query set) count.
+        for person in &self.people {
+            for pair in &person.seen {
+                if let Some(&i) = self.by_pair.get(pair) {
+                    if i >= before {
+                        self.answered[i] += 1;
+                    }
+                }
+            }
+        }
+        self.advance();
+        self.items.len() - before
+    }
+
+    /// How the list stands now.
+    pub fn counts(&mut self, now: u64) -> Counts {
+        let mut c = Counts::default();
+        for i in 0..self.items.len() {
+            if self.items[i].gold {
+                c.gold_answers += self.answered[i] as u64;
+                continue;
+            }
+            c.answers += self.answered[i] as u64;
+            if self.retired[i] {
+                c.retired += 1;
+                continue;
+            }
+            c.pairs += 1;
+            if self.answered[i] >= self.overlap {
+                c.full += 1;
+            } else if self.answered[i] + self.storing[i] + self.live_leases(i, now) > 0 {
+                c.started += 1;
+            }
+        }
+        c
+    }
+
+    /// Whether `name` holds a pair now.
+    pub fn holding(&self, name: &str, now: u64) -> bool {
+        self.by_name
+            .get(name)
+            .is_some_and(|&p| self.people[p].lease.is_some_and(|(_, until)| until > now))
     }
 
     pub fn items(&self) -> &[Item] {
@@ -129,20 +273,37 @@ impl Assigner {
         self.answered[i]
     }
 
-    /// Answers stored in all (each item's count, up to K).
+    /// Answers stored to the list's pairs (each item's count, up to K; gold left
+    /// out).
     pub fn total_answered(&self) -> u64 {
-        self.answered.iter().map(|&n| n as u64).sum()
+        (0..self.items.len())
+            .filter(|&i| !self.items[i].gold)
+            .map(|i| self.answered[i] as u64)
+            .sum()
     }
 
-    /// Pairs of the list `name` has answered or is storing an answer to.
-    pub fn answered_by(&self, name: &str) -> usize {
-        self.by_name.get(name).map_or(0, |&p| {
-            self.people[p]
-                .seen
-                .iter()
-                .filter(|pair| self.by_pair.contains_key(pair))
-                .count()
-        })
+    /// Pairs `name` has answered or is storing an answer to (gold included), and
+    /// how many they would answer in all: the list's pairs still open and those
+    /// they answered, gold included, so that a gold answer moves the count like any
+    /// other.
+    pub fn progress(&self, name: &str) -> (usize, usize) {
+        let open = (0..self.items.len())
+            .filter(|&i| self.listed(i) && self.answered[i] < self.overlap)
+            .count();
+        let Some(&p) = self.by_name.get(name) else {
+            return (0, open);
+        };
+        let mut answered = 0;
+        let mut open_and_seen = 0;
+        for pair in &self.people[p].seen {
+            if let Some(&i) = self.by_pair.get(pair) {
+                answered += 1;
+                if self.listed(i) && self.answered[i] < self.overlap {
+                    open_and_seen += 1;
+                }
+            }
+        }
+        (answered, open - open_and_seen + answered)
     }
 
     fn person(&mut self, name: &str) -> usize {
@@ -162,13 +323,17 @@ impl Assigner {
         if self.people[p].seen.insert(pair) {
             if let Some(&i) = self.by_pair.get(&pair) {
                 self.answered[i] += 1;
+                self.people[p].answers += 1;
+                self.people[p].gold += self.items[i].gold as u32;
                 self.advance();
             }
         }
     }
 
     fn advance(&mut self) {
-        while self.frontier < self.items.len() && self.answered[self.frontier] >= self.overlap {
+        while self.frontier < self.items.len()
+            && (!self.listed(self.frontier) || self.answered[self.frontier] >= self.overlap)
+        {
             self.frontier += 1;
         }
     }
@@ -208,23 +373,35 @@ impl Assigner {
             self.release_lease(p);
         }
         let mut may_free = false;
+        let mut found = None;
         for i in self.frontier..self.items.len() {
-            if self.people[p].seen.contains(&self.items[i].pair()) {
+            if !self.listed(i) || self.people[p].seen.contains(&self.items[i].pair()) {
                 continue;
             }
             if self.taken(i, now) < self.overlap {
-                let until = now + self.lease_ms;
-                self.leases[i].push((p, until));
-                self.people[p].lease = Some((i, until));
-                return Next::Ask(i);
+                found = Some(i);
+                break;
             }
             may_free |= self.answered[i] < self.overlap;
         }
-        if may_free {
-            Next::Wait
-        } else {
-            Next::Done
+        let Some(mut i) = found else {
+            return if may_free { Next::Wait } else { Next::Done };
+        };
+        // Gold only while there is a pair to hide it among.
+        if self.gold_due(p) {
+            let seen = &self.people[p].seen;
+            if let Some(&g) = self
+                .gold
+                .iter()
+                .find(|&&g| !seen.contains(&self.items[g].pair()))
+            {
+                i = g;
+            }
         }
+        let until = now + self.lease_ms;
+        self.leases[i].push((p, until));
+        self.people[p].lease = Some((i, until));
+        Next::Ask(i)
     }
 
     /// `name` answers the item at `i`: taken if they have not seen its pair and
@@ -244,7 +421,7 @@ impl Assigner {
             .is_some_and(|(li, until)| li == i && until > now);
         if holds {
             self.release_lease(p);
-        } else if self.taken(i, now) >= self.overlap {
+        } else if self.retired[i] || (!self.items[i].gold && self.taken(i, now) >= self.overlap) {
             return Err(Refusal::Full);
         }
         self.people[p].seen.insert(pair);
@@ -256,6 +433,8 @@ impl Assigner {
     pub fn commit(&mut self, r: Reservation) {
         self.storing[r.item] -= 1;
         self.answered[r.item] += 1;
+        self.people[r.person].answers += 1;
+        self.people[r.person].gold += self.items[r.item].gold as u32;
         self.advance();
     }
 
@@ -278,6 +457,7 @@ mod tests {
                 id: 1000 + i,
                 a: 2 * i,
                 b: 2 * i + 1,
+                gold: false,
             })
             .collect()
     }
@@ -355,6 +535,94 @@ mod tests {
         t.commit(r);
         assert_eq!(t.next("z", 20), Next::Done);
         assert_eq!(t.next("x", 20), Next::Done);
+    }
+
+    #[test]
+    fn gold_pairs_are_a_share_of_each_persons_pairs_and_never_bound_by_k() {
+        let mut list = items(40);
+        let gold: Vec<Item> = (0..3)
+            .map(|g| Item {
+                id: g,
+                a: 500 + 2 * g,
+                b: 501 + 2 * g,
+                gold: true,
+            })
+            .collect();
+        list.extend(&gold);
+        let mut s = Assigner::new(list, 1, 60_000).with_gold_share(0.1);
+        let mut seq = vec![Vec::new(), Vec::new()];
+        let mut done = [false; 2];
+        while done != [true; 2] {
+            for (p, who) in ["a", "b"].into_iter().enumerate() {
+                match s.next(who, 0) {
+                    Next::Ask(i) => {
+                        let r = s.reserve(who, i, 0).unwrap();
+                        s.commit(r);
+                        seq[p].push(i >= 40);
+                    }
+                    _ => done[p] = true,
+                }
+            }
+        }
+        // Each gets 20 of the list's pairs with K = 1, and gold as their 5th and 15th
+        // (round(0.1 · n)).
+        for mine in &seq {
+            let at: Vec<usize> = mine
+                .iter()
+                .enumerate()
+                .filter(|(_, g)| **g)
+                .map(|(n, _)| n + 1)
+                .collect();
+            assert_eq!((at, mine.len()), (vec![5, 15], 22), "{mine:?}");
+        }
+        assert_eq!(s.total_answered(), 40, "gold is not the list's");
+        let c = s.counts(0);
+        assert_eq!(
+            (c.pairs, c.full, c.answers, c.gold_answers),
+            (40, 40, 40, 4)
+        );
+        // Without a list pair left, no gold is handed out.
+        assert_eq!(s.next("c", 0), Next::Done);
+    }
+
+    #[test]
+    fn a_refill_retires_the_pairs_nobody_started() {
+        let mut s = Assigner::new(items(6), 2, 1_000);
+        assert_eq!(s.next("a", 0), Next::Ask(0));
+        let r = s.reserve("a", 0, 0).unwrap();
+        s.commit(r);
+        assert_eq!(s.next("b", 0), Next::Ask(0));
+        assert_eq!(s.next("c", 0), Next::Ask(1));
+        let fresh: Vec<Item> = (0..3)
+            .map(|i| Item {
+                id: 90 + i,
+                a: 100 + i,
+                b: 200 + i,
+                gold: false,
+            })
+            // 0's pair again: passed over.
+            .chain([Item {
+                id: 99,
+                a: 1,
+                b: 0,
+                gold: false,
+            }])
+            .collect();
+        assert_eq!(s.refill(&fresh, 10), 3);
+        // 0 and 1 were started (an answer, leases) and stay; 2..6 are retired.
+        let c = s.counts(10);
+        assert_eq!((c.pairs, c.retired, c.started), (5, 4, 2));
+        // 1 still has room (c holds one of its two places); then the new pairs.
+        assert_eq!(s.next("d", 10), Next::Ask(1));
+        assert_eq!(s.next("e", 10), Next::Ask(6));
+        assert_eq!(s.reserve("f", 3, 10), Err(Refusal::Full), "retired");
+        // A restart rebuilds the same list from the answers.
+        let mut t = Assigner::new(items(6), 2, 1_000);
+        t.record("a", 0, 1);
+        assert_eq!(t.rebuild_refill(&fresh), 3);
+        assert_eq!(t.counts(0).retired, 5, "1 had no answer, only a lease");
+        assert_eq!(t.next("d", 0), Next::Ask(0));
+        assert_eq!(t.next("e", 0), Next::Ask(6));
     }
 
     /// A seeded simulation: 30 people come and go, answer what they are given or

@@ -42,6 +42,17 @@ impl Held {
     }
 }
 
+/// Why a person's journal cannot be had.
+#[derive(Debug, thiserror::Error)]
+pub enum GetError {
+    /// Another server holds it (a single-annotator server under that name).
+    #[error(transparent)]
+    Held(DataError),
+    /// The disk, or a name that is not a file name.
+    #[error(transparent)]
+    Data(#[from] DataError),
+}
+
 pub struct Journals {
     dataset: PathBuf,
     _server_lock: File,
@@ -82,7 +93,7 @@ impl Journals {
 
     /// `name`'s journal, opened (a cut last line dropped) and locked on first use;
     /// an error if a single-annotator server is labelling as `name`.
-    pub fn get(&self, name: &str) -> Result<Arc<Held>> {
+    pub fn get(&self, name: &str) -> std::result::Result<Arc<Held>, GetError> {
         let mut open = self.open.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(h) = open.get(name) {
             return Ok(h.clone());
@@ -98,7 +109,8 @@ impl Journals {
             .at(&path)?;
         try_lock(&lock, &path, || {
             format!("another `mpeds annotate` is labelling as {name} (one server per annotator)")
-        })?;
+        })
+        .map_err(GetError::Held)?;
         let journal = Journal::open(&self.dataset, name)?;
         // Opening dropped a cut last line: every line left ends in a newline.
         let lines = std::fs::read(&path)

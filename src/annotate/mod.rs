@@ -54,6 +54,8 @@ use frames::Frames;
 pub enum Error {
     #[error(transparent)]
     Data(#[from] DataError),
+    #[error(transparent)]
+    Round(#[from] rounds::RoundError),
     #[error("{0}")]
     Setup(String),
 }
@@ -88,6 +90,37 @@ pub struct Config {
     pub annotators: Option<Vec<(String, String)>>,
     /// Team mode: how long a pair handed out stays held for its person.
     pub lease_ms: u64,
+    /// Team mode: gold pairs mixed in.
+    pub gold: Option<Gold>,
+    /// Team mode: the active loop.
+    pub active: Option<ActiveConfig>,
+}
+
+/// `--gold F`: a share of each person's pairs are gold pairs (quality control).
+#[derive(Clone, Debug)]
+pub struct Gold {
+    /// The share of each person's pairs (0 < F ≤ 0.5).
+    pub share: f64,
+    /// How many gold pairs the set has (each person answers each at most once).
+    pub pairs: usize,
+    /// Their true returns differ by at least this many standard deviations.
+    pub margin: f64,
+}
+
+/// `--active`: rounds of reward training and disagreement queries while people label.
+#[derive(Clone, Debug)]
+pub struct ActiveConfig {
+    /// A round every this many answers (gold left out).
+    pub every: u64,
+    pub ensemble: usize,
+    /// Pairs each round asks (default: enough for the next round's answers twice).
+    pub round_pairs: Option<usize>,
+    /// `reward train --max-updates` (default: the env's).
+    pub max_updates: Option<u64>,
+    /// Whose labels rounds train on (`--min-gold`, `--min-gold-answers`).
+    pub min_gold: Option<(f64, u64)>,
+    /// The first pairs come from this model's disagreement, not a uniform draw.
+    pub reward_model: Option<PathBuf>,
 }
 
 /// A pair handed out and not answered is held this long (team mode), so a reload
@@ -251,12 +284,23 @@ impl Server {
         let spec = ds.spec().clone();
         let scenario = spec.kind.map(|k| k.scenario());
         let ids = ds.episode_ids()?;
-        let mut queries = match &cfg.queries {
-            Queries::Drawn { pairs, seed } => {
+        if cfg.annotator.is_some() && (cfg.gold.is_some() || cfg.active.is_some()) {
+            return Err(Error::Setup(
+                "--gold and --active are for a team: leave out --annotator".into(),
+            ));
+        }
+        let first_model = cfg.active.as_ref().and_then(|a| a.reward_model.as_deref());
+        let mut queries = match (&cfg.queries, first_model) {
+            (Queries::Drawn { pairs, seed }, Some(model)) => {
+                first_queries(&ds, model, *pairs, *seed)?
+            }
+            (Queries::Drawn { pairs, seed }, None) => {
                 draw_queries(&ids, *pairs, *seed).map_err(Error::Setup)?
             }
-            Queries::File(path) => read_queries(path, &ds, &ids.iter().copied().collect())?,
+            (Queries::File(path), _) => read_queries(path, &ds, &ids.iter().copied().collect())?,
         };
+        // Episodes shown beside the queries' (gold pairs).
+        let mut shown_too: HashSet<u32> = HashSet::new();
         let mode = match &cfg.annotator {
             Some(name) => Mode::Single(open_single(&cfg.dir, name, &queries)?),
             None => {
@@ -268,16 +312,70 @@ impl Server {
                     Queries::Drawn { seed, .. } => seed,
                     Queries::File(_) => 0,
                 };
-                Mode::Team(Box::new(team::Team::open(
+                let gold = match &cfg.gold {
+                    Some(g) => Some(gold_set(&ds, g, seed, &queries)?),
+                    None => None,
+                };
+                if let Some(set) = &gold {
+                    queries.retain(|q| set.get(q.a, q.b).is_none());
+                }
+                let active = cfg.active.as_ref().map(|a| team::Active {
+                    every: a.every,
+                    rounds: rounds::RoundConfig {
+                        ensemble: a.ensemble,
+                        pairs: a
+                            .round_pairs
+                            .unwrap_or_else(|| (2 * a.every as usize).div_ceil(cfg.overlap).max(1)),
+                        seed,
+                        max_updates: a.max_updates.unwrap_or_else(|| {
+                            crate::reward::train::Config::for_env(&spec).updates
+                        }),
+                        min_gold: a.min_gold,
+                    },
+                    // One core stays with the server.
+                    threads: std::thread::available_parallelism()
+                        .map_or(1, |n| n.get())
+                        .saturating_sub(1)
+                        .max(1),
+                });
+                if let Some(a) = &active {
+                    if a.rounds.ensemble < 2 {
+                        return Err(Error::Setup(
+                            "--active asks where an ensemble disagrees: give --ensemble 2 or more"
+                                .into(),
+                        ));
+                    }
+                }
+                let t = team::Team::open(
                     &cfg.dir,
-                    &queries,
-                    cfg.overlap,
-                    cfg.lease_ms,
-                    seed,
-                )?))
+                    team::Setup {
+                        queries: &queries,
+                        gold: gold
+                            .as_ref()
+                            .zip(cfg.gold.as_ref())
+                            .map(|(s, g)| (s, g.share)),
+                        overlap: cfg.overlap,
+                        lease_ms: cfg.lease_ms,
+                        seed,
+                        active,
+                    },
+                )?;
+                if let Some(set) = &gold {
+                    shown_too.extend(set.pairs.iter().flat_map(|g| [g.a, g.b]));
+                }
+                Mode::Team(Box::new(t))
             }
         };
-        let wanted: HashSet<u32> = queries.iter().flat_map(|q| [q.a, q.b]).collect();
+        // The active loop may ask any episode.
+        let wanted: HashSet<u32> = if cfg.active.is_some() {
+            ids.iter().copied().collect()
+        } else {
+            queries
+                .iter()
+                .flat_map(|q| [q.a, q.b])
+                .chain(shown_too)
+                .collect()
+        };
         let frames = Frames::load(&ds, &spec, &wanted, scenario.is_none())?;
         let listener = TcpListener::bind(&addrs[..]).map_err(|e| {
             Error::Setup(format!("cannot listen on {}:{}: {e}", cfg.host, cfg.port))
@@ -344,7 +442,7 @@ impl Server {
                 addr,
                 url,
                 urls,
-                total,
+                total: t.pairs(),
                 answered: t.total_answered(),
                 journal: t.dir(),
                 overlap: Some(t.overlap()),
@@ -417,6 +515,79 @@ fn all_answers(dir: &std::path::Path) -> Result<Vec<(String, crate::data::annota
         out.extend(answers.into_iter().map(|a| (name.clone(), a)));
     }
     Ok(out)
+}
+
+/// The first pairs of an active session from `model`'s disagreement (`--reward-model`),
+/// kept as `rounds/0/queries.parquet` so that a restart asks the same ones.
+fn first_queries(
+    ds: &Dataset,
+    model: &std::path::Path,
+    pairs: usize,
+    seed: u64,
+) -> Result<Vec<Query>> {
+    let out = rounds::round_dir(&ds.dir, 0).join(rounds::QUERIES_FILE);
+    if !out.exists() {
+        let m = crate::reward::model::RewardModel::load(model).map_err(rounds::RoundError::from)?;
+        std::fs::create_dir_all(out.parent().expect("round 0 has a parent"))
+            .map_err(|e| DataError::new(&out, e))?;
+        crate::active::query_dataset(
+            ds,
+            Some(&m),
+            &crate::active::QueryConfig {
+                strategy: crate::active::Strategy::Disagreement,
+                n: pairs,
+                pool: None,
+                seed,
+                include_labelled: false,
+                ratio: 0.6,
+                exclude: Vec::new(),
+            },
+            &out,
+            false,
+        )
+        .map_err(rounds::RoundError::from)?;
+    }
+    let ids = ds.episode_ids()?.into_iter().collect();
+    Ok(read_queries(&out, ds, &ids)?)
+}
+
+/// The session's gold set: the one in annotations/gold.json if it was picked with
+/// these settings, else picked now (away from the queries and every pair answered
+/// before) and written there.
+fn gold_set(
+    ds: &Dataset,
+    g: &Gold,
+    seed: u64,
+    queries: &[Query],
+) -> Result<crate::data::gold::GoldSet> {
+    use crate::data::gold::{pick, GoldSet};
+    if !(g.share > 0.0 && g.share <= 0.5) {
+        return Err(Error::Setup(format!(
+            "--gold {}: the share of gold pairs must be above 0 and at most 0.5",
+            g.share
+        )));
+    }
+    if let Some(set) = GoldSet::read(&ds.dir)? {
+        if set.seed == seed && set.margin == g.margin && set.pairs.len() == g.pairs {
+            return Ok(set);
+        }
+        return Err(Error::Data(DataError::new(
+            GoldSet::path(&ds.dir),
+            format!(
+                "picked with --gold-pairs {} --gold-margin {} --seed {}: give those again, or move the file away to pick a new set (answers so far are judged against the set in it)",
+                set.pairs.len(),
+                set.margin,
+                set.seed
+            ),
+        )));
+    }
+    let mut exclude: HashSet<(u32, u32)> = queries.iter().map(|q| (q.a, q.b)).collect();
+    for (_, a) in all_answers(&ds.dir)? {
+        exclude.insert((a.a, a.b));
+    }
+    let set = pick(ds, g.pairs, g.margin, &exclude, seed)?;
+    set.write(&ds.dir)?;
+    Ok(set)
 }
 
 fn clock_ms(start: Instant) -> u64 {

@@ -24,9 +24,12 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::active::{query_dataset, QueryConfig, QueryError, Strategy};
-use crate::data::annotations::{journals, merge, read_journal, MinGold, ANNOTATIONS_DIR};
+use crate::data::annotations::{
+    journals, merge, merge_lock, read_journal, MinGold, ANNOTATIONS_DIR,
+};
 use crate::data::gold::{GoldSet, GOLD_FILE};
 use crate::data::manifest::sha256_file;
+use crate::data::queries::{read_queries, Query};
 use crate::data::{DataError, Dataset, PAIRS_FILE};
 use crate::reward::model::{ModelError, RewardModel};
 use crate::reward::train::{train_dataset, Config as TrainConfig};
@@ -36,6 +39,8 @@ use crate::scaffold::TrainError;
 pub const ROUNDS_DIR: &str = "rounds";
 /// What a round record is called in its directory.
 pub const ROUND_FILE: &str = "round.json";
+/// A round's queries in its directory.
+pub const QUERIES_FILE: &str = "queries.parquet";
 /// The share a round's query assumes the filter keeps (only `cut`/`info-gain` use it).
 const QUERY_RATIO: f64 = 0.6;
 
@@ -137,6 +142,7 @@ fn link_or_copy(from: &Path, to: &Path) -> Result<(), DataError> {
 /// The dataset as round k sees it, in `data`: tables linked, journals and gold set
 /// copied as they are now.
 fn snapshot(dataset: &Path, data: &Path) -> Result<Vec<(String, String)>, DataError> {
+    let _lock = merge_lock(dataset)?;
     let mkdir = |d: &Path| std::fs::create_dir_all(d).map_err(|e| DataError::new(d, e));
     mkdir(&data.join(ANNOTATIONS_DIR))?;
     let entries = std::fs::read_dir(dataset).map_err(|e| DataError::new(dataset, e))?;
@@ -258,7 +264,7 @@ pub fn run_round(
     train_dataset(&ds, train, &model_dir, false, &|_, _| {})?;
     let model = RewardModel::load(&model_dir)?;
 
-    let queries = tmp.join("queries.parquet");
+    let queries = tmp.join(QUERIES_FILE);
     let q = query_dataset(
         &ds,
         Some(&model),
@@ -292,13 +298,32 @@ pub fn run_round(
     Ok(record)
 }
 
+/// A finished round: its record and its queries (read on the round's thread, so the
+/// server takes them without touching the disk).
+#[derive(Clone, Debug)]
+pub struct Round {
+    pub record: RoundRecord,
+    pub queries: Vec<Query>,
+}
+
+/// Round k's queries as written in `rounds/k/queries.parquet`.
+pub fn round_queries(dataset: &Path, k: u32) -> Result<Vec<Query>, RoundError> {
+    let ds = Dataset::open(dataset)?;
+    let ids = ds.episode_ids()?.into_iter().collect();
+    Ok(read_queries(
+        &round_dir(dataset, k).join(QUERIES_FILE),
+        &ds,
+        &ids,
+    )?)
+}
+
 /// Rounds in the background, one at a time, while the server keeps answering: it
 /// starts round k + 1 once `every` more answers have come in since round k's, on a
 /// thread of its own with a rayon pool of `threads` (fewer than the cores, so that
 /// one stays with the server).
 pub struct Runner {
     start: std::sync::mpsc::Sender<(u32, u64)>,
-    done: std::sync::mpsc::Receiver<Result<RoundRecord, String>>,
+    done: std::sync::mpsc::Receiver<Result<Round, String>>,
     training: Option<u32>,
     next: u32,
     every: u64,
@@ -325,9 +350,13 @@ impl Runner {
         std::thread::spawn(move || {
             for (k, at) in start_rx {
                 // A panic in a round is that round's failure, not the end of all rounds.
-                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    pool.install(|| run_round(&dataset, k, at, &cfg))
-                }))
+                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(
+                    || -> Result<Round, RoundError> {
+                        let record = pool.install(|| run_round(&dataset, k, at, &cfg))?;
+                        let queries = round_queries(&dataset, k)?;
+                        Ok(Round { record, queries })
+                    },
+                ))
                 .unwrap_or_else(|_| {
                     Err(RoundError::Data(DataError::new(
                         round_dir(&dataset, k),
@@ -369,7 +398,7 @@ impl Runner {
     }
 
     /// A round that finished since the last call (its record, or why it failed).
-    pub fn finished(&mut self) -> Option<Result<RoundRecord, String>> {
+    pub fn finished(&mut self) -> Option<Result<Round, String>> {
         let r = match self.done.try_recv() {
             Ok(r) => r,
             Err(std::sync::mpsc::TryRecvError::Empty) => return None,

@@ -9,6 +9,7 @@ use super::{now_ms, team, Access, App, Mode, Progress, Query, Single};
 use crate::data::annotations::{Answer, Choice};
 
 const PAGE: &str = include_str!("page.html");
+const STATUS_PAGE: &str = include_str!("status.html");
 
 /// A refused credential or Host closes its connection: a client without access
 /// cannot hold one of the server's connection slots by asking again and again.
@@ -44,11 +45,19 @@ pub(super) fn route(app: &App, req: &Request) -> Response {
         },
         ("POST", "/api/answer", Mode::Team(t)) => {
             match json_body(req).and_then(|()| team::who(req, owner)) {
-                Ok(name) => team::answer(app, t, &name, req),
+                Ok(name) => team::answer(t, &name, req),
                 Err(refused) => refused,
             }
         }
-        (_, "/" | "/api/next" | "/api/answer", _) => Response::error(405, "method not allowed"),
+        ("GET", "/status", Mode::Team(_)) => Response::html(STATUS_PAGE),
+        ("GET", "/api/status", Mode::Team(t)) => team::status(t),
+        ("GET", "/status" | "/api/status", Mode::Single(_)) => Response::error(
+            404,
+            "the status page is a team server's: leave out --annotator",
+        ),
+        (_, "/" | "/api/next" | "/api/answer" | "/status" | "/api/status", _) => {
+            Response::error(405, "method not allowed")
+        }
         _ => Response::error(404, "not found"),
     }
 }

@@ -14,29 +14,81 @@ use std::time::Instant;
 use serde_json::{json, Value};
 
 use super::assign::{Assigner, Item, Next, Refusal};
-use super::journals::Journals;
+use super::journals::{GetError, Journals};
+use super::rounds::{self, RoundConfig, Runner};
 use super::server::{Request, Response};
 use super::{all_answers, clock_ms, now_ms, App, Query, Result};
 use crate::data::annotations::{check_annotator, Answer, Choice, ANNOTATIONS_DIR};
+use crate::data::gold::GoldSet;
+use crate::data::quality::QualityReport;
 use crate::rng::Rng;
 
 /// How long the page waits before asking again when every pair left is held by
 /// someone else.
 pub const WAIT_MS: u64 = 3000;
+/// Round k's pairs are numbered `k · ROUND_IDS + pair` in the journals, `pair`
+/// being the row's id in `rounds/k/queries.parquet`.
+pub const ROUND_IDS: u32 = 1_000_000;
+/// The status page's window for the answer rate.
+const RATE_WINDOW_MS: i64 = 5 * 60 * 1000;
 
-pub struct Team {
-    dir: PathBuf,
-    overlap: usize,
-    journals: Journals,
-    /// Short critical sections only: the journal's fsync happens outside it.
-    assigner: Mutex<Assigner>,
-    tickets: Vec<u32>,
-    by_ticket: HashMap<u32, usize>,
-    /// The assigner's clock (leases): monotonic, unlike the wall clock.
-    start: Instant,
+/// How a team session asks: the pairs, the gold pairs and their share, K, the
+/// leases, and the active loop.
+pub struct Setup<'a> {
+    pub queries: &'a [Query],
+    pub gold: Option<(&'a GoldSet, f64)>,
+    pub overlap: usize,
+    pub lease_ms: u64,
+    pub seed: u64,
+    pub active: Option<Active>,
 }
 
-/// One ticket per query, from stream 3 of the seed (0 draws the pairs), distinct.
+/// `--active`: a round every `every` answers, trained on `threads` threads.
+pub struct Active {
+    pub every: u64,
+    pub rounds: RoundConfig,
+    pub threads: usize,
+}
+
+pub struct Team {
+    dataset: PathBuf,
+    overlap: usize,
+    gold_share: Option<(usize, f64)>,
+    journals: Journals,
+    /// Short critical sections only: the journal's fsync happens outside it.
+    state: Mutex<State>,
+    /// The assigner's clock (leases): monotonic, unlike the wall clock.
+    start: Instant,
+    /// The status page's reading of the journals, kept until an answer comes in.
+    quality: Mutex<Option<(u64, Quality)>>,
+}
+
+struct State {
+    assigner: Assigner,
+    seed: u64,
+    tickets: Vec<u32>,
+    by_ticket: HashMap<u32, usize>,
+    rounds: Option<Rounds>,
+}
+
+struct Rounds {
+    runner: Runner,
+    every: u64,
+    done: Vec<Value>,
+    error: Option<String>,
+    since: Option<Instant>,
+}
+
+#[derive(Clone)]
+struct Quality {
+    report: QualityReport,
+    /// Every answer's time (gold included), and each person's last.
+    times: Vec<i64>,
+    last: HashMap<String, i64>,
+}
+
+/// One ticket per item, from stream 3 of the seed (0 draws the pairs), distinct; the
+/// first n of n + m are the n, so a refill keeps every ticket handed out.
 fn tickets(n: usize, seed: u64) -> Vec<u32> {
     let mut rng = Rng::stream(seed, 3);
     let mut seen = HashSet::new();
@@ -51,61 +103,174 @@ fn tickets(n: usize, seed: u64) -> Vec<u32> {
     out
 }
 
+fn round_items(k: u32, queries: &[Query]) -> Vec<Item> {
+    queries
+        .iter()
+        .map(|q| Item {
+            id: k * ROUND_IDS + q.id,
+            a: q.a,
+            b: q.b,
+            gold: false,
+        })
+        .collect()
+}
+
+impl State {
+    fn retick(&mut self) {
+        let n = self.assigner.items().len();
+        if n > self.tickets.len() {
+            self.tickets = tickets(n, self.seed);
+            self.by_ticket = self
+                .tickets
+                .iter()
+                .enumerate()
+                .map(|(i, &t)| (t, i))
+                .collect();
+        }
+    }
+
+    /// Takes in a round that finished: its pairs join the list, the ones nobody
+    /// started are retired.
+    fn poll_rounds(&mut self, now: u64) {
+        let Some(r) = self.rounds.as_mut() else {
+            return;
+        };
+        while let Some(done) = r.runner.finished() {
+            let seconds = r.since.take().map_or(0.0, |t| t.elapsed().as_secs_f64());
+            match done {
+                Ok(round) => {
+                    let rec = &round.record;
+                    let added = self
+                        .assigner
+                        .refill(&round_items(rec.k, &round.queries), now);
+                    eprintln!(
+                        "round {}: trained on {} labels in {seconds:.0} s; {added} new pairs asked",
+                        rec.k, rec.labels
+                    );
+                    r.done.push(json!({
+                        "k": rec.k, "labels": rec.labels, "queries": rec.queries,
+                        "added": added, "seconds": rec.seconds,
+                        "started_at": rec.started_at,
+                    }));
+                    r.error = None;
+                }
+                Err(e) => {
+                    eprintln!("a round failed: {e}");
+                    r.error = Some(e);
+                }
+            }
+        }
+        self.retick();
+    }
+
+    /// Starts the next round when it is due.
+    fn count(&mut self) {
+        let answers = self.assigner.total_answered();
+        if let Some(r) = self.rounds.as_mut() {
+            if let Some(k) = r.runner.answered(answers) {
+                eprintln!("round {k}: training on the labels of {answers} answers");
+                r.since = Some(Instant::now());
+            }
+        }
+    }
+}
+
 impl Team {
     /// Lock the dataset's team (one team server per dataset) and rebuild who has
-    /// answered what from every journal, so a restart, even after a SIGKILL, resumes
-    /// each queue.
-    pub fn open(
-        dir: &Path,
-        queries: &[Query],
-        overlap: usize,
-        lease_ms: u64,
-        seed: u64,
-    ) -> Result<Team> {
+    /// answered what from every journal and the rounds on disk, so a restart, even
+    /// after a SIGKILL, resumes each queue.
+    pub fn open(dir: &Path, setup: Setup) -> Result<Team> {
         let journals = Journals::open(dir)?;
-        let items = queries
+        let mut items: Vec<Item> = setup
+            .queries
             .iter()
             .map(|q| Item {
                 id: q.id,
                 a: q.a,
                 b: q.b,
+                gold: false,
             })
             .collect();
-        let mut assigner = Assigner::new(items, overlap, lease_ms);
+        if let Some((gold, _)) = setup.gold {
+            items.extend(gold.pairs.iter().map(|g| Item {
+                id: g.id,
+                a: g.a,
+                b: g.b,
+                gold: true,
+            }));
+        }
+        let share = setup.gold.map_or(0.0, |(_, f)| f);
+        let mut assigner =
+            Assigner::new(items, setup.overlap, setup.lease_ms).with_gold_share(share);
         for (name, a) in all_answers(dir)? {
             assigner.record(&name, a.a, a.b);
         }
-        let tickets = tickets(queries.len(), seed);
-        let by_ticket = tickets.iter().enumerate().map(|(i, &t)| (t, i)).collect();
+        let rounds = match setup.active {
+            None => None,
+            Some(active) => {
+                for done in rounds::completed(dir)? {
+                    let queries = rounds::round_queries(dir, done.k)?;
+                    assigner.rebuild_refill(&round_items(done.k, &queries));
+                }
+                Some(Rounds {
+                    runner: Runner::spawn(
+                        dir.to_path_buf(),
+                        active.rounds,
+                        active.every,
+                        active.threads,
+                    )?,
+                    every: active.every,
+                    done: Vec::new(),
+                    error: None,
+                    since: None,
+                })
+            }
+        };
+        let mut state = State {
+            assigner,
+            seed: setup.seed,
+            tickets: Vec::new(),
+            by_ticket: HashMap::new(),
+            rounds,
+        };
+        state.retick();
+        // A restart past a round's due count starts it now.
+        state.count();
         Ok(Team {
-            dir: dir.join(ANNOTATIONS_DIR),
-            overlap,
+            dataset: dir.to_path_buf(),
+            overlap: setup.overlap,
+            gold_share: setup.gold.map(|(g, f)| (g.pairs.len(), f)),
             journals,
-            assigner: Mutex::new(assigner),
-            tickets,
-            by_ticket,
+            state: Mutex::new(state),
             start: Instant::now(),
+            quality: Mutex::new(None),
         })
     }
 
     pub fn dir(&self) -> PathBuf {
-        self.dir.clone()
+        self.dataset.join(ANNOTATIONS_DIR)
     }
 
     pub fn overlap(&self) -> usize {
         self.overlap
     }
 
+    /// The list's pairs (gold and retired ones left out).
+    pub fn pairs(&self) -> usize {
+        self.lock().assigner.counts(clock_ms(self.start)).pairs
+    }
+
     pub fn total_answered(&self) -> usize {
-        self.lock().total_answered() as usize
+        self.lock().assigner.total_answered() as usize
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Assigner> {
-        self.assigner.lock().unwrap_or_else(|e| e.into_inner())
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    fn progress(&self, a: &Assigner, name: &str) -> Value {
-        json!({ "answered": a.answered_by(name), "total": a.items().len() })
+    fn progress(st: &State, name: &str) -> Value {
+        let (answered, total) = st.assigner.progress(name);
+        json!({ "answered": answered, "total": total })
     }
 }
 
@@ -132,14 +297,11 @@ fn journal(
     team: &Team,
     name: &str,
 ) -> std::result::Result<std::sync::Arc<super::journals::Held>, Response> {
-    team.journals.get(name).map_err(|e| {
-        let msg = e.to_string();
-        // journals.rs words a held lock this way; anything else is the disk's fault.
-        if msg.contains("one server per annotator") {
+    team.journals.get(name).map_err(|e| match e {
+        GetError::Held(_) => {
             Response::error(409, &format!("{name} is labelling on another server"))
-        } else {
-            Response::error(500, &format!("cannot open the journal: {msg}"))
         }
+        GetError::Data(e) => Response::error(500, &format!("cannot open the journal: {e}")),
     })
 }
 
@@ -149,10 +311,11 @@ pub(super) fn next(app: &App, team: &Team, name: &str) -> Response {
     if let Err(refused) = journal(team, name) {
         return refused;
     }
-    let mut a = team.lock();
-    let step = a.next(name, clock_ms(team.start));
-    let progress = team.progress(&a, name);
-    drop(a);
+    let now = clock_ms(team.start);
+    let mut st = team.lock();
+    st.poll_rounds(now);
+    let step = st.assigner.next(name, now);
+    let progress = Team::progress(&st, name);
     let i = match step {
         Next::Ask(i) => i,
         Next::Wait => {
@@ -163,9 +326,17 @@ pub(super) fn next(app: &App, team: &Team, name: &str) -> Response {
         }
         Next::Done => return Response::json(200, &json!({ "done": true, "progress": progress })),
     };
-    let q = app.queries[i];
+    let it = st.assigner.items()[i];
+    let ticket = st.tickets[i];
+    drop(st);
+    let q = Query {
+        id: it.id,
+        a: it.a,
+        b: it.b,
+    };
+    // A gold pair is sent exactly like any other.
     let mut v = super::routes::pair_json(app, &q, name, progress);
-    v["query"] = json!(team.tickets[i]);
+    v["query"] = json!(ticket);
     v["team"] = json!(true);
     Response::json(200, &v)
 }
@@ -186,12 +357,12 @@ struct AnswerBody {
     shown_at_ms: Option<i64>,
 }
 
-pub(super) fn answer(app: &App, team: &Team, name: &str, req: &Request) -> Response {
+pub(super) fn answer(team: &Team, name: &str, req: &Request) -> Response {
     let body: AnswerBody = match serde_json::from_slice(&req.body) {
         Ok(b) => b,
         Err(e) => return Response::error(400, &format!("bad answer: {e}")),
     };
-    let Some(&i) = team.by_ticket.get(&body.query) else {
+    let Some(i) = team.lock().by_ticket.get(&body.query).copied() else {
         return Response::error(400, "no such query");
     };
     let held = match journal(team, name) {
@@ -200,13 +371,17 @@ pub(super) fn answer(app: &App, team: &Team, name: &str, req: &Request) -> Respo
     };
     // 1. Reserve under the lock: the place is held and the pair marked seen before
     // the lock is let go, so no interleaving takes a pair past K or gives it twice.
-    let reservation = match team.lock().reserve(name, i, clock_ms(team.start)) {
+    let (reservation, it) = {
+        let mut st = team.lock();
+        let r = st.assigner.reserve(name, i, clock_ms(team.start));
+        (r, st.assigner.items()[i])
+    };
+    let reservation = match reservation {
         Ok(r) => r,
         Err(Refusal::Seen) => return Response::error(409, "this pair is already answered"),
         Err(Refusal::Full) => return Response::error(409, "this pair went to someone else"),
         Err(Refusal::Unknown) => return Response::error(400, "no such query"),
     };
-    let q = app.queries[i];
     let answered_at_ms = now_ms();
     let shown_at_ms = match (body.elapsed_ms, body.shown_at_ms) {
         (Some(e), _) => answered_at_ms - e.clamp(0, answered_at_ms),
@@ -214,31 +389,119 @@ pub(super) fn answer(app: &App, team: &Team, name: &str, req: &Request) -> Respo
         (None, None) => answered_at_ms,
     };
     let record = Answer {
-        query: q.id,
-        a: q.a,
-        b: q.b,
+        query: it.id,
+        a: it.a,
+        b: it.b,
         choice: body.choice,
         annotator: name.to_string(),
         shown_at_ms,
         answered_at_ms,
-        gold: false,
+        gold: it.gold,
     };
     // 2. The fsync, outside the assigner's lock (routes run on the blocking pool).
     let stored = held.append(&record);
     // 3. Commit, or give the place back.
-    let mut a = team.lock();
+    let mut st = team.lock();
     match stored {
         Ok(line) => {
-            a.commit(reservation);
-            let progress = team.progress(&a, name);
+            st.assigner.commit(reservation);
+            st.count();
+            let progress = Team::progress(&st, name);
             Response::json(
                 200,
                 &json!({ "ok": true, "line": line, "progress": progress }),
             )
         }
         Err(e) => {
-            a.fail(reservation);
+            st.assigner.fail(reservation);
             Response::error(500, &format!("the answer was not stored: {e}"))
         }
     }
+}
+
+impl Team {
+    /// The journals read for the status page: again only when answers came in.
+    fn quality(&self, answers: u64) -> Result<Quality> {
+        let mut cache = self.quality.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((n, q)) = cache.as_ref() {
+            if *n == answers {
+                return Ok(q.clone());
+            }
+        }
+        let mut by: Vec<(String, Vec<Answer>)> = Vec::new();
+        for (name, a) in all_answers(&self.dataset)? {
+            match by.last_mut() {
+                Some((last, list)) if *last == name => list.push(a),
+                _ => by.push((name, vec![a])),
+            }
+        }
+        let gold = GoldSet::read(&self.dataset)?;
+        let times: Vec<i64> = by
+            .iter()
+            .flat_map(|(_, l)| l.iter().map(|a| a.answered_at_ms))
+            .collect();
+        let last = by
+            .iter()
+            .filter_map(|(n, l)| Some((n.clone(), l.iter().map(|a| a.answered_at_ms).max()?)))
+            .collect();
+        let q = Quality {
+            report: QualityReport::of_answers(&by, gold.as_ref()),
+            times,
+            last,
+        };
+        *cache = Some((answers, q.clone()));
+        Ok(q)
+    }
+}
+
+/// `GET /api/status`: how the list stands, each person's quality (from the
+/// journals), the rounds. Anyone with access sees everyone's rows.
+pub(super) fn status(team: &Team) -> Response {
+    let now = clock_ms(team.start);
+    let mut st = team.lock();
+    st.poll_rounds(now);
+    let counts = st.assigner.counts(now);
+    let rounds = st.rounds.as_ref().map(|r| {
+        json!({
+            "every": r.every,
+            "training": r.runner.training(),
+            "training_for_s": r.since.map(|t| t.elapsed().as_secs_f64()),
+            "completed": r.done,
+            "error": r.error,
+        })
+    });
+    drop(st);
+    // Off the lock: answers keep coming while the journals are read.
+    let quality = match team.quality(counts.answers + counts.gold_answers) {
+        Ok(q) => q,
+        Err(e) => return Response::error(500, &format!("cannot read the journals: {e}")),
+    };
+    let st = team.lock();
+    let annotators: Vec<Value> = quality
+        .report
+        .annotators
+        .iter()
+        .map(|row| {
+            let mut v = serde_json::to_value(row).expect("a quality row serialises");
+            v["holding"] = json!(st.assigner.holding(&row.annotator, now));
+            v["last_answer_at_ms"] = json!(quality.last.get(&row.annotator));
+            v
+        })
+        .collect();
+    drop(st);
+    let since = now_ms() - RATE_WINDOW_MS;
+    let recent = quality.times.iter().filter(|&&t| t >= since).count();
+    Response::json(
+        200,
+        &json!({
+            "overlap": team.overlap,
+            "pairs": counts,
+            "gold": team.gold_share.map(|(pairs, share)| json!({ "pairs": pairs, "share": share })),
+            "answers_last_5_min": recent,
+            "annotators": annotators,
+            "pairwise": quality.report.pairwise,
+            "team": quality.report.team,
+            "rounds": rounds,
+        }),
+    )
 }

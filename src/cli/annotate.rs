@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use crate::annotate::{Config, Queries, Server, DEFAULT_LEASE_MS};
+use crate::annotate::{ActiveConfig, Config, Gold, Queries, Server, DEFAULT_LEASE_MS};
 use crate::data::annotations::{merge, MinGold, DEFAULT_MIN_GOLD_ANSWERS};
 use crate::data::Dataset;
 
@@ -28,6 +28,22 @@ use crate::data::Dataset;
 /// token names them, and one URL per person is printed. --annotator NAME labels
 /// alone instead: one queue, every pair in order.
 ///
+/// Quality control: --gold 0.05 mixes gold pairs into each person's queue, 5 % of
+/// their pairs: pairs whose true returns differ clearly (picked once, kept in
+/// DIR/annotations/gold.json; with `label`, the only labelling step that reads
+/// true returns, and only to pick these). They are shown like any pair, are not
+/// held to --overlap, and are never merged as labels. Each person's gold
+/// accuracy, agreement (Cohen's κ) with the others, median answer time and
+/// tie/skip rates are on the status page, http://HOST:PORT/status (the same
+/// token), and in `mpeds inspect`.
+///
+/// People in the active loop: --active --every N retrains a reward ensemble
+/// (--ensemble K) on all the labels so far after every N answers, in the
+/// background on all cores but one, and asks next the pairs it disagrees on most
+/// (`mpeds query --strategy disagreement`); the page keeps serving the earlier
+/// pairs meanwhile. Each round's data, model and queries are kept in
+/// DIR/annotations/rounds/K/, so the session can be replayed.
+///
 /// The pairs: --pairs N distinct pairs drawn uniformly with --seed S (the same for
 /// every annotator given the same N and S, so their answers can be compared), or
 /// exactly the pairs of a --queries file (`mpeds query`), in its order.
@@ -40,6 +56,8 @@ use crate::data::Dataset;
 /// Examples:
 ///   mpeds annotate ds/spread/diversified --pairs 200 --overlap 2   # a team, each pair twice
 ///   mpeds annotate ds/tag/diversified --host 0.0.0.0 --annotators team.tsv
+///   mpeds annotate ds/spread/diversified --pairs 300 --overlap 3 --gold 0.05   # status: /status
+///   mpeds annotate ds/spread/diversified --pairs 100 --active --every 100        # the active loop
 ///   mpeds annotate ds/spread/diversified --annotator alice --pairs 200 --seed 0
 ///   mpeds annotate ds/spread/diversified --annotator bob --queries q.parquet --port 8081
 ///   mpeds annotate ds/tag/diversified --annotator carol --host 0.0.0.0 --token "$(openssl rand -hex 16)"
@@ -72,6 +90,40 @@ pub struct Args {
     /// whose token names them (instead of --token, also off the loopback).
     #[arg(long, conflicts_with_all = ["annotator", "token"], value_name = "FILE")]
     annotators: Option<PathBuf>,
+    /// Team mode: this share of each person's pairs (0–0.5) are gold pairs, whose
+    /// true returns differ clearly; their answers measure care, never become labels.
+    #[arg(long, conflicts_with = "annotator", value_name = "SHARE")]
+    gold: Option<f64>,
+    /// With --gold: how many gold pairs (each person sees each at most once).
+    #[arg(long, requires = "gold", default_value_t = 20, value_name = "N")]
+    gold_pairs: usize,
+    /// With --gold: their true returns differ by at least this many standard
+    /// deviations (1: a careful person never gets one wrong).
+    #[arg(long, requires = "gold", default_value_t = crate::data::gold::DEFAULT_MARGIN, value_name = "SD")]
+    gold_margin: f64,
+    /// Team mode: retrain a reward ensemble on the labels so far every --every
+    /// answers and ask next where it disagrees (the previous pairs are served while
+    /// it trains).
+    #[arg(long, conflicts_with_all = ["annotator", "queries"])]
+    active: bool,
+    /// With --active: answers (gold left out) between rounds.
+    #[arg(long, requires = "active", default_value_t = 200, value_name = "N")]
+    every: u64,
+    /// With --active: reward models in each round's ensemble (2 or more).
+    #[arg(long, requires = "active", default_value_t = 5, value_name = "K")]
+    ensemble: usize,
+    /// With --active: pairs each round adds (default: 2·N / overlap, enough for the
+    /// next round's answers twice over).
+    #[arg(long, requires = "active", value_name = "M")]
+    round_pairs: Option<usize>,
+    /// With --active: the reward model's update budget per round (default: the
+    /// env's, as `reward train`).
+    #[arg(long, requires = "active", value_name = "U")]
+    max_updates: Option<u64>,
+    /// With --active: draw the first --pairs where this reward model (an ensemble)
+    /// disagrees most, instead of uniformly (kept in annotations/rounds/0/).
+    #[arg(long, requires = "active", value_name = "DIR")]
+    reward_model: Option<PathBuf>,
     /// Distinct pairs to draw (default 100).
     #[arg(long, conflicts_with = "queries")]
     pairs: Option<usize>,
@@ -91,12 +143,13 @@ pub struct Args {
     #[arg(long)]
     token: Option<String>,
     /// Append the answers of every journal to pairs.parquet instead of serving.
-    #[arg(long, conflicts_with_all = ["annotator", "pairs", "queries", "token", "annotators", "overlap"])]
+    #[arg(long, conflicts_with_all = ["annotator", "pairs", "queries", "token", "annotators", "overlap", "gold", "active"])]
     merge: bool,
-    /// With --merge: leave out every annotator whose accuracy on the gold pairs is
-    /// below this (0–1), or who answered fewer than --min-gold-answers of them; says
-    /// whom and why. Needs annotations/gold.json.
-    #[arg(long, requires = "merge", value_name = "ACCURACY")]
+    /// With --merge (or --active, for each round's training): leave out every
+    /// annotator whose accuracy on the gold pairs is below this (0–1), or who
+    /// answered fewer than --min-gold-answers of them; says whom and why. Needs
+    /// annotations/gold.json.
+    #[arg(long, value_name = "ACCURACY")]
     min_gold: Option<f64>,
     /// With --min-gold: the fewest decided gold answers that judge a person.
     #[arg(long, requires = "min_gold", default_value_t = DEFAULT_MIN_GOLD_ANSWERS, value_name = "N",
@@ -113,6 +166,9 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.min_gold.is_some() && !(args.merge || args.active) {
+        anyhow::bail!("--min-gold goes with --merge or --active");
+    }
     if args.merge {
         let ds = Dataset::open(&args.dir)?;
         let bar = args.min_gold.map(|accuracy| MinGold {
@@ -164,6 +220,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         overlap: args.overlap,
         annotators,
         lease_ms: DEFAULT_LEASE_MS,
+        gold: args.gold.map(|share| Gold {
+            share,
+            pairs: args.gold_pairs,
+            margin: args.gold_margin,
+        }),
+        active: args.active.then(|| ActiveConfig {
+            every: args.every,
+            ensemble: args.ensemble,
+            round_pairs: args.round_pairs,
+            max_updates: args.max_updates,
+            min_gold: args.min_gold.map(|a| (a, args.min_gold_answers)),
+            reward_model: args.reward_model.clone(),
+        }),
     })?;
     let s = server.status();
     let Some(annotator) = args.annotator else {
@@ -177,6 +246,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let text = if args.json {
             let v = serde_json::json!({
                 "url": s.url, "urls": urls, "overlap": args.overlap,
+                "status_url": status_url(&s.url),
                 "answered": s.answered, "total": s.total,
                 "journals": s.journal.display().to_string(),
             });
@@ -199,6 +269,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     t += &format!("open {url}  ({name})\n");
                 }
             }
+            t += &format!("status page: {}\n", status_url(&s.url));
             t
         };
         let mut out = std::io::stdout().lock();
@@ -229,4 +300,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     server.run()?;
     Ok(())
+}
+
+/// The status page beside the labelling page's URL (the same token).
+fn status_url(page: &str) -> String {
+    match page.split_once('?') {
+        Some((base, query)) => format!("{base}status?{query}"),
+        None => format!("{page}status"),
+    }
 }

@@ -259,6 +259,27 @@ pub struct LeftOut {
 }
 
 /// The annotators below `bar` on the dataset's gold set, by name, with why.
+/// The lock file a merge holds while it rewrites pairs.parquet and the manifest.
+pub const MERGE_LOCK: &str = ".merge.lock";
+
+/// Waits for, then holds, the dataset's merge lock (released when the file is
+/// dropped or the process ends): a merge and an active round's snapshot of the
+/// dataset never interleave, so a snapshot never pairs one merge's pairs.parquet
+/// with another's manifest.
+pub fn merge_lock(dataset: &Path) -> Result<std::fs::File> {
+    let dir = dataset.join(ANNOTATIONS_DIR);
+    std::fs::create_dir_all(&dir).map_err(|e| DataError::new(&dir, e))?;
+    let path = dir.join(MERGE_LOCK);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| DataError::new(&path, e))?;
+    file.lock().map_err(|e| DataError::new(&path, e))?;
+    Ok(file)
+}
+
 fn below_the_bar(ds: &Dataset, bar: MinGold) -> Result<BTreeMap<String, LeftOut>> {
     let gold_path = super::gold::GoldSet::path(&ds.dir);
     if !(0.0..=1.0).contains(&bar.accuracy) {
@@ -276,6 +297,11 @@ fn below_the_bar(ds: &Dataset, bar: MinGold) -> Result<BTreeMap<String, LeftOut>
     let report = super::quality::QualityReport::of_dataset(&ds.dir)?.unwrap_or_default();
     let mut out = BTreeMap::new();
     for q in report.annotators {
+        // An empty journal (someone who opened the page and left) has nothing to
+        // leave out.
+        if q.answers == 0 {
+            continue;
+        }
         let (n, k) = (q.gold_answered, q.gold_correct);
         let reason = if n < bar.answers.max(1) {
             format!("answered {n} gold pairs, fewer than {}", bar.answers)
@@ -335,6 +361,7 @@ fn merged_keys(batches: &[RecordBatch]) -> (HashSet<LabelKey>, u32) {
 /// counted in the manifest), so merging twice adds nothing twice. Simulated pairs
 /// stay as they are; answers to gold pairs are never merged.
 pub fn merge(ds: &Dataset, args: &[String], min_gold: Option<MinGold>) -> Result<MergeSummary> {
+    let _lock = merge_lock(&ds.dir)?;
     let files = journals(&ds.dir)?;
     let annotations = ds.dir.join(ANNOTATIONS_DIR);
     if files.is_empty() {
