@@ -1,10 +1,11 @@
 //! Team mode of `mpeds annotate` under load, with a SIGKILL in the middle: 50
 //! simulated annotators, each on one keep-alive connection, answer 10,000 pairs
-//! (overlap 3) while the server is killed and restarted on the same port halfway.
-//! Afterwards every acknowledged answer must be in its journal on the line its
-//! receipt named, no pair past its overlap or twice to one person, at most the
-//! answer in flight per person stored without a receipt, and `--merge` must turn
-//! exactly the labels into pairs.parquet rows.
+//! (overlap 3, 5 % gold) while the server is killed and restarted on the same port
+//! halfway. Afterwards every acknowledged answer must be in its journal on the line
+//! its receipt named, no pair past its overlap (gold aside) or twice to one person,
+//! at most the answer in flight per person stored without a receipt, gold answers
+//! flagged, and `--merge` must turn exactly the non-gold labels into pairs.parquet
+//! rows.
 //!
 //! Latencies and throughput are printed, never asserted: speed is reported, not
 //! tested (the machine may be busy with anything else).
@@ -16,6 +17,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use mpeds::data::annotations::{journal_path, Answer, Choice};
+use mpeds::data::gold::GoldSet;
 use mpeds::data::{Dataset, PAIRS_FILE};
 use serde_json::Value;
 
@@ -35,6 +37,8 @@ const TARGET: usize = 10_000;
 const KILL_AT: usize = 5_000;
 const PAIRS: usize = 3400;
 const OVERLAP: usize = 3;
+const GOLD_SHARE: f64 = 0.05;
+const GOLD_PAIRS: usize = 20;
 /// The whole run, restart included; a hang fails here instead of stalling CI.
 const DEADLINE: Duration = Duration::from_secs(240);
 /// How long a client keeps retrying a connection that fails (the restart takes
@@ -255,7 +259,18 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
     let dir = ds.to_str().unwrap();
     let pairs = PAIRS.to_string();
     let overlap = OVERLAP.to_string();
-    let args = [dir, "--pairs", &pairs, "--overlap", &overlap];
+    let (share, gold_pairs) = (GOLD_SHARE.to_string(), GOLD_PAIRS.to_string());
+    let args = [
+        dir,
+        "--pairs",
+        &pairs,
+        "--overlap",
+        &overlap,
+        "--gold",
+        &share,
+        "--gold-pairs",
+        &gold_pairs,
+    ];
     let port = free_port();
     let server = Annotate::try_start(&args, port).expect("annotate starts");
     let begun = Instant::now();
@@ -321,6 +336,13 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
     assert!(failures.is_empty(), "clients failed: {failures:#?}");
     let (server, killed_at, restarted_in, acked_at_kill) =
         restart.unwrap_or_else(|| panic!("the run ended before the kill at {KILL_AT} answers"));
+    // The restarted server counts what the journals hold.
+    let mut conn = KeepAlive::new(port, &[]);
+    let sent = Instant::now();
+    let status = conn.request("GET", "/api/status", None).unwrap();
+    let status_ms = sent.elapsed().as_secs_f64() * 1e3;
+    assert_eq!(status.status, 200);
+    let status: Value = serde_json::from_slice(&status.body).unwrap();
     drop(server);
     let sum = |f: fn(&Client) -> usize| results.iter().map(f).sum::<usize>();
     let acked = sum(|c| c.acks.len());
@@ -330,7 +352,10 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
     // but at most one answer per person whose reply the kill cut off.
     let ids = Dataset::open(&ds).unwrap().episode_ids().unwrap();
     let queries = mpeds::annotate::draw_queries(&ids, PAIRS, 0).unwrap();
+    let gold = GoldSet::read(&ds).unwrap().expect("annotations/gold.json");
+    assert_eq!(gold.pairs.len(), GOLD_PAIRS);
     let mut per_pair: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut per_gold: HashMap<(u32, u32), usize> = HashMap::new();
     let (mut labels, mut skips, mut unreceipted) = (0usize, 0usize, 0usize);
     for c in &results {
         let rows = journal_lines(&ds, &c.name);
@@ -357,13 +382,27 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
             c.unreceipted
         );
         unreceipted += extra;
+        // The assigner hands out gold when a person's share falls behind.
+        let golds = rows.iter().filter(|r| r.gold).count();
+        assert!(
+            (golds as f64 - GOLD_SHARE * rows.len() as f64).abs() <= 2.0,
+            "{}: {golds} gold of {}",
+            c.name,
+            rows.len()
+        );
         let mut seen = HashSet::new();
         for row in &rows {
             assert_eq!(row.annotator, c.name);
-            assert!(!row.gold);
+            assert!(seen.insert(pair(row)), "{}: {:?} twice", c.name, pair(row));
+            let g = gold.get(row.a, row.b);
+            assert_eq!(row.gold, g.is_some(), "{}: {row:?}", c.name);
+            if let Some(g) = g {
+                assert_eq!((row.query, row.a, row.b), (g.id, g.a, g.b), "{row:?}");
+                *per_gold.entry(pair(row)).or_default() += 1;
+                continue;
+            }
             let q = queries[row.query as usize];
             assert_eq!((row.a, row.b), (q.a, q.b), "{}: query {}", c.name, q.id);
-            assert!(seen.insert(pair(row)), "{}: {:?} twice", c.name, pair(row));
             *per_pair.entry(pair(row)).or_default() += 1;
             match row.choice {
                 Choice::Skip => skips += 1,
@@ -391,8 +430,16 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
     let most = per_pair.values().copied().max().unwrap_or(0);
     assert!(most <= OVERLAP, "a pair answered {most} times");
     let full = per_pair.values().filter(|&&n| n == OVERLAP).count();
+    let gold_answers: usize = per_gold.values().sum();
+    let most_gold = per_gold.values().copied().max().unwrap_or(0);
+    assert!(most_gold > OVERLAP, "gold is not held to the overlap");
+    let counts = &status["pairs"];
+    assert_eq!(counts["answers"], (labels + skips) as u64, "{counts}");
+    assert_eq!(counts["gold_answers"], gold_answers as u64, "{counts}");
+    assert_eq!(counts["full"], full as u64, "{counts}");
 
-    // The merge turns exactly the labels into rows (skips are counted, not rows).
+    // The merge turns exactly the labels into rows: not the skips (counted), not
+    // the gold answers (they measure people).
     let before = Dataset::open(&ds).unwrap();
     let old_rows: usize = if before.has_pairs() {
         before
@@ -428,12 +475,12 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
     let answer = sorted(results.iter().flat_map(|c| c.answer_ms.iter().copied()));
     let next = sorted(results.iter().flat_map(|c| c.next_ms.iter().copied()));
     println!(
-        "annotate load: {CLIENTS} annotators, {acked} answers ({labels} labels, {skips} skips; \
+        "annotate load: {CLIENTS} annotators, {acked} answers ({labels} labels, {skips} skips, {gold_answers} gold; \
          {full} of {PAIRS} pairs full at overlap {OVERLAP}) in {:.1} s, {:.0} answers/s \
          excluding the restart gap; answer p50 {:.1} ms p99 {:.1} ms; next p50 {:.1} ms \
          p99 {:.1} ms; restart gap {:.2} s (kill at {acked_at_kill} answers, listening \
          again after {:.2} s); {unreceipted} stored without a receipt, {} conflicts, {} \
-         waits, {} connections, {:.1} KB per pair sent",
+         waits, {} connections, {:.1} KB per pair sent; /api/status {status_ms:.0} ms",
         (last - begun).as_secs_f64(),
         acked as f64 / busy,
         percentile(&answer, 0.5),
