@@ -475,12 +475,15 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
     let answer = sorted(results.iter().flat_map(|c| c.answer_ms.iter().copied()));
     let next = sorted(results.iter().flat_map(|c| c.next_ms.iter().copied()));
     println!(
-        "annotate load: {CLIENTS} annotators, {acked} answers ({labels} labels, {skips} skips, {gold_answers} gold; \
+        "annotate load: {CLIENTS} annotators, {acked} answers ({labels} labels, {skips} skips, {gold_answers} gold: {} of {GOLD_PAIRS} gold pairs asked, {}–{most_gold} \
+         answers each; \
          {full} of {PAIRS} pairs full at overlap {OVERLAP}) in {:.1} s, {:.0} answers/s \
          excluding the restart gap; answer p50 {:.1} ms p99 {:.1} ms; next p50 {:.1} ms \
          p99 {:.1} ms; restart gap {:.2} s (kill at {acked_at_kill} answers, listening \
          again after {:.2} s); {unreceipted} stored without a receipt, {} conflicts, {} \
          waits, {} connections, {:.1} KB per pair sent; /api/status {status_ms:.0} ms",
+        per_gold.len(),
+        per_gold.values().copied().min().unwrap_or(0),
         (last - begun).as_secs_f64(),
         acked as f64 / busy,
         percentile(&answer, 0.5),
