@@ -311,7 +311,9 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
         sh.killed_at.set(killed_at).unwrap();
         let acked_at_kill = sh.acked.load(Ordering::SeqCst);
         server.kill();
-        // The port is free once the process is gone; a retry covers a slow release.
+        // The port is free once the process is gone, but a client reconnecting in the
+        // gap can be handed it as its own source port (a TCP self-connect, which the
+        // client drops as not HTTP): retry until it is free.
         let server = loop {
             if let Some(s) = Annotate::try_start(&args, port) {
                 break s;
