@@ -476,27 +476,28 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
     let busy = (last - begun).saturating_sub(gap).as_secs_f64();
     let answer = sorted(results.iter().flat_map(|c| c.answer_ms.iter().copied()));
     let next = sorted(results.iter().flat_map(|c| c.next_ms.iter().copied()));
+    let gold_least = per_gold.values().copied().min().unwrap_or(0);
+    let kb = sum(|c| c.next_bytes) as f64 / next.len() as f64 / 1024.0;
+    let (conflicts, waits) = (sum(|c| c.conflicts), sum(|c| c.waits));
     println!(
-        "annotate load: {CLIENTS} annotators, {acked} answers ({labels} labels, {skips} skips, {gold_answers} gold: {} of {GOLD_PAIRS} gold pairs asked, {}–{most_gold} \
-         answers each; \
-         {full} of {PAIRS} pairs full at overlap {OVERLAP}) in {:.1} s, {:.0} answers/s \
-         excluding the restart gap; answer p50 {:.1} ms p99 {:.1} ms; next p50 {:.1} ms \
-         p99 {:.1} ms; restart gap {:.2} s (kill at {acked_at_kill} answers, listening \
-         again after {:.2} s); {unreceipted} stored without a receipt, {} conflicts, {} \
-         waits, {} connections, {:.1} KB per pair sent; /api/status {status_ms:.0} ms",
-        per_gold.len(),
-        per_gold.values().copied().min().unwrap_or(0),
-        (last - begun).as_secs_f64(),
+        "annotate load: {CLIENTS} annotators, {acked} answers, {:.0} answers/s; answer p50 \
+         {:.1} ms p99 {:.1} ms; next p50 {:.1} ms p99 {:.1} ms; restart gap {:.2} s\n  \
+         run {:.1} s; kill at {acked_at_kill} answers, listening again {:.2} s later; \
+         {kb:.1} KB a pair sent; /api/status {status_ms:.0} ms\n  \
+         {labels} labels, {skips} skips, {gold_answers} gold ({} of {GOLD_PAIRS} gold pairs \
+         asked, {gold_least}-{most_gold} answers each); {full} of {PAIRS} pairs full at \
+         overlap {OVERLAP}\n  \
+         {unreceipted} stored without a receipt, {conflicts} conflicts (leases the restart \
+         forgot), {waits} waits, {} connections",
         acked as f64 / busy,
         percentile(&answer, 0.5),
         percentile(&answer, 0.99),
         percentile(&next, 0.5),
         percentile(&next, 0.99),
         gap.as_secs_f64(),
+        (last - begun).as_secs_f64(),
         restarted_in.as_secs_f64(),
-        sum(|c| c.conflicts),
-        sum(|c| c.waits),
+        per_gold.len(),
         sum(|c| c.connects),
-        sum(|c| c.next_bytes) as f64 / next.len() as f64 / 1024.0,
     );
 }
