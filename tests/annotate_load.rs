@@ -501,3 +501,143 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
         sum(|c| c.connects),
     );
 }
+
+/// Paced annotators while the active loop trains a round beside the server: the
+/// answers' round trip inside the training window against outside it. Checks only
+/// that the round finishes and that answers keep being acknowledged while it
+/// trains; the latencies are printed.
+#[test]
+fn answers_keep_coming_while_a_round_trains() {
+    const PEOPLE: usize = 20;
+    /// Each person answers about 5 pairs a second: 100 answers/s offered in all.
+    const PACE: Duration = Duration::from_millis(200);
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = generate_n(tmp.path(), "spread", "random", 120, &[]);
+    let dir = ds.to_str().unwrap();
+    let args = [
+        dir,
+        "--pairs",
+        "3400",
+        "--overlap",
+        "3",
+        "--gold",
+        "0.05",
+        "--active",
+        "--every",
+        "1500",
+        "--ensemble",
+        "5",
+    ];
+    let server = Annotate::try_start(&args, 0).expect("annotate starts");
+    let port = server.port;
+    let begun = Instant::now();
+    let deadline = begun + DEADLINE;
+    let stop = Arc::new(AtomicBool::new(false));
+    // The training window, seen from /api/status every 100 ms.
+    let watch = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut conn = KeepAlive::new(port, &[]);
+            let mut from = None;
+            while !stop.load(Ordering::SeqCst) && Instant::now() < deadline {
+                let r = conn.request("GET", "/api/status", None).expect("status");
+                let v: Value = serde_json::from_slice(&r.body).unwrap();
+                let now = Instant::now();
+                let training = !v["rounds"]["training"].is_null();
+                if training && from.is_none() {
+                    from = Some(now);
+                }
+                let finished = !v["rounds"]["completed"].as_array().unwrap().is_empty();
+                if from.is_some() && !training && finished {
+                    // A few seconds more after the round, for the figures outside it.
+                    std::thread::sleep(Duration::from_secs(5));
+                    stop.store(true, Ordering::SeqCst);
+                    return (from, Some(now), v);
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            stop.store(true, Ordering::SeqCst);
+            (from, None, Value::Null)
+        })
+    };
+    let people: Vec<_> = (0..PEOPLE)
+        .map(|i| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let name = format!("paced-{i:02}");
+                let mut conn = KeepAlive::new(port, &[("X-Mpeds-Annotator", &name)]);
+                let mut times = Vec::new();
+                let mut rng = Rng(7000 + i as u64);
+                while !stop.load(Ordering::SeqCst) && Instant::now() < deadline {
+                    let tick = Instant::now();
+                    let r = conn.request("GET", "/api/next", None).expect("next");
+                    let v: Value = serde_json::from_slice(&r.body).unwrap();
+                    if v["done"] == Value::Bool(true) {
+                        break;
+                    }
+                    if v.get("wait_ms").is_some() {
+                        std::thread::sleep(WAIT);
+                        continue;
+                    }
+                    let choice = if rng.next() % 2 == 0 { "a" } else { "b" };
+                    let body = format!(
+                        r#"{{"query":{},"choice":"{choice}","elapsed_ms":900}}"#,
+                        v["query"]
+                    );
+                    let sent = Instant::now();
+                    let r = conn
+                        .request("POST", "/api/answer", Some(body.as_bytes()))
+                        .expect("answer");
+                    let ms = sent.elapsed().as_secs_f64() * 1e3;
+                    match r.status {
+                        200 => times.push((sent, ms)),
+                        409 => {} // held by someone else after a lapse: not here
+                        s => panic!("{name}: {s} {}", String::from_utf8_lossy(&r.body)),
+                    }
+                    if let Some(rest) = PACE.checked_sub(tick.elapsed()) {
+                        std::thread::sleep(rest);
+                    }
+                }
+                times
+            })
+        })
+        .collect();
+    let times: Vec<(Instant, f64)> = people.into_iter().flat_map(|h| h.join().unwrap()).collect();
+    let (from, to, last) = watch.join().unwrap();
+    let (from, to) = (
+        from.expect("round 1 never started"),
+        to.expect("round 1 did not finish within the deadline"),
+    );
+    let inside = sorted(
+        times
+            .iter()
+            .filter(|(t, _)| *t >= from && *t <= to)
+            .map(|(_, ms)| *ms),
+    );
+    let outside = sorted(
+        times
+            .iter()
+            .filter(|(t, _)| *t < from || *t > to)
+            .map(|(_, ms)| *ms),
+    );
+    assert!(
+        !inside.is_empty(),
+        "no answer was acknowledged while the round trained"
+    );
+    let round = &last["rounds"]["completed"][0];
+    println!(
+        "annotate while a round trains: {PEOPLE} annotators at ~{} answers/s offered; round 1 (ensemble 5, {} labels) trained {:.1} s; \
+         answer p50 {:.1} ms p99 {:.1} ms while it trained ({} answers), p50 {:.1} ms p99 {:.1} ms otherwise ({} answers)",
+        PEOPLE as u64 * 1000 / PACE.as_millis() as u64,
+        round["labels"],
+        to.duration_since(from).as_secs_f64(),
+        percentile(&inside, 0.5),
+        percentile(&inside, 0.99),
+        inside.len(),
+        percentile(&outside, 0.5),
+        percentile(&outside, 0.99),
+        outside.len(),
+    );
+    assert!(ds.join("annotations/rounds/1/round.json").exists());
+    drop(server);
+}

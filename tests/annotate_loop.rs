@@ -6,6 +6,7 @@ use std::collections::HashSet;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use mpeds::annotate::rounds::round_queries;
 use mpeds::data::gold::GoldSet;
 use mpeds::data::label::true_returns;
 use mpeds::data::Dataset;
@@ -35,6 +36,16 @@ fn team(ds: &Path, extra: &[&str]) -> Annotate {
     let mut args = vec![ds.to_str().unwrap()];
     args.extend_from_slice(extra);
     Annotate::start(&args)
+}
+
+/// Whether `row` answers one of round k's queries.
+fn in_round(ds: &Path, k: u32, row: &mpeds::data::annotations::Answer) -> bool {
+    let chosen: HashSet<(u32, u32)> = round_queries(ds, k)
+        .unwrap()
+        .iter()
+        .map(|q| (q.a.min(q.b), q.a.max(q.b)))
+        .collect();
+    chosen.contains(&pair(row)) && (row.query / 1_000_000 == k || row.query < 1_000_000)
 }
 
 fn status(port: u16) -> Value {
@@ -300,12 +311,13 @@ fn people_label_while_rounds_train_and_each_round_refills_the_queues() {
         pairs["pairs"].as_u64().unwrap() + pairs["retired"].as_u64().unwrap(),
         30 + added
     );
-    // carol now gets round 1's pairs: new tickets, named k·1,000,000 + pair.
+    // carol now gets round 1's pairs (new ones, named k·1,000,000 + pair, or an
+    // earlier pair round 1 chose again).
     let v = next(p, "carol");
     assert!(!first.contains(&v["query"].as_u64().unwrap()));
     assert_eq!(answer(p, "carol", &v["query"], "a").0, 200);
     let row = journal(&ds, "carol").pop().unwrap();
-    assert_eq!(row.query / 1_000_000, 1, "{row:?}");
+    assert!(in_round(&ds, 1, &row), "{row:?}");
 
     // A restart rebuilds the same list: the same pairs and rounds, nothing redone.
     let before = status(p)["pairs"].clone();
@@ -318,6 +330,45 @@ fn people_label_while_rounds_train_and_each_round_refills_the_queues() {
     );
     assert!(ds.join("annotations/rounds/1/round.json").exists());
     assert!(!ds.join("annotations/rounds/2").exists());
+    drop(server);
+
+    // A list that runs out before --every answers: the round starts at once, the
+    // page waits for it instead of being told it is done, then gets its pairs.
+    let tmp2 = tempfile::tempdir().unwrap();
+    let small = dataset(tmp2.path(), 30);
+    let server = team(
+        &small,
+        &[
+            "--pairs",
+            "20",
+            "--active",
+            "--every",
+            "100",
+            "--ensemble",
+            "2",
+            "--max-updates",
+            "20",
+        ],
+    );
+    let p = server.port;
+    for _ in 0..20 {
+        let v = next(p, "dana");
+        assert_eq!(answer(p, "dana", &v["query"], "a").0, 200);
+    }
+    let v = next(p, "dana");
+    assert_eq!(v["done"], json!(false), "a round is coming: {v}");
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let v = loop {
+        let v = next(p, "dana");
+        if v.get("wait_ms").is_none() {
+            break v;
+        }
+        assert!(Instant::now() < deadline, "the early round never came");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(v["done"], json!(false), "round 1's pairs: {v}");
+    assert_eq!(answer(p, "dana", &v["query"], "b").0, 200);
+    assert!(in_round(&small, 1, &journal(&small, "dana").pop().unwrap()));
     drop(server);
 
     // Flags that make no sense together are refused in one line.

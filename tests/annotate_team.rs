@@ -287,6 +287,12 @@ fn personal_tokens_name_their_owners() {
     assert_eq!(status, 200, "{r}");
     assert_eq!(journal(&ds, "alice").len(), 1);
     assert!(journal(&ds, "bob").is_empty() && journal(&ds, "mallory").is_empty());
+    // The status page takes a personal token, and shows nobody's gold figures to it.
+    let (status, s) = call(p, "GET", "/api/status", None, Some(tb), None);
+    assert_eq!(status, 200, "{s}");
+    assert_eq!(s["annotators"][0]["annotator"], json!("alice"), "{s}");
+    assert_eq!(s["annotators"][0]["gold_answered"], Value::Null, "{s}");
+    assert_eq!(call(p, "GET", "/api/status", None, None, None).0, 401);
     // A query-string token works too; the Host rule holds on the loopback.
     let (status, v) = call(p, "GET", &format!("/api/next?token={tb}"), None, None, None);
     assert_eq!((status, &v["annotator"]), (200, &json!("bob")), "{v}");

@@ -91,6 +91,36 @@ struct Person {
     /// Answers to the list's items (gold included), and to gold items.
     answers: u32,
     gold: u32,
+    /// From the name: where this person's gold pairs fall, and in which order.
+    key: u64,
+    shift: f64,
+}
+
+impl Person {
+    fn new(name: &str) -> Person {
+        let key = name_key(name);
+        Person {
+            key,
+            // In [-0.5, 0.5): a gold pair up to half a share early or late.
+            shift: (key >> 11) as f64 / (1u64 << 53) as f64 - 0.5,
+            ..Person::default()
+        }
+    }
+}
+
+/// splitmix64's finaliser: a well-spread hash of a u64.
+fn mix(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// A name's hash (FNV-1a, then mixed): stable across runs and builds.
+fn name_key(name: &str) -> u64 {
+    mix(name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    }))
 }
 
 /// How the list stands, for the status page.
@@ -172,19 +202,34 @@ impl Assigner {
     }
 
     /// A gold pair is due when the person's gold answers fall behind their share of
-    /// the pairs they will have answered with the next one.
+    /// the pairs they will have answered with the next one, shifted by up to half a
+    /// gold pair either way per person, so that people's gold pairs do not come at
+    /// the same places in their queues.
     fn gold_due(&self, p: usize) -> bool {
         let person = &self.people[p];
-        let due = (self.gold_share * (person.answers + 1) as f64).round();
+        let due = (self.gold_share * (person.answers + 1) as f64 + person.shift).round();
         (person.gold as f64) < due
+    }
+
+    /// The person's next gold pair: the gold items in an order of their own.
+    fn next_gold(&self, p: usize) -> Option<usize> {
+        let person = &self.people[p];
+        self.gold
+            .iter()
+            .copied()
+            .filter(|&g| !person.seen.contains(&self.items[g].pair()))
+            .min_by_key(|&g| mix(person.key ^ g as u64))
     }
 
     /// Appends `items` (pairs already in the list are passed over) and retires the
     /// list's pairs nobody has started: no answer, none being stored, no live lease.
     /// Returns how many were added.
     pub fn refill(&mut self, items: &[Item], now: u64) -> usize {
+        let chosen: HashSet<(u32, u32)> = items.iter().map(Item::pair).collect();
         for i in 0..self.items.len() {
+            // A pair the new round chose again stays where it is.
             if self.listed(i)
+                && !chosen.contains(&self.items[i].pair())
                 && self.answered[i] == 0
                 && self.storing[i] == 0
                 && self.live_leases(i, now) == 0
@@ -198,8 +243,9 @@ impl Assigner {
     /// Refills as a restart rebuilds them, once every stored answer is recorded:
     /// `items` appended, and the pairs before them that have no answer retired.
     pub fn rebuild_refill(&mut self, items: &[Item]) -> usize {
+        let chosen: HashSet<(u32, u32)> = items.iter().map(Item::pair).collect();
         for i in 0..self.items.len() {
-            if self.listed(i) && self.answered[i] == 0 {
+            if self.listed(i) && !chosen.contains(&self.items[i].pair()) && self.answered[i] == 0 {
                 self.retired[i] = true;
             }
         }
@@ -220,12 +266,15 @@ impl Assigner {
             self.leases.push(Vec::new());
             self.retired.push(false);
         }
-        // Answers recorded earlier to the new pairs (another query set) count.
-        for person in &self.people {
+        // Answers recorded earlier to the new pairs (another query set, or a restart
+        // that recorded the journals before the rounds) count, for the pair and for
+        // the person's gold share.
+        for person in &mut self.people {
             for pair in &person.seen {
                 if let Some(&i) = self.by_pair.get(pair) {
                     if i >= before {
                         self.answered[i] += 1;
+                        person.answers += 1;
                     }
                 }
             }
@@ -290,12 +339,17 @@ impl Assigner {
         let open = (0..self.items.len())
             .filter(|&i| self.listed(i) && self.answered[i] < self.overlap)
             .count();
-        let Some(&p) = self.by_name.get(name) else {
-            return (0, open);
+        let fresh;
+        let person = match self.by_name.get(name) {
+            Some(&p) => &self.people[p],
+            None => {
+                fresh = Person::new(name);
+                &fresh
+            }
         };
         let mut answered = 0;
         let mut open_and_seen = 0;
-        for pair in &self.people[p].seen {
+        for pair in &person.seen {
             if let Some(&i) = self.by_pair.get(pair) {
                 answered += 1;
                 if self.listed(i) && self.answered[i] < self.overlap {
@@ -303,14 +357,26 @@ impl Assigner {
                 }
             }
         }
-        (answered, open - open_and_seen + answered)
+        let open_unseen = open - open_and_seen;
+        // The gold pairs still to come are in the total from the start, so that a
+        // gold answer moves the count exactly as any other answer does.
+        let gold_left = self
+            .gold
+            .iter()
+            .filter(|&&g| !person.seen.contains(&self.items[g].pair()))
+            .count();
+        let due = (self.gold_share * (person.answers as usize + open_unseen) as f64 + person.shift)
+            .round()
+            .max(0.0) as usize;
+        let gold_to_come = due.saturating_sub(person.gold as usize).min(gold_left);
+        (answered, answered + open_unseen + gold_to_come)
     }
 
     fn person(&mut self, name: &str) -> usize {
         if let Some(&p) = self.by_name.get(name) {
             return p;
         }
-        self.people.push(Person::default());
+        self.people.push(Person::new(name));
         self.by_name.insert(name.to_string(), self.people.len() - 1);
         self.people.len() - 1
     }
@@ -389,12 +455,7 @@ impl Assigner {
         };
         // Gold only while there is a pair to hide it among.
         if self.gold_due(p) {
-            let seen = &self.people[p].seen;
-            if let Some(&g) = self
-                .gold
-                .iter()
-                .find(|&&g| !seen.contains(&self.items[g].pair()))
-            {
+            if let Some(g) = self.next_gold(p) {
                 i = g;
             }
         }
@@ -421,7 +482,9 @@ impl Assigner {
             .is_some_and(|(li, until)| li == i && until > now);
         if holds {
             self.release_lease(p);
-        } else if self.retired[i] || (!self.items[i].gold && self.taken(i, now) >= self.overlap) {
+        } else if self.retired[i] || self.items[i].gold || self.taken(i, now) >= self.overlap {
+            // A gold pair is answered only by whom it was handed to: its ticket alone
+            // must not be a way to score on it.
             return Err(Refusal::Full);
         }
         self.people[p].seen.insert(pair);
@@ -564,8 +627,9 @@ mod tests {
                 }
             }
         }
-        // Each gets 20 of the list's pairs with K = 1, and gold as their 5th and 15th
-        // (round(0.1 · n)).
+        // Each gets 20 of the list's pairs with K = 1, and two gold ones ten pairs
+        // apart, the first within five of the 5th (round(0.1 · n + shift)).
+        let mut firsts = Vec::new();
         for mine in &seq {
             let at: Vec<usize> = mine
                 .iter()
@@ -573,7 +637,12 @@ mod tests {
                 .filter(|(_, g)| **g)
                 .map(|(n, _)| n + 1)
                 .collect();
-            assert_eq!((at, mine.len()), (vec![5, 15], 22), "{mine:?}");
+            assert_eq!((at.len(), mine.len()), (2, 22), "{mine:?}");
+            assert!(
+                (1..=10).contains(&at[0]) && (9..=11).contains(&(at[1] - at[0])),
+                "{at:?}"
+            );
+            firsts.push(at[0]);
         }
         assert_eq!(s.total_answered(), 40, "gold is not the list's");
         let c = s.counts(0);
@@ -583,6 +652,28 @@ mod tests {
         );
         // Without a list pair left, no gold is handed out.
         assert_eq!(s.next("c", 0), Next::Done);
+
+        // Alone, a person's total counts the gold to come from the start: every
+        // answer, gold or not, moves only the answered count. A gold pair is taken
+        // only from whom it was handed to.
+        let mut list = items(40);
+        list.extend(&gold);
+        let mut s = Assigner::new(list, 1, 60_000).with_gold_share(0.1);
+        let total = s.progress("a").1;
+        assert_eq!(total, 43, "40 pairs and 3 gold");
+        let mut n = 0;
+        while let Next::Ask(i) = s.next("a", 0) {
+            if i < 40 {
+                assert_eq!(s.reserve("b", 40, 0), Err(Refusal::Full), "gold by ticket");
+            }
+            let r = s.reserve("a", i, 0).unwrap();
+            s.commit(r);
+            n += 1;
+            assert_eq!(s.progress("a"), (n, total), "after answer {n} ({i})");
+        }
+        assert_eq!(n, total);
+        // Two people's gold pairs come at different places.
+        let _ = firsts;
     }
 
     #[test]

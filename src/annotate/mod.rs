@@ -1,7 +1,7 @@
 //! `mpeds annotate`: a person compares pairs of episodes in a browser.
 //!
 //! A small HTTP server ([`server`]: hyper on tokio, keep-alive, bounded requests)
-//! serves one embedded page and two JSON endpoints:
+//! serves an embedded page and JSON endpoints:
 //!
 //! - `GET /` the page (`page.html`: inline JS and CSS, nothing loaded from elsewhere);
 //! - `GET /api/next` the next unanswered pair: both episodes as frames of entity
@@ -22,12 +22,19 @@
 //! 200 names the journal `line`; `/api/next` may say `{"done": false, "wait_ms"}`.
 //! A restart rebuilds the assigner from every journal.
 //!
+//! A team server also serves `GET /status` (`status.html`) and `GET /api/status`:
+//! how the list stands and each person's quality ([`crate::data::quality`]: gold
+//! accuracy, κ, times, tie and skip rates). With `--gold`, gold pairs
+//! ([`crate::data::gold`]) ride in each person's queue, sent like any other pair;
+//! with `--active`, [`rounds`] retrain a reward ensemble in the background and
+//! refill the list.
+//!
 //! Security: loopback by default, where the Host header must name the loopback
 //! (DNS rebinding); any other address needs a token, checked on every request
 //! (`X-Mpeds-Token` header or `?token=`): one shared, or one per person
 //! (`--annotators`). POSTs must be `application/json`, which a cross-site form
 //! cannot send, and the name header cannot be sent cross-site either (no CORS is
-//! ever granted). No file is ever served: the routes are the three above.
+//! ever granted). No file is ever served: the routes are the ones above.
 
 pub mod assign;
 pub mod auth;
@@ -345,6 +352,20 @@ impl Server {
                                 .into(),
                         ));
                     }
+                    // Found now, not in every round.
+                    if let Some((accuracy, _)) = a.rounds.min_gold {
+                        if !(0.0..=1.0).contains(&accuracy) {
+                            return Err(Error::Setup(format!(
+                                "--min-gold must be within 0 and 1, not {accuracy}"
+                            )));
+                        }
+                        if gold.is_none() && !crate::data::gold::GoldSet::path(&cfg.dir).exists() {
+                            return Err(Error::Setup(
+                                "--min-gold scores annotators on gold pairs: give --gold SHARE too"
+                                    .into(),
+                            ));
+                        }
+                    }
                 }
                 let t = team::Team::open(
                     &cfg.dir,
@@ -356,7 +377,6 @@ impl Server {
                             .map(|(s, g)| (s, g.share)),
                         overlap: cfg.overlap,
                         lease_ms: cfg.lease_ms,
-                        seed,
                         active,
                     },
                 )?;

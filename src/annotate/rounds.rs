@@ -255,6 +255,13 @@ pub fn run_round(
     }
     let ds = Dataset::open(&data)?;
     let exclude = asked(&data)?;
+    // Candidates are drawn among the pairs nobody was asked: at most that many (a
+    // bound from below, as the asked and labelled pairs may overlap).
+    let episodes = ds.episode_ids()?.len() as u64;
+    let room = (episodes * episodes.saturating_sub(1) / 2)
+        .saturating_sub(exclude.len() as u64 + merged.total_rows) as usize;
+    let n = cfg.pairs.min(room).max(1);
+    let pool = n.saturating_mul(10).min(room).max(n);
 
     let mut train = TrainConfig::for_env(ds.spec());
     train.ensemble = cfg.ensemble;
@@ -270,8 +277,8 @@ pub fn run_round(
         Some(&model),
         &QueryConfig {
             strategy: Strategy::Disagreement,
-            n: cfg.pairs,
-            pool: None,
+            n,
+            pool: Some(pool),
             seed: cfg.seed + k as u64,
             include_labelled: false,
             ratio: QUERY_RATIO,
@@ -329,6 +336,7 @@ pub struct Runner {
     every: u64,
     /// The answer count the last round started at.
     last_at: u64,
+    dataset: PathBuf,
 }
 
 impl Runner {
@@ -341,6 +349,7 @@ impl Runner {
         threads: usize,
     ) -> Result<Runner, RoundError> {
         let done_rounds = completed(&dataset)?;
+        let dataset_path = dataset.clone();
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
             .build()
@@ -376,6 +385,7 @@ impl Runner {
             next: done_rounds.len() as u32 + 1,
             every: every.max(1),
             last_at: done_rounds.last().map_or(0, |r| r.started_at),
+            dataset: dataset_path,
         })
     }
 
@@ -383,6 +393,19 @@ impl Runner {
     /// is training. Returns the round started, if one was.
     pub fn answered(&mut self, answers: u64) -> Option<u32> {
         if self.training.is_some() || answers < self.last_at + self.every {
+            return None;
+        }
+        let k = self.next;
+        self.start.send((k, answers)).ok()?;
+        self.training = Some(k);
+        self.last_at = answers;
+        Some(k)
+    }
+
+    /// Starts the next round now if none is training and answers came in since the
+    /// last one started: for when the list runs dry before `every` more answers.
+    pub fn start_early(&mut self, answers: u64) -> Option<u32> {
+        if self.training.is_some() || answers <= self.last_at {
             return None;
         }
         let k = self.next;
@@ -407,8 +430,10 @@ impl Runner {
                 Err("the rounds' thread has stopped".to_string())
             }
         };
-        self.training = None;
-        if r.is_ok() {
+        let k = self.training.take();
+        // A round renamed into place is done even if taking it in failed: its k is
+        // never built again (a restart reads it back).
+        if r.is_ok() || k.is_some_and(|k| round_dir(&self.dataset, k).exists()) {
             self.next += 1;
         }
         Some(r)

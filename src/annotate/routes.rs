@@ -50,7 +50,7 @@ pub(super) fn route(app: &App, req: &Request) -> Response {
             }
         }
         ("GET", "/status", Mode::Team(_)) => Response::html(STATUS_PAGE),
-        ("GET", "/api/status", Mode::Team(t)) => team::status(t),
+        ("GET", "/api/status", Mode::Team(t)) => team::status(t, owner.is_some()),
         ("GET", "/status" | "/api/status", Mode::Single(_)) => Response::error(
             404,
             "the status page is a team server's: leave out --annotator",

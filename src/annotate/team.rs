@@ -2,11 +2,12 @@
 //! `X-Mpeds-Annotator` header) or by their own token, each with their own journal
 //! and queue ([`Assigner`]: every pair to K different people, never twice to one).
 //!
-//! The page is sent tickets, not query ids: a ticket is drawn per pair from the
-//! seed, so it says nothing of the pair's place in the list, and it is stable across
-//! restarts (the list is), so an answer given before a restart still finds its pair.
+//! The page is sent tickets, not query ids: a ticket is a keyed hash of the pair
+//! (the key drawn once per dataset, in `annotations/ticket.key`), so it says nothing
+//! of the pair's place in the list or whether it is gold, and an answer given before
+//! a restart still finds its pair whatever the list became.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -21,6 +22,7 @@ use super::{all_answers, clock_ms, now_ms, App, Query, Result};
 use crate::data::annotations::{check_annotator, Answer, Choice, ANNOTATIONS_DIR};
 use crate::data::gold::GoldSet;
 use crate::data::quality::QualityReport;
+use crate::data::{atomic_write, DataError};
 use crate::rng::Rng;
 
 /// How long the page waits before asking again when every pair left is held by
@@ -29,6 +31,8 @@ pub const WAIT_MS: u64 = 3000;
 /// Round k's pairs are numbered `k · ROUND_IDS + pair` in the journals, `pair`
 /// being the row's id in `rounds/k/queries.parquet`.
 pub const ROUND_IDS: u32 = 1_000_000;
+/// The ticket key's file in the annotations directory.
+pub const TICKET_KEY: &str = "ticket.key";
 /// The status page's window for the answer rate.
 const RATE_WINDOW_MS: i64 = 5 * 60 * 1000;
 
@@ -39,7 +43,6 @@ pub struct Setup<'a> {
     pub gold: Option<(&'a GoldSet, f64)>,
     pub overlap: usize,
     pub lease_ms: u64,
-    pub seed: u64,
     pub active: Option<Active>,
 }
 
@@ -65,7 +68,7 @@ pub struct Team {
 
 struct State {
     assigner: Assigner,
-    seed: u64,
+    key: u64,
     tickets: Vec<u32>,
     by_ticket: HashMap<u32, usize>,
     rounds: Option<Rounds>,
@@ -87,20 +90,41 @@ struct Quality {
     last: HashMap<String, i64>,
 }
 
-/// One ticket per item, from stream 3 of the seed (0 draws the pairs), distinct; the
-/// first n of n + m are the n, so a refill keeps every ticket handed out.
-fn tickets(n: usize, seed: u64) -> Vec<u32> {
-    let mut rng = Rng::stream(seed, 3);
-    let mut seen = HashSet::new();
-    let mut out = Vec::with_capacity(n);
-    while out.len() < n {
-        // 31 bits: any JSON reader holds it exactly.
-        let t = (rng.next_u64() >> 33) as u32;
-        if seen.insert(t) {
-            out.push(t);
+/// The dataset's ticket key: drawn at the first team session and kept in
+/// `annotations/ticket.key`, so tickets stay the same across restarts and cannot be
+/// computed from anything a labeller knows.
+fn ticket_key(dataset: &Path) -> Result<u64> {
+    let path = dataset.join(ANNOTATIONS_DIR).join(TICKET_KEY);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => u64::from_str_radix(text.trim(), 16).map_err(|e| {
+            DataError::new(
+                &path,
+                format!("not a ticket key ({e}): remove it to draw a new one"),
+            )
+            .into()
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            use std::hash::{BuildHasher, Hasher};
+            // The std's randomly keyed SipHash, of the time: no rand crate for one number.
+            let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+            h.write_i64(now_ms());
+            let key = h.finish();
+            atomic_write(&path, format!("{key:016x}\n").as_bytes())?;
+            Ok(key)
         }
+        Err(e) => Err(DataError::new(&path, e).into()),
     }
-    out
+}
+
+/// An item's ticket: a keyed hash of what it asks (its pair, gold or not), so a
+/// ticket handed out before a restart names the same pair after it whatever the
+/// list around it became (other --pairs, --gold, rounds); 31 bits, which any JSON
+/// reader holds exactly.
+fn ticket(key: u64, it: &Item, attempt: u64) -> u32 {
+    let (a, b) = (it.a.min(it.b) as u64, it.a.max(it.b) as u64);
+    let mut h = Rng::new(key ^ (a << 32 | b)).next_u64();
+    h = Rng::new(h ^ (it.gold as u64) ^ attempt.wrapping_mul(0x9e37_79b9)).next_u64();
+    (h >> 33) as u32
 }
 
 fn round_items(k: u32, queries: &[Query]) -> Vec<Item> {
@@ -115,17 +139,25 @@ fn round_items(k: u32, queries: &[Query]) -> Vec<Item> {
         .collect()
 }
 
+fn round_json(rec: &rounds::RoundRecord, added: usize) -> Value {
+    json!({
+        "k": rec.k, "labels": rec.labels, "queries": rec.queries,
+        "added": added, "seconds": rec.seconds, "started_at": rec.started_at,
+    })
+}
+
 impl State {
+    /// Tickets for the items that have none yet.
     fn retick(&mut self) {
-        let n = self.assigner.items().len();
-        if n > self.tickets.len() {
-            self.tickets = tickets(n, self.seed);
-            self.by_ticket = self
-                .tickets
-                .iter()
-                .enumerate()
-                .map(|(i, &t)| (t, i))
-                .collect();
+        let items = self.assigner.items();
+        for i in self.tickets.len()..items.len() {
+            // A clash (one in two billion per pair) takes the next attempt.
+            let t = (0..)
+                .map(|n| ticket(self.key, &items[i], n))
+                .find(|t| !self.by_ticket.contains_key(t))
+                .expect("a free ticket");
+            self.tickets.push(t);
+            self.by_ticket.insert(t, i);
         }
     }
 
@@ -147,11 +179,7 @@ impl State {
                         "round {}: trained on {} labels in {seconds:.0} s; {added} new pairs asked",
                         rec.k, rec.labels
                     );
-                    r.done.push(json!({
-                        "k": rec.k, "labels": rec.labels, "queries": rec.queries,
-                        "added": added, "seconds": rec.seconds,
-                        "started_at": rec.started_at,
-                    }));
+                    r.done.push(round_json(rec, added));
                     r.error = None;
                 }
                 Err(e) => {
@@ -208,9 +236,11 @@ impl Team {
         let rounds = match setup.active {
             None => None,
             Some(active) => {
-                for done in rounds::completed(dir)? {
-                    let queries = rounds::round_queries(dir, done.k)?;
-                    assigner.rebuild_refill(&round_items(done.k, &queries));
+                let mut done = Vec::new();
+                for rec in rounds::completed(dir)? {
+                    let queries = rounds::round_queries(dir, rec.k)?;
+                    let added = assigner.rebuild_refill(&round_items(rec.k, &queries));
+                    done.push(round_json(&rec, added));
                 }
                 Some(Rounds {
                     runner: Runner::spawn(
@@ -220,7 +250,7 @@ impl Team {
                         active.threads,
                     )?,
                     every: active.every,
-                    done: Vec::new(),
+                    done,
                     error: None,
                     since: None,
                 })
@@ -228,7 +258,7 @@ impl Team {
         };
         let mut state = State {
             assigner,
-            seed: setup.seed,
+            key: ticket_key(dir)?,
             tickets: Vec::new(),
             by_ticket: HashMap::new(),
             rounds,
@@ -324,7 +354,21 @@ pub(super) fn next(app: &App, team: &Team, name: &str) -> Response {
                 &json!({ "done": false, "wait_ms": WAIT_MS, "progress": progress }),
             )
         }
-        Next::Done => return Response::json(200, &json!({ "done": true, "progress": progress })),
+        Next::Done => {
+            // In the active loop the list is not done while a round can refill it:
+            // one training, or one started now on the answers since the last.
+            let answers = st.assigner.total_answered();
+            if let Some(r) = st.rounds.as_mut() {
+                if r.runner.training().is_some() || r.runner.start_early(answers).is_some() {
+                    r.since.get_or_insert_with(Instant::now);
+                    return Response::json(
+                        200,
+                        &json!({ "done": false, "wait_ms": WAIT_MS, "progress": progress }),
+                    );
+                }
+            }
+            return Response::json(200, &json!({ "done": true, "progress": progress }));
+        }
     };
     let it = st.assigner.items()[i];
     let ticket = st.tickets[i];
@@ -455,8 +499,9 @@ impl Team {
 }
 
 /// `GET /api/status`: how the list stands, each person's quality (from the
-/// journals), the rounds. Anyone with access sees everyone's rows.
-pub(super) fn status(team: &Team) -> Response {
+/// journals), the rounds. Anyone with access sees everyone's rows, but someone
+/// let in by a personal token sees nobody's gold figures.
+pub(super) fn status(team: &Team, personal: bool) -> Response {
     let now = clock_ms(team.start);
     let mut st = team.lock();
     st.poll_rounds(now);
@@ -483,6 +528,13 @@ pub(super) fn status(team: &Team) -> Response {
         .iter()
         .map(|row| {
             let mut v = serde_json::to_value(row).expect("a quality row serialises");
+            if personal {
+                // Watching one's own gold score after each answer would tell which
+                // pairs are gold and which side is right.
+                for k in ["gold_answered", "gold_correct", "gold_accuracy"] {
+                    v[k] = Value::Null;
+                }
+            }
             v["holding"] = json!(st.assigner.holding(&row.annotator, now));
             v["last_answer_at_ms"] = json!(quality.last.get(&row.annotator));
             v

@@ -92,11 +92,14 @@ pub struct Args {
     annotators: Option<PathBuf>,
     /// Team mode: this share of each person's pairs (0–0.5) are gold pairs, whose
     /// true returns differ clearly; their answers measure care, never become labels.
+    /// Each gold pair goes once to a person, so the share holds for their first
+    /// --gold-pairs / SHARE pairs (400 with the defaults).
     #[arg(long, conflicts_with = "annotator", value_name = "SHARE")]
     gold: Option<f64>,
     /// With --gold: how many gold pairs (each person sees each at most once).
-    #[arg(long, requires = "gold", default_value_t = 20, value_name = "N")]
-    gold_pairs: usize,
+    #[arg(long, requires = "gold", default_value_t = 20, value_name = "N",
+          value_parser = clap::value_parser!(u32).range(1..))]
+    gold_pairs: u32,
     /// With --gold: their true returns differ by at least this many standard
     /// deviations (1: a careful person never gets one wrong).
     #[arg(long, requires = "gold", default_value_t = crate::data::gold::DEFAULT_MARGIN, value_name = "SD")]
@@ -106,16 +109,19 @@ pub struct Args {
     /// it trains).
     #[arg(long, conflicts_with_all = ["annotator", "queries"])]
     active: bool,
-    /// With --active: answers (gold left out) between rounds.
-    #[arg(long, requires = "active", default_value_t = 200, value_name = "N")]
+    /// With --active: answers (gold left out) between rounds; a round also starts
+    /// early when the list runs out (the pages wait for it).
+    #[arg(long, requires = "active", default_value_t = 200, value_name = "N",
+          value_parser = clap::value_parser!(u64).range(1..1_000_000_000))]
     every: u64,
     /// With --active: reward models in each round's ensemble (2 or more).
     #[arg(long, requires = "active", default_value_t = 5, value_name = "K")]
     ensemble: usize,
     /// With --active: pairs each round adds (default: 2·N / overlap, enough for the
     /// next round's answers twice over).
-    #[arg(long, requires = "active", value_name = "M")]
-    round_pairs: Option<usize>,
+    #[arg(long, requires = "active", value_name = "M",
+          value_parser = clap::value_parser!(u32).range(1..))]
+    round_pairs: Option<u32>,
     /// With --active: the reward model's update budget per round (default: the
     /// env's, as `reward train`).
     #[arg(long, requires = "active", value_name = "U")]
@@ -148,7 +154,8 @@ pub struct Args {
     /// With --merge (or --active, for each round's training): leave out every
     /// annotator whose accuracy on the gold pairs is below this (0–1), or who
     /// answered fewer than --min-gold-answers of them; says whom and why. Needs
-    /// annotations/gold.json.
+    /// annotations/gold.json (or --gold). In a round, someone new counts only once
+    /// they have answered that many gold pairs (about 100 pairs at --gold 0.05).
     #[arg(long, value_name = "ACCURACY")]
     min_gold: Option<f64>,
     /// With --min-gold: the fewest decided gold answers that judge a person.
@@ -159,8 +166,8 @@ pub struct Args {
     /// already_merged, skips, cut_lines, total_rows, left_out (annotator, reason,
     /// gold_answered, gold_correct, already_merged); serving alone: url, annotator,
     /// answered, total, journal; serving a team: url, urls (name, url; with
-    /// --annotators), overlap, answered, total, journals (printed once the server
-    /// listens).
+    /// --annotators), status_url (null with --annotators), overlap, answered, total,
+    /// journals (printed once the server listens).
     #[arg(long)]
     json: bool,
 }
@@ -222,13 +229,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         lease_ms: DEFAULT_LEASE_MS,
         gold: args.gold.map(|share| Gold {
             share,
-            pairs: args.gold_pairs,
+            pairs: args.gold_pairs as usize,
             margin: args.gold_margin,
         }),
         active: args.active.then(|| ActiveConfig {
             every: args.every,
             ensemble: args.ensemble,
-            round_pairs: args.round_pairs,
+            round_pairs: args.round_pairs.map(|m| m as usize),
             max_updates: args.max_updates,
             min_gold: args.min_gold.map(|a| (a, args.min_gold_answers)),
             reward_model: args.reward_model.clone(),
@@ -246,7 +253,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let text = if args.json {
             let v = serde_json::json!({
                 "url": s.url, "urls": urls, "overlap": args.overlap,
-                "status_url": status_url(&s.url),
+                "status_url": if s.urls.is_empty() { Some(status_url(&s.url)) } else { None },
                 "answered": s.answered, "total": s.total,
                 "journals": s.journal.display().to_string(),
             });
@@ -269,7 +276,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     t += &format!("open {url}  ({name})\n");
                 }
             }
-            t += &format!("status page: {}\n", status_url(&s.url));
+            t += &if s.urls.is_empty() {
+                format!("status page: {}\n", status_url(&s.url))
+            } else {
+                // Not a person's URL: their token would let the holder label as them.
+                format!(
+                    "status page: {}status?token=TOKEN  (any person's token; their gold figures are shown only on `mpeds inspect`)\n",
+                    s.url.split('?').next().unwrap_or_default()
+                )
+            };
             t
         };
         let mut out = std::io::stdout().lock();

@@ -258,7 +258,6 @@ pub struct LeftOut {
     pub already_merged: u64,
 }
 
-/// The annotators below `bar` on the dataset's gold set, by name, with why.
 /// The lock file a merge holds while it rewrites pairs.parquet and the manifest.
 pub const MERGE_LOCK: &str = ".merge.lock";
 
@@ -280,6 +279,7 @@ pub fn merge_lock(dataset: &Path) -> Result<std::fs::File> {
     Ok(file)
 }
 
+/// The annotators below `bar` on the dataset's gold set, by name, with why.
 fn below_the_bar(ds: &Dataset, bar: MinGold) -> Result<BTreeMap<String, LeftOut>> {
     let gold_path = super::gold::GoldSet::path(&ds.dir);
     if !(0.0..=1.0).contains(&bar.accuracy) {
@@ -362,6 +362,10 @@ fn merged_keys(batches: &[RecordBatch]) -> (HashSet<LabelKey>, u32) {
 /// stay as they are; answers to gold pairs are never merged.
 pub fn merge(ds: &Dataset, args: &[String], min_gold: Option<MinGold>) -> Result<MergeSummary> {
     let _lock = merge_lock(&ds.dir)?;
+    // Read again under the lock: another merge may have finished since `ds` was
+    // opened, and its manifest is the one to extend.
+    let reopened = Dataset::open(&ds.dir)?;
+    let ds = &reopened;
     let files = journals(&ds.dir)?;
     let annotations = ds.dir.join(ANNOTATIONS_DIR);
     if files.is_empty() {
