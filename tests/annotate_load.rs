@@ -502,22 +502,72 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
     );
 }
 
-/// Paced annotators while the active loop trains a round beside the server: the
-/// answers' round trip inside the training window against outside it. Checks only
-/// that the round finishes and that answers keep being acknowledged while it
-/// trains; the latencies are printed.
+/// One annotator answering until `stop` (or done): a pair every `pace` (zero: flat
+/// out), the round trip of each answer acknowledged, with when it was sent.
+fn answer_until(
+    port: u16,
+    name: &str,
+    seed: u64,
+    pace: Duration,
+    stop: &AtomicBool,
+    deadline: Instant,
+) -> Vec<(Instant, f64)> {
+    let mut conn = KeepAlive::new(port, &[("X-Mpeds-Annotator", name)]);
+    let mut times = Vec::new();
+    let mut rng = Rng(seed);
+    while !stop.load(Ordering::SeqCst) && Instant::now() < deadline {
+        let tick = Instant::now();
+        let r = conn.request("GET", "/api/next", None).expect("next");
+        let v: Value = serde_json::from_slice(&r.body).unwrap();
+        if v["done"] == Value::Bool(true) {
+            break;
+        }
+        if v.get("wait_ms").is_some() {
+            std::thread::sleep(WAIT);
+            continue;
+        }
+        let choice = if rng.next() % 2 == 0 { "a" } else { "b" };
+        let body = format!(
+            r#"{{"query":{},"choice":"{choice}","elapsed_ms":900}}"#,
+            v["query"]
+        );
+        let sent = Instant::now();
+        let r = conn
+            .request("POST", "/api/answer", Some(body.as_bytes()))
+            .expect("answer");
+        let ms = sent.elapsed().as_secs_f64() * 1e3;
+        match r.status {
+            200 => times.push((sent, ms)),
+            // A gold pair's hold lapsed, or the pair went to someone else: not here.
+            409 => {}
+            s => panic!("{name}: {s} {}", String::from_utf8_lossy(&r.body)),
+        }
+        if let Some(rest) = pace.checked_sub(tick.elapsed()) {
+            std::thread::sleep(rest);
+        }
+    }
+    times
+}
+
+/// Paced annotators while the active loop trains a round beside the server, and a
+/// burst of flat-out ones in the middle of the training: the answers' round trip
+/// inside the training window against outside it. Checks only that the round
+/// finishes and that answers keep being acknowledged while it trains; the
+/// latencies are printed.
 #[test]
 fn answers_keep_coming_while_a_round_trains() {
     const PEOPLE: usize = 20;
     /// Each person answers about 5 pairs a second: 100 answers/s offered in all.
     const PACE: Duration = Duration::from_millis(200);
+    const BURST: usize = 20;
+    const BURST_FOR: Duration = Duration::from_secs(2);
     let tmp = tempfile::tempdir().unwrap();
     let ds = generate_n(tmp.path(), "spread", "random", 120, &[]);
     let dir = ds.to_str().unwrap();
     let args = [
         dir,
         "--pairs",
-        "3400",
+        "5000",
         "--overlap",
         "3",
         "--gold",
@@ -530,15 +580,17 @@ fn answers_keep_coming_while_a_round_trains() {
     ];
     let server = Annotate::try_start(&args, 0).expect("annotate starts");
     let port = server.port;
-    let begun = Instant::now();
-    let deadline = begun + DEADLINE;
+    let deadline = Instant::now() + DEADLINE;
     let stop = Arc::new(AtomicBool::new(false));
-    // The training window, seen from /api/status every 100 ms.
+    let burst_stop = Arc::new(AtomicBool::new(false));
+    // The training window, seen from /api/status every 100 ms; a burst of flat-out
+    // annotators a second into it.
     let watch = {
-        let stop = stop.clone();
+        let (stop, burst_stop) = (stop.clone(), burst_stop.clone());
         std::thread::spawn(move || {
             let mut conn = KeepAlive::new(port, &[]);
-            let mut from = None;
+            let mut from: Option<Instant> = None;
+            let mut burst_window = None;
             while !stop.load(Ordering::SeqCst) && Instant::now() < deadline {
                 let r = conn.request("GET", "/api/status", None).expect("status");
                 let v: Value = serde_json::from_slice(&r.body).unwrap();
@@ -546,64 +598,63 @@ fn answers_keep_coming_while_a_round_trains() {
                 let training = !v["rounds"]["training"].is_null();
                 if training && from.is_none() {
                     from = Some(now);
+                    std::thread::sleep(Duration::from_secs(1));
+                    let began = Instant::now();
+                    let burst: Vec<_> = (0..BURST)
+                        .map(|i| {
+                            let burst_stop = burst_stop.clone();
+                            std::thread::spawn(move || {
+                                let name = format!("burst-{i:02}");
+                                answer_until(
+                                    port,
+                                    &name,
+                                    9000 + i as u64,
+                                    Duration::ZERO,
+                                    &burst_stop,
+                                    deadline,
+                                )
+                            })
+                        })
+                        .collect();
+                    std::thread::sleep(BURST_FOR);
+                    burst_stop.store(true, Ordering::SeqCst);
+                    let times: Vec<(Instant, f64)> =
+                        burst.into_iter().flat_map(|h| h.join().unwrap()).collect();
+                    burst_times(began, times);
+                    burst_window = Some((began, Instant::now()));
+                    continue;
                 }
                 let finished = !v["rounds"]["completed"].as_array().unwrap().is_empty();
                 if from.is_some() && !training && finished {
                     // A few seconds more after the round, for the figures outside it.
                     std::thread::sleep(Duration::from_secs(5));
                     stop.store(true, Ordering::SeqCst);
-                    return (from, Some(now), v);
+                    return (from, Some(now), v, burst_window);
                 }
                 std::thread::sleep(Duration::from_millis(100));
             }
             stop.store(true, Ordering::SeqCst);
-            (from, None, Value::Null)
+            (from, None, Value::Null, burst_window)
         })
     };
     let people: Vec<_> = (0..PEOPLE)
         .map(|i| {
             let stop = stop.clone();
             std::thread::spawn(move || {
-                let name = format!("paced-{i:02}");
-                let mut conn = KeepAlive::new(port, &[("X-Mpeds-Annotator", &name)]);
-                let mut times = Vec::new();
-                let mut rng = Rng(7000 + i as u64);
-                while !stop.load(Ordering::SeqCst) && Instant::now() < deadline {
-                    let tick = Instant::now();
-                    let r = conn.request("GET", "/api/next", None).expect("next");
-                    let v: Value = serde_json::from_slice(&r.body).unwrap();
-                    if v["done"] == Value::Bool(true) {
-                        break;
-                    }
-                    if v.get("wait_ms").is_some() {
-                        std::thread::sleep(WAIT);
-                        continue;
-                    }
-                    let choice = if rng.next() % 2 == 0 { "a" } else { "b" };
-                    let body = format!(
-                        r#"{{"query":{},"choice":"{choice}","elapsed_ms":900}}"#,
-                        v["query"]
-                    );
-                    let sent = Instant::now();
-                    let r = conn
-                        .request("POST", "/api/answer", Some(body.as_bytes()))
-                        .expect("answer");
-                    let ms = sent.elapsed().as_secs_f64() * 1e3;
-                    match r.status {
-                        200 => times.push((sent, ms)),
-                        409 => {} // held by someone else after a lapse: not here
-                        s => panic!("{name}: {s} {}", String::from_utf8_lossy(&r.body)),
-                    }
-                    if let Some(rest) = PACE.checked_sub(tick.elapsed()) {
-                        std::thread::sleep(rest);
-                    }
-                }
-                times
+                answer_until(
+                    port,
+                    &format!("paced-{i:02}"),
+                    7000 + i as u64,
+                    PACE,
+                    &stop,
+                    deadline,
+                )
             })
         })
         .collect();
     let times: Vec<(Instant, f64)> = people.into_iter().flat_map(|h| h.join().unwrap()).collect();
-    let (from, to, last) = watch.join().unwrap();
+    let (from, to, last, burst) = watch.join().unwrap();
+    let burst = burst.expect("the burst ran");
     let (from, to) = (
         from.expect("round 1 never started"),
         to.expect("round 1 did not finish within the deadline"),
@@ -611,15 +662,11 @@ fn answers_keep_coming_while_a_round_trains() {
     let inside = sorted(
         times
             .iter()
-            .filter(|(t, _)| *t >= from && *t <= to)
+            .filter(|(t, _)| *t >= from && *t <= to && !(*t >= burst.0 && *t <= burst.1))
             .map(|(_, ms)| *ms),
     );
-    let outside = sorted(
-        times
-            .iter()
-            .filter(|(t, _)| *t < from || *t > to)
-            .map(|(_, ms)| *ms),
-    );
+    // Before the round, not after it: the burst's answers make round 2 due at once.
+    let before = sorted(times.iter().filter(|(t, _)| *t < from).map(|(_, ms)| *ms));
     assert!(
         !inside.is_empty(),
         "no answer was acknowledged while the round trained"
@@ -627,17 +674,31 @@ fn answers_keep_coming_while_a_round_trains() {
     let round = &last["rounds"]["completed"][0];
     println!(
         "annotate while a round trains: {PEOPLE} annotators at ~{} answers/s offered; round 1 (ensemble 5, {} labels) trained {:.1} s; \
-         answer p50 {:.1} ms p99 {:.1} ms while it trained ({} answers), p50 {:.1} ms p99 {:.1} ms otherwise ({} answers)",
+         answer p50 {:.1} ms p99 {:.1} ms while it trained (the burst aside; {} answers), p50 {:.1} ms p99 {:.1} ms before it ({} answers)",
         PEOPLE as u64 * 1000 / PACE.as_millis() as u64,
         round["labels"],
         to.duration_since(from).as_secs_f64(),
         percentile(&inside, 0.5),
         percentile(&inside, 0.99),
         inside.len(),
-        percentile(&outside, 0.5),
-        percentile(&outside, 0.99),
-        outside.len(),
+        percentile(&before, 0.5),
+        percentile(&before, 0.99),
+        before.len(),
     );
     assert!(ds.join("annotations/rounds/1/round.json").exists());
     drop(server);
+}
+
+/// Prints the burst's figures (flat out while the round trains).
+fn burst_times(began: Instant, times: Vec<(Instant, f64)>) {
+    let took = began.elapsed().as_secs_f64();
+    let ms = sorted(times.iter().map(|(_, ms)| *ms));
+    assert!(!ms.is_empty(), "the burst got no answer in");
+    println!(
+        "annotate flat out while a round trains: {} answers in {took:.1} s ({:.0} answers/s); answer p50 {:.1} ms p99 {:.1} ms",
+        ms.len(),
+        ms.len() as f64 / took,
+        percentile(&ms, 0.5),
+        percentile(&ms, 0.99),
+    );
 }

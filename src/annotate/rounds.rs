@@ -392,14 +392,10 @@ impl Runner {
     /// Tells it `answers` (non-gold) are in; starts the next round when due and none
     /// is training. Returns the round started, if one was.
     pub fn answered(&mut self, answers: u64) -> Option<u32> {
-        if self.training.is_some() || answers < self.last_at + self.every {
+        if answers < self.last_at + self.every {
             return None;
         }
-        let k = self.next;
-        self.start.send((k, answers)).ok()?;
-        self.training = Some(k);
-        self.last_at = answers;
-        Some(k)
+        self.start_early(answers)
     }
 
     /// Starts the next round now if none is training and answers came in since the
