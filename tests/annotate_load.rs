@@ -551,7 +551,7 @@ fn answer_until(
 
 /// Paced annotators while the active loop trains a round beside the server, and a
 /// burst of flat-out ones in the middle of the training: the answers' round trip
-/// inside the training window against outside it. Checks only that the round
+/// inside the training window against before it. Checks only that the round
 /// finishes and that answers keep being acknowledged while it trains; the
 /// latencies are printed.
 #[test]
@@ -624,10 +624,10 @@ fn answers_keep_coming_while_a_round_trains() {
                     burst_window = Some((began, Instant::now()));
                     continue;
                 }
+                // Round 1 is done when it is listed (round 2 may be training already:
+                // the burst makes it due at once).
                 let finished = !v["rounds"]["completed"].as_array().unwrap().is_empty();
-                if from.is_some() && !training && finished {
-                    // A few seconds more after the round, for the figures outside it.
-                    std::thread::sleep(Duration::from_secs(5));
+                if from.is_some() && finished {
                     stop.store(true, Ordering::SeqCst);
                     return (from, Some(now), v, burst_window);
                 }

@@ -113,8 +113,10 @@ fn gold_pairs_ride_in_the_queues_and_judge_people_without_becoming_labels() {
     assert!(alice.iter().all(|v| keys(v) == keys(&alice[0])));
     let ja = journal(&ds, "alice");
     let gold_rows: Vec<_> = ja.iter().filter(|a| a.gold).collect();
-    // 40 pairs + gold at the 5th, 15th, 25th, 35th answer (round(0.1 · n)).
-    assert_eq!((ja.len(), gold_rows.len()), (44, 4), "{ja:?}");
+    // 40 pairs + about one gold pair in ten, where depends on the person (and on
+    // the dataset's secret key).
+    let ga = gold_rows.len();
+    assert!((3..=5).contains(&ga) && ja.len() == 40 + ga, "{ja:?}");
     for a in &gold_rows {
         let g = gold.get(a.a, a.b).expect("a gold row is a gold pair");
         assert_eq!(a.query, g.id, "a gold row names its gold id");
@@ -132,7 +134,10 @@ fn gold_pairs_ride_in_the_queues_and_judge_people_without_becoming_labels() {
             bob_gold += 1;
         }
     }
-    assert_eq!(bob_gold, 4, "bob gets the same share");
+    assert!(
+        (3..=5).contains(&bob_gold),
+        "bob gets the same share: {bob_gold}"
+    );
     // Each pair has its two answers; gold is not held to the overlap.
     let jb = journal(&ds, "bob");
     let list: HashSet<_> = ja.iter().filter(|a| !a.gold).map(pair).collect();
@@ -147,7 +152,7 @@ fn gold_pairs_ride_in_the_queues_and_judge_people_without_becoming_labels() {
     assert_eq!(s["pairs"]["pairs"], json!(40));
     assert_eq!(s["pairs"]["full"], json!(40));
     assert_eq!(s["pairs"]["answers"], json!(80));
-    assert_eq!(s["pairs"]["gold_answers"], json!(8));
+    assert_eq!(s["pairs"]["gold_answers"], json!(ga + bob_gold));
     assert_eq!(s["gold"], json!({ "pairs": 5, "share": 0.1 }));
     let row = |name: &str| {
         s["annotators"]
@@ -161,7 +166,7 @@ fn gold_pairs_ride_in_the_queues_and_judge_people_without_becoming_labels() {
     let (ra, rb) = (row("alice"), row("bob"));
     assert_eq!(
         (ra["answers"].clone(), rb["answers"].clone()),
-        (json!(44), json!(44))
+        (json!(40 + ga), json!(40 + bob_gold))
     );
     // alice said "a" on gold: right where the left one is better. A tie is wrong.
     let right = gold_rows
@@ -174,7 +179,7 @@ fn gold_pairs_ride_in_the_queues_and_judge_people_without_becoming_labels() {
         (json!(0), json!(0.0))
     );
     assert_eq!(rb["tie_rate"], json!(1.0));
-    assert_eq!(s["answers_last_5_min"], json!(88));
+    assert_eq!(s["answers_last_5_min"], json!(80 + ga + bob_gold));
     let (code, _) = call(p, "GET", "/api/status", None, None, None);
     assert_eq!(code, 200, "asked again: the cached reading");
     let (code, _) = call(p, "POST", "/api/status", None, None, Some(&json!({})));

@@ -200,7 +200,8 @@ fn names_are_checked_and_the_loopback_rules_still_apply() {
     );
     assert_eq!(raw(p, req.as_bytes()).unwrap().0, 415);
     let bad_ticket = v["query"].as_u64().unwrap() ^ 1;
-    assert_eq!(answer(p, "alice", &json!(bad_ticket), "a").0, 400);
+    // An unknown ticket is a pair no longer asked: 409, so the page moves on.
+    assert_eq!(answer(p, "alice", &json!(bad_ticket), "a").0, 409);
     assert_eq!(answer(p, "alice", &v["query"], "maybe").0, 400);
     assert!(journal(&ds, "alice").is_empty());
     // A single-annotator server labelling as bob holds bob's journal.

@@ -141,7 +141,7 @@ fn label_by_keyboard_survive_a_kill_and_resume() {
         assert!(a.shown_at_ms <= a.answered_at_ms, "{a:?}");
     }
     // Every pair shown once, in the journal's order.
-    assert_eq!(shown, (0..6).collect::<Vec<u32>>());
+    assert_eq!(shown, (0..6).collect::<Vec<u64>>());
 
     // Merged, the pairs hold exactly those answers (the skip is counted, not a row).
     let out = Command::new(BIN)

@@ -22,9 +22,9 @@ mod team_api;
 use team_api::{answer, next};
 
 /// Both people answer (by key) until both pages are done; the tickets each saw.
-fn label_together(people: &[(&Browser, &str)]) -> Vec<Vec<u32>> {
+fn label_together(people: &[(&Browser, &str)]) -> Vec<Vec<u64>> {
     let mut shown = vec![Vec::new(); people.len()];
-    let mut last: Vec<Option<u32>> = vec![None; people.len()];
+    let mut last: Vec<Option<u64>> = vec![None; people.len()];
     let mut done = vec![false; people.len()];
     while done.iter().any(|d| !d) {
         for (i, (browser, key)) in people.iter().enumerate() {

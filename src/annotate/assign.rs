@@ -97,8 +97,10 @@ struct Person {
 }
 
 impl Person {
-    fn new(name: &str) -> Person {
-        let key = name_key(name);
+    /// `secret` keys the hash, so nobody can work out (or pick a name for) where
+    /// their gold pairs fall.
+    fn new(name: &str, secret: u64) -> Person {
+        let key = mix(name_key(name) ^ secret);
         Person {
             key,
             // In [-0.5, 0.5): a gold pair up to half a share early or late.
@@ -158,6 +160,8 @@ pub struct Assigner {
     gold: Vec<usize>,
     gold_share: f64,
     retired: Vec<bool>,
+    /// Keys where each person's gold pairs fall ([`Assigner::with_secret`]).
+    secret: u64,
 }
 
 impl Assigner {
@@ -184,6 +188,7 @@ impl Assigner {
             gold,
             gold_share: 0.0,
             retired: vec![false; n],
+            secret: 0,
         };
         s.advance();
         s
@@ -193,6 +198,13 @@ impl Assigner {
     /// pairs.
     pub fn with_gold_share(mut self, share: f64) -> Assigner {
         self.gold_share = share.clamp(0.0, 1.0);
+        self
+    }
+
+    /// A secret that keys where and in which order each person's gold pairs come
+    /// (set before anyone is recorded).
+    pub fn with_secret(mut self, secret: u64) -> Assigner {
+        self.secret = secret;
         self
     }
 
@@ -256,7 +268,15 @@ impl Assigner {
         let before = self.items.len();
         for it in items {
             let it = Item { gold: false, ..*it };
-            if self.by_pair.contains_key(&it.pair()) || it.a == it.b {
+            if let Some(&i) = self.by_pair.get(&it.pair()) {
+                // Retired earlier and chosen again: asked again, where it stands.
+                if self.retired[i] && !self.items[i].gold {
+                    self.retired[i] = false;
+                    self.frontier = self.frontier.min(i);
+                }
+                continue;
+            }
+            if it.a == it.b {
                 continue;
             }
             self.by_pair.insert(it.pair(), self.items.len());
@@ -343,7 +363,7 @@ impl Assigner {
         let person = match self.by_name.get(name) {
             Some(&p) => &self.people[p],
             None => {
-                fresh = Person::new(name);
+                fresh = Person::new(name, self.secret);
                 &fresh
             }
         };
@@ -365,9 +385,17 @@ impl Assigner {
             .iter()
             .filter(|&&g| !person.seen.contains(&self.items[g].pair()))
             .count();
-        let due = (self.gold_share * (person.answers as usize + open_unseen) as f64 + person.shift)
-            .round()
-            .max(0.0) as usize;
+        // Gold answers count among the answers the share is taken of: over L list
+        // pairs, about s·L / (1 − s) gold ones come.
+        let list = person.answers.saturating_sub(person.gold) as usize + open_unseen;
+        let s = self.gold_share;
+        let due = if s > 0.0 {
+            (s / (1.0 - s) * list as f64 + person.shift)
+                .round()
+                .max(0.0) as usize
+        } else {
+            0
+        };
         let gold_to_come = due.saturating_sub(person.gold as usize).min(gold_left);
         (answered, answered + open_unseen + gold_to_come)
     }
@@ -376,7 +404,7 @@ impl Assigner {
         if let Some(&p) = self.by_name.get(name) {
             return p;
         }
-        self.people.push(Person::new(name));
+        self.people.push(Person::new(name, self.secret));
         self.by_name.insert(name.to_string(), self.people.len() - 1);
         self.people.len() - 1
     }
@@ -482,9 +510,16 @@ impl Assigner {
             .is_some_and(|(li, until)| li == i && until > now);
         if holds {
             self.release_lease(p);
-        } else if self.retired[i] || self.items[i].gold || self.taken(i, now) >= self.overlap {
-            // A gold pair is answered only by whom it was handed to: its ticket alone
-            // must not be a way to score on it.
+        } else if self.items[i].gold {
+            // A gold pair is answered only by whom it was (or now would be) handed
+            // to: its ticket alone must not be a way to score on it. A lapsed hold,
+            // or one a restart forgot, still counts.
+            let was_held = self.people[p].lease.is_some_and(|(li, _)| li == i);
+            if !(was_held || (self.gold_due(p) && self.next_gold(p) == Some(i))) {
+                return Err(Refusal::Full);
+            }
+            self.release_lease(p);
+        } else if self.retired[i] || self.taken(i, now) >= self.overlap {
             return Err(Refusal::Full);
         }
         self.people[p].seen.insert(pair);
@@ -627,9 +662,10 @@ mod tests {
                 }
             }
         }
-        // Each gets 20 of the list's pairs with K = 1, and two gold ones ten pairs
-        // apart, the first within five of the 5th (round(0.1 · n + shift)).
+        // Each gets 20 of the list's pairs with K = 1, and two or three gold ones ten
+        // pairs apart, the first among their first ten (round(0.1 · n + shift)).
         let mut firsts = Vec::new();
+        let mut golds = 0;
         for mine in &seq {
             let at: Vec<usize> = mine
                 .iter()
@@ -637,18 +673,22 @@ mod tests {
                 .filter(|(_, g)| **g)
                 .map(|(n, _)| n + 1)
                 .collect();
-            assert_eq!((at.len(), mine.len()), (2, 22), "{mine:?}");
+            assert!(
+                (2..=3).contains(&at.len()) && mine.len() == 20 + at.len(),
+                "{mine:?}"
+            );
             assert!(
                 (1..=10).contains(&at[0]) && (9..=11).contains(&(at[1] - at[0])),
                 "{at:?}"
             );
             firsts.push(at[0]);
+            golds += at.len() as u64;
         }
         assert_eq!(s.total_answered(), 40, "gold is not the list's");
         let c = s.counts(0);
         assert_eq!(
             (c.pairs, c.full, c.answers, c.gold_answers),
-            (40, 40, 40, 4)
+            (40, 40, 40, golds)
         );
         // Without a list pair left, no gold is handed out.
         assert_eq!(s.next("c", 0), Next::Done);
@@ -661,10 +701,20 @@ mod tests {
         let mut s = Assigner::new(list, 1, 60_000).with_gold_share(0.1);
         let total = s.progress("a").1;
         assert_eq!(total, 43, "40 pairs and 3 gold");
+        // Someone new whose first pair is not gold yet (a gold pair at once is due to
+        // one name in ten at this share).
+        let outsider = (0..)
+            .map(|i| format!("x{i}"))
+            .find(|n| Person::new(n, 0).shift < 0.3)
+            .unwrap();
         let mut n = 0;
         while let Next::Ask(i) = s.next("a", 0) {
             if i < 40 {
-                assert_eq!(s.reserve("b", 40, 0), Err(Refusal::Full), "gold by ticket");
+                assert_eq!(
+                    s.reserve(&outsider, 40, 0),
+                    Err(Refusal::Full),
+                    "gold by ticket"
+                );
             }
             let r = s.reserve("a", i, 0).unwrap();
             s.commit(r);
@@ -672,8 +722,34 @@ mod tests {
             assert_eq!(s.progress("a"), (n, total), "after answer {n} ({i})");
         }
         assert_eq!(n, total);
-        // Two people's gold pairs come at different places.
         let _ = firsts;
+
+        // A gold pair on show when the server restarted (its hold forgotten) is
+        // still taken from the person it is due to, and from nobody else.
+        let mut list = items(40);
+        list.extend(&gold);
+        let mut s = Assigner::new(list.clone(), 1, 60_000).with_gold_share(0.1);
+        let g = loop {
+            match s.next("a", 0) {
+                Next::Ask(i) if i >= 40 => break i,
+                Next::Ask(i) => {
+                    let r = s.reserve("a", i, 0).unwrap();
+                    s.commit(r);
+                }
+                other => panic!("{other:?}"),
+            }
+        };
+        let answered: Vec<(u32, u32)> = (0..40)
+            .filter(|&i| s.answered(i) > 0)
+            .map(|i| (list[i].a, list[i].b))
+            .collect();
+        let mut t = Assigner::new(list, 1, 60_000).with_gold_share(0.1);
+        for (a, b) in answered {
+            t.record("a", a, b);
+        }
+        assert_eq!(t.reserve(&outsider, g, 0), Err(Refusal::Full));
+        let r = t.reserve("a", g, 0).expect("the gold pair a was shown");
+        t.commit(r);
     }
 
     #[test]
@@ -707,6 +783,15 @@ mod tests {
         assert_eq!(s.next("d", 10), Next::Ask(1));
         assert_eq!(s.next("e", 10), Next::Ask(6));
         assert_eq!(s.reserve("f", 3, 10), Err(Refusal::Full), "retired");
+        // A later round choosing a retired pair again asks it again, where it stands.
+        let again = [Item {
+            id: 77,
+            a: 7,
+            b: 6,
+            gold: false,
+        }];
+        assert_eq!(s.refill(&again, 20), 0);
+        assert_eq!(s.next("f", 20), Next::Ask(3));
         // A restart rebuilds the same list from the answers.
         let mut t = Assigner::new(items(6), 2, 1_000);
         t.record("a", 0, 1);

@@ -359,7 +359,8 @@ impl Server {
                                 "--min-gold must be within 0 and 1, not {accuracy}"
                             )));
                         }
-                        if gold.is_none() && !crate::data::gold::GoldSet::path(&cfg.dir).exists() {
+                        // Without gold in the queues nobody new would ever reach the bar.
+                        if gold.is_none() {
                             return Err(Error::Setup(
                                 "--min-gold scores annotators on gold pairs: give --gold SHARE too"
                                     .into(),

@@ -193,6 +193,28 @@ fn asked(data: &Path) -> Result<Vec<(u32, u32)>, DataError> {
     Ok(pairs)
 }
 
+/// The distinct unordered pairs of `asked` and of the dataset's labelled pairs.
+fn taken_pairs(ds: &Dataset, asked: &[(u32, u32)]) -> Result<u64, DataError> {
+    use arrow::array::AsArray;
+    use arrow::datatypes::UInt32Type;
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    let mut all: std::collections::HashSet<(u32, u32)> =
+        asked.iter().map(|&(a, b)| key(a, b)).collect();
+    if ds.has_pairs() {
+        for b in ds.read_all(PAIRS_FILE)? {
+            let col = |name| {
+                b.column_by_name(name)
+                    .expect("a canonical column")
+                    .as_primitive::<UInt32Type>()
+                    .clone()
+            };
+            let (a, bb) = (col(crate::data::schema::A), col(crate::data::schema::B));
+            all.extend((0..b.num_rows()).map(|r| key(a.value(r), bb.value(r))));
+        }
+    }
+    Ok(all.len() as u64)
+}
+
 /// Removes the rows of `names` from the round's pairs.parquet: a left-out annotator's
 /// labels from an earlier merge of the served dataset, which the round must not
 /// train on either.
@@ -255,11 +277,10 @@ pub fn run_round(
     }
     let ds = Dataset::open(&data)?;
     let exclude = asked(&data)?;
-    // Candidates are drawn among the pairs nobody was asked: at most that many (a
-    // bound from below, as the asked and labelled pairs may overlap).
+    // Candidates are drawn among the pairs nobody was asked or labelled.
     let episodes = ds.episode_ids()?.len() as u64;
-    let room = (episodes * episodes.saturating_sub(1) / 2)
-        .saturating_sub(exclude.len() as u64 + merged.total_rows) as usize;
+    let taken = taken_pairs(&ds, &exclude)?;
+    let room = (episodes * episodes.saturating_sub(1) / 2).saturating_sub(taken) as usize;
     let n = cfg.pairs.min(room).max(1);
     let pool = n.saturating_mul(10).min(room).max(n);
 
@@ -336,6 +357,8 @@ pub struct Runner {
     every: u64,
     /// The answer count the last round started at.
     last_at: u64,
+    /// The last round failed.
+    failed: bool,
     dataset: PathBuf,
 }
 
@@ -385,6 +408,7 @@ impl Runner {
             next: done_rounds.len() as u32 + 1,
             every: every.max(1),
             last_at: done_rounds.last().map_or(0, |r| r.started_at),
+            failed: false,
             dataset: dataset_path,
         })
     }
@@ -401,7 +425,10 @@ impl Runner {
     /// Starts the next round now if none is training and answers came in since the
     /// last one started: for when the list runs dry before `every` more answers.
     pub fn start_early(&mut self, answers: u64) -> Option<u32> {
-        if self.training.is_some() || answers <= self.last_at {
+        // After a failure, not again until `every` more answers: a round that fails
+        // on these labels would fail again on one more.
+        let after_failure = if self.failed { self.every } else { 1 };
+        if self.training.is_some() || answers < self.last_at + after_failure {
             return None;
         }
         let k = self.next;
@@ -432,6 +459,7 @@ impl Runner {
         if r.is_ok() || k.is_some_and(|k| round_dir(&self.dataset, k).exists()) {
             self.next += 1;
         }
+        self.failed = r.is_err();
         Some(r)
     }
 }

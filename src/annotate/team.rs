@@ -69,8 +69,8 @@ pub struct Team {
 struct State {
     assigner: Assigner,
     key: u64,
-    tickets: Vec<u32>,
-    by_ticket: HashMap<u32, usize>,
+    tickets: Vec<u64>,
+    by_ticket: HashMap<u64, usize>,
     rounds: Option<Rounds>,
 }
 
@@ -118,13 +118,15 @@ fn ticket_key(dataset: &Path) -> Result<u64> {
 
 /// An item's ticket: a keyed hash of what it asks (its pair, gold or not), so a
 /// ticket handed out before a restart names the same pair after it whatever the
-/// list around it became (other --pairs, --gold, rounds); 31 bits, which any JSON
-/// reader holds exactly.
-fn ticket(key: u64, it: &Item, attempt: u64) -> u32 {
+/// list around it became (other --pairs, --gold, rounds); 53 bits, which any JSON
+/// reader (JavaScript's numbers too) holds exactly, so two pairs sharing one
+/// (resolved by list order, which a restart may change) is a one in 10⁸ event even
+/// for 100,000 pairs.
+fn ticket(key: u64, it: &Item, attempt: u64) -> u64 {
     let (a, b) = (it.a.min(it.b) as u64, it.a.max(it.b) as u64);
     let mut h = Rng::new(key ^ (a << 32 | b)).next_u64();
     h = Rng::new(h ^ (it.gold as u64) ^ attempt.wrapping_mul(0x9e37_79b9)).next_u64();
-    (h >> 33) as u32
+    h >> 11
 }
 
 fn round_items(k: u32, queries: &[Query]) -> Vec<Item> {
@@ -228,8 +230,10 @@ impl Team {
             }));
         }
         let share = setup.gold.map_or(0.0, |(_, f)| f);
-        let mut assigner =
-            Assigner::new(items, setup.overlap, setup.lease_ms).with_gold_share(share);
+        let key = ticket_key(dir)?;
+        let mut assigner = Assigner::new(items, setup.overlap, setup.lease_ms)
+            .with_gold_share(share)
+            .with_secret(Rng::new(key ^ 1).next_u64());
         for (name, a) in all_answers(dir)? {
             assigner.record(&name, a.a, a.b);
         }
@@ -258,7 +262,7 @@ impl Team {
         };
         let mut state = State {
             assigner,
-            key: ticket_key(dir)?,
+            key,
             tickets: Vec::new(),
             by_ticket: HashMap::new(),
             rounds,
@@ -389,7 +393,7 @@ pub(super) fn next(app: &App, team: &Team, name: &str) -> Response {
 #[serde(deny_unknown_fields)]
 struct AnswerBody {
     /// The ticket.
-    query: u32,
+    query: u64,
     choice: Choice,
     /// How long the pair was on show (the page's monotonic clock): the server
     /// subtracts it from its own time, so both times in the journal are the
@@ -407,7 +411,9 @@ pub(super) fn answer(team: &Team, name: &str, req: &Request) -> Response {
         Err(e) => return Response::error(400, &format!("bad answer: {e}")),
     };
     let Some(i) = team.lock().by_ticket.get(&body.query).copied() else {
-        return Response::error(400, "no such query");
+        // A 409, so the page moves on: most often a pair a restart with another
+        // --pairs took off the list while it was on show.
+        return Response::error(409, "this pair is no longer asked");
     };
     let held = match journal(team, name) {
         Ok(h) => h,
@@ -541,13 +547,19 @@ pub(super) fn status(team: &Team, personal: bool) -> Response {
         })
         .collect();
     drop(st);
+    let mut pairs = serde_json::to_value(counts).expect("counts serialise");
+    if personal {
+        // One's answer counted as the list's or as gold would tell which it was.
+        pairs["answers"] = json!(counts.answers + counts.gold_answers);
+        pairs["gold_answers"] = Value::Null;
+    }
     let since = now_ms() - RATE_WINDOW_MS;
     let recent = quality.times.iter().filter(|&&t| t >= since).count();
     Response::json(
         200,
         &json!({
             "overlap": team.overlap,
-            "pairs": counts,
+            "pairs": pairs,
             "gold": team.gold_share.map(|(pairs, share)| json!({ "pairs": pairs, "share": share })),
             "answers_last_5_min": recent,
             "annotators": annotators,

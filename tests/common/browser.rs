@@ -96,7 +96,7 @@ impl Browser {
     }
 
     /// The page's state (`data-state` of the body) and the query on show.
-    pub fn state(&self) -> (String, Option<u32>) {
+    pub fn state(&self) -> (String, Option<u64>) {
         let v = self.eval(
             "return [document.body.dataset.state, document.body.dataset.query || null, \
              document.getElementById('error').textContent];",
@@ -113,7 +113,7 @@ impl Browser {
     }
 
     /// Wait until the page shows a pair other than `previous`, or is done.
-    pub fn wait_for_pair(&self, previous: Option<u32>) -> Option<u32> {
+    pub fn wait_for_pair(&self, previous: Option<u64>) -> Option<u64> {
         let deadline = Instant::now() + Duration::from_secs(30);
         loop {
             match self.state() {
@@ -200,7 +200,7 @@ impl Browser {
 
     /// After an answer: ("ready", a pair other than `previous`), ("waiting", _) or
     /// ("done", _).
-    pub fn settle(&self, previous: Option<u32>) -> (String, Option<u32>) {
+    pub fn settle(&self, previous: Option<u64>) -> (String, Option<u64>) {
         let deadline = Instant::now() + Duration::from_secs(30);
         loop {
             let (s, q) = self.state();
