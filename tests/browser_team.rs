@@ -83,7 +83,9 @@ fn two_annotators_through_the_name_page() {
             "never twice"
         );
         if overlap == 1 {
-            assert_eq!((pa.len(), pb.len()), (2, 2), "{shown:?}");
+            // Split between them: who gets more depends on whose page asks first.
+            assert_eq!(pa.len() + pb.len(), 4, "{shown:?}");
+            assert!(!pa.is_empty() && !pb.is_empty(), "{shown:?}");
             assert!(
                 pa.iter().all(|p| !pb.contains(p)),
                 "disjoint: {pa:?} {pb:?}"
