@@ -8,7 +8,11 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use mpeds::data::annotations::{journal_path, read_journal};
+use mpeds::annotate::{draw_queries, now_ms};
+use mpeds::data::annotations::{journal_path, read_journal, Answer, Choice, Journal};
+use mpeds::data::gold::GoldSet;
+use mpeds::data::label::true_returns;
+use mpeds::data::Dataset;
 use serde_json::json;
 
 #[path = "common/annotate.rs"]
@@ -19,7 +23,7 @@ mod browser;
 use browser::{browser_tools, Browser};
 #[path = "common/team.rs"]
 mod team_api;
-use team_api::{answer, next};
+use team_api::next;
 
 /// Both people answer (by key) until both pages are done; the tickets each saw.
 fn label_together(people: &[(&Browser, &str)]) -> Vec<Vec<u64>> {
@@ -104,7 +108,7 @@ fn the_status_page_shows_each_persons_quality() {
     let (chromium, chromedriver) = browser_tools().unwrap_or_else(|why| panic!("{why}"));
     let tmp = tempfile::tempdir().unwrap();
     let ds = generate(tmp.path(), "spread", "random", &[]);
-    let server = Annotate::start(&[
+    let args = [
         ds.to_str().unwrap(),
         "--pairs",
         "60",
@@ -112,29 +116,14 @@ fn the_status_page_shows_each_persons_quality() {
         "2",
         "--gold",
         "0.1",
-    ]);
+    ];
+    // The first start picks the gold pairs; then a session as four people left it
+    // goes straight into their journals, so the page shows careful and careless
+    // people: ana and ben answer by the true returns, chloe ties a lot, dev guesses.
+    drop(Annotate::start(&args));
+    write_session(&ds);
+    let server = Annotate::start(&args);
     let p = server.port;
-    // Four people, answered through the API: two say "a" mostly, one ties a lot,
-    // one skips now and then; all stop part-way.
-    let people = [("ana", 30), ("ben", 26), ("chloe", 22), ("dev", 14)];
-    let style = |who: &str, n: usize| match (who, n % 5) {
-        ("chloe", 0 | 1) => "tie",
-        ("dev", 0) => "skip",
-        (_, 3) => "b",
-        _ => "a",
-    };
-    for round in 0..30 {
-        for (who, stop) in people {
-            if round >= stop {
-                continue;
-            }
-            let v = next(p, who);
-            if v["done"] == json!(true) || v.get("wait_ms").is_some() {
-                continue;
-            }
-            assert_eq!(answer(p, who, &v["query"], style(who, round)).0, 200);
-        }
-    }
     // dev holds a pair: the dot on their row.
     assert_eq!(next(p, "dev")["done"], json!(false));
     let browser = Browser::start(&chromium, &chromedriver);
@@ -155,12 +144,83 @@ fn the_status_page_shows_each_persons_quality() {
     assert_eq!(rows, 4);
     let text = browser.eval("return document.body.innerText;");
     let text = text.as_str().unwrap();
-    for needle in ["ana", "dev", "Fleiss", "gold answers"] {
+    for needle in ["ana", "dev", "Fleiss", "of them gold"] {
         assert!(text.contains(needle), "{needle} not on the page: {text}");
     }
     if std::env::var_os("MPEDS_SCREENSHOT").is_some() {
         let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/annotate-status.png");
         std::fs::write(&out, browser.screenshot_png()).unwrap();
         println!("screenshot written to {}", out.display());
+    }
+}
+
+/// Journals of a session on `ds` (60 pairs drawn with seed 0, overlap 2, its
+/// gold.json): ana and ben share the first 30 pairs, chloe and dev the next ones;
+/// about one pair in ten is gold.
+fn write_session(ds: &Path) {
+    let dataset = Dataset::open(ds).unwrap();
+    let ids = dataset.episode_ids().unwrap();
+    let (rid, ret, _) = true_returns(&dataset).unwrap();
+    let value = |e: u32| ret[rid.iter().position(|&i| i == e).unwrap()];
+    let queries = draw_queries(&ids, 60, 0).unwrap();
+    let gold = GoldSet::read(ds).unwrap().expect("gold.json");
+    let start = now_ms() - 5 * 60 * 1000;
+    // (name, the list's pairs, seconds per answer)
+    let people = [
+        ("ana", 0..30, 6.5),
+        ("ben", 0..26, 4.0),
+        ("chloe", 30..52, 2.5),
+        ("dev", 30..44, 1.2),
+    ];
+    for (who, range, secs) in people {
+        let mut journal = Journal::open(ds, who).unwrap();
+        let mut t = start;
+        let mut n = 0u64;
+        let mut shown = Vec::new();
+        for (k, i) in range.enumerate() {
+            if k % 9 == 4 && (k / 9) < gold.pairs.len() {
+                let g = gold.pairs[k / 9];
+                shown.push((g.id, g.a, g.b, true));
+            }
+            let q = queries[i];
+            shown.push((q.id, q.a, q.b, false));
+        }
+        for (id, a, b, is_gold) in shown {
+            n += 1;
+            let better = if value(a) >= value(b) {
+                Choice::A
+            } else {
+                Choice::B
+            };
+            let worse = if better == Choice::A {
+                Choice::B
+            } else {
+                Choice::A
+            };
+            let choice = match who {
+                // Gold: dev misses every other one; the others are careful there.
+                "dev" if is_gold && n % 2 == 1 => worse,
+                _ if is_gold => better,
+                "chloe" if n % 5 < 2 => Choice::Tie,
+                "dev" if n % 6 == 0 => Choice::Skip,
+                "dev" if n % 2 == 0 => worse,
+                "ben" if n % 7 == 3 => worse,
+                _ => better,
+            };
+            let took = (secs * 1000.0 * (0.6 + 0.8 * ((n * 37 % 11) as f64 / 10.0))) as i64;
+            journal
+                .append(&Answer {
+                    query: id,
+                    a,
+                    b,
+                    choice,
+                    annotator: who.to_string(),
+                    shown_at_ms: t,
+                    answered_at_ms: t + took,
+                    gold: is_gold,
+                })
+                .unwrap();
+            t += took + 400;
+        }
     }
 }
