@@ -16,6 +16,12 @@ pub enum Normalize {
 
 named_enum!(Normalize, "normalisation": Zscore = "zscore", Range = "range");
 
+/// A pair of episodes without its order: (smaller, larger), how a pair is keyed
+/// wherever (a, b) and (b, a) are the same comparison.
+pub fn unordered(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
 /// The normalised returns; a constant set of returns maps to all zeros (no preference).
 pub fn normalize(returns: &[f32], how: Normalize) -> Vec<f64> {
     let n = returns.len().max(1) as f64;

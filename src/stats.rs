@@ -171,6 +171,15 @@ pub fn iqm(xs: &[f64]) -> f64 {
     trim_mean(xs, 0.25)
 }
 
+/// The median (the mean of the middle two for an even count); None when empty.
+pub fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(quantile_sorted(&v, 0.5))
+}
+
 /// The `q` quantile of sorted `v` by linear interpolation (numpy's default).
 fn quantile_sorted(v: &[f64], q: f64) -> f64 {
     if v.is_empty() {
@@ -267,6 +276,13 @@ pub fn fleiss_kappa<const K: usize>(counts: &[[u64; K]]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_of_even_and_odd_counts() {
+        assert_eq!(median(vec![4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(vec![]), None);
+    }
 
     #[test]
     fn spearman_handles_ties_and_monotone_maps() {

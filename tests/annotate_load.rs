@@ -32,6 +32,10 @@ use annotate::{free_port, generate_n, Annotate};
 mod http;
 use http::{KeepAlive, Reply};
 
+#[path = "common/team.rs"]
+mod team_api;
+use team_api::pair;
+
 const CLIENTS: usize = 50;
 const TARGET: usize = 10_000;
 const KILL_AT: usize = 5_000;
@@ -230,10 +234,6 @@ fn sorted(v: impl Iterator<Item = f64>) -> Vec<f64> {
     v
 }
 
-fn pair(a: &Answer) -> (u32, u32) {
-    (a.a.min(a.b), a.a.max(a.b))
-}
-
 /// Every line of a journal, each parsed on its own: a cut or garbled line anywhere
 /// (the kill hit an append) fails here.
 fn journal_lines(ds: &Path, name: &str) -> Vec<Answer> {
@@ -384,10 +384,12 @@ fn fifty_annotators_through_a_kill_and_restart_lose_and_double_nothing() {
             c.unreceipted
         );
         unreceipted += extra;
-        // The assigner hands out gold when a person's share falls behind.
+        // The assigner hands out gold when a person's share falls behind, each gold
+        // pair once to a person.
         let golds = rows.iter().filter(|r| r.gold).count();
+        let share = (GOLD_SHARE * rows.len() as f64).min(GOLD_PAIRS as f64);
         assert!(
-            (golds as f64 - GOLD_SHARE * rows.len() as f64).abs() <= 2.0,
+            (golds as f64 - share).abs() <= 2.0,
             "{}: {golds} gold of {}",
             c.name,
             rows.len()

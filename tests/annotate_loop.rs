@@ -18,10 +18,9 @@ use common::{fails, json as last_json, mpeds, ok};
 
 #[path = "common/annotate.rs"]
 mod annotate;
-use annotate::Annotate;
 #[path = "common/team.rs"]
 mod team_api;
-use team_api::{answer, call, journal, next, pair};
+use team_api::{answer, call, journal, next, pair, team};
 
 fn dataset(dir: &Path, episodes: u32) -> std::path::PathBuf {
     let out = dir.join("ds");
@@ -30,12 +29,6 @@ fn dataset(dir: &Path, episodes: u32) -> std::path::PathBuf {
         .args(["--episodes", &episodes.to_string(), "--seed", "3", "-o"])
         .arg(&out));
     out
-}
-
-fn team(ds: &Path, extra: &[&str]) -> Annotate {
-    let mut args = vec![ds.to_str().unwrap()];
-    args.extend_from_slice(extra);
-    Annotate::start(&args)
 }
 
 /// Whether `row` answers one of round k's queries.
@@ -180,15 +173,15 @@ fn gold_pairs_ride_in_the_queues_and_judge_people_without_becoming_labels() {
     );
     assert_eq!(rb["tie_rate"], json!(1.0));
     assert_eq!(s["answers_last_5_min"], json!(80 + ga + bob_gold));
-    let (code, _) = call(p, "GET", "/api/status", None, None, None);
-    assert_eq!(code, 200, "asked again: the cached reading");
+    // Asked again with no answer in between: the same reading.
+    assert_eq!(status(p), s);
     let (code, _) = call(p, "POST", "/api/status", None, None, Some(&json!({})));
     assert_eq!(code, 405);
 
     // A restart with other gold settings is refused, naming the file and the
     // settings it was picked with; the same ones are taken.
     drop(server);
-    let err = fails(
+    fails(
         mpeds().arg("annotate").arg(&ds).args([
             "--pairs",
             "40",
@@ -201,7 +194,6 @@ fn gold_pairs_ride_in_the_queues_and_judge_people_without_becoming_labels() {
         ]),
         &["gold.json", "--gold-pairs 5"],
     );
-    assert!(!err.contains("panicked"));
     let again = team(&ds, &args);
     assert_eq!(next(again.port, "alice")["done"], json!(true));
     drop(again);
@@ -267,7 +259,8 @@ fn people_label_while_rounds_train_and_each_round_refills_the_queues() {
             v["query"].as_u64().unwrap()
         })
         .collect();
-    // The 20th answer started round 1; answers are still taken while it trains.
+    // The 20th answer started round 1; answers are taken meanwhile (a round this
+    // small may be over before the next request).
     let s = status(p);
     assert_eq!(s["rounds"]["every"], json!(20));
     let started = s["rounds"]["training"] == json!(1)
@@ -283,16 +276,16 @@ fn people_label_while_rounds_train_and_each_round_refills_the_queues() {
         assert!(Instant::now() < deadline, "round 1 did not finish: {s}");
         if during < 5 {
             let v = next(p, "bob");
-            assert_eq!(answer(p, "bob", &v["query"], "b").0, 200, "during training");
+            assert_eq!(answer(p, "bob", &v["query"], "b").0, 200);
             during += 1;
         }
         std::thread::sleep(Duration::from_millis(50));
     };
     let done = &s["rounds"]["completed"][0];
     assert_eq!(done["k"], json!(1));
-    // The labels in when its snapshot was taken (bob's first may be among them).
+    // The labels in when its snapshot was taken (some of bob's may be among them).
     let labels = done["labels"].as_u64().unwrap();
-    assert!((20..=21).contains(&labels), "{s}");
+    assert!((20..=20 + during).contains(&labels), "{s}");
     let round = ds.join("annotations/rounds/1");
     for f in [
         "round.json",
@@ -384,14 +377,13 @@ fn people_label_while_rounds_train_and_each_round_refills_the_queues() {
             .args(["--active", "--ensemble", "1", "--port", "0"]),
         &["--ensemble 2"],
     );
-    let out = mpeds()
-        .arg("annotate")
-        .arg(&ds)
-        .args(["--every", "5", "--port", "0"])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--active"));
+    fails(
+        mpeds()
+            .arg("annotate")
+            .arg(&ds)
+            .args(["--every", "5", "--port", "0"]),
+        &["--active"],
+    );
     fails(
         mpeds()
             .arg("annotate")

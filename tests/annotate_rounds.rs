@@ -11,9 +11,7 @@ use std::path::{Path, PathBuf};
 
 use arrow::array::AsArray;
 use arrow::datatypes::UInt32Type;
-use mpeds::annotate::rounds::{
-    completed, round_dir, round_queries, run_round, RoundConfig, Runner,
-};
+use mpeds::annotate::rounds::{completed, round_dir, run_round, RoundConfig, Runner};
 use mpeds::data::annotations::{Answer, Choice, Journal};
 use mpeds::data::gold::{Better, GoldPair, GoldSet};
 use mpeds::data::label::true_returns;
@@ -234,7 +232,8 @@ fn the_runner_trains_rounds_in_the_background_when_answers_are_due() {
             std::thread::sleep(std::time::Duration::from_millis(20));
         }
     };
-    let mut runner = Runner::spawn(dir.clone(), config(), 30, 1).unwrap();
+    let mut runner =
+        Runner::spawn(dir.clone(), &completed(&dir).unwrap(), config(), 30, 1).unwrap();
     assert_eq!(runner.answered(29), None, "not yet due");
     assert_eq!(runner.answered(count), Some(1));
     assert_eq!(runner.training(), Some(1));
@@ -243,14 +242,15 @@ fn the_runner_trains_rounds_in_the_background_when_answers_are_due() {
     assert_eq!((first.record.k, runner.training()), (1, None));
     // The round's queries come with it, as written in its directory.
     assert_eq!(first.queries.len(), first.record.queries);
-    assert_eq!(first.queries, round_queries(&dir, 1).unwrap());
+    let sent: Vec<(u32, u32)> = first.queries.iter().map(|q| (q.a, q.b)).collect();
+    assert_eq!(sent, queries(&round_dir(&dir, 1).join("queries.parquet")));
     assert_eq!(runner.answered(count + 29), None);
     assert_eq!(runner.answered(count + 30), Some(2));
     assert_eq!(wait(&mut runner).unwrap().record.k, 2);
     drop(runner);
 
     // after a restart: round 3 next, due 30 answers after round 2's start
-    let mut again = Runner::spawn(dir.clone(), config(), 30, 1).unwrap();
+    let mut again = Runner::spawn(dir.clone(), &completed(&dir).unwrap(), config(), 30, 1).unwrap();
     assert_eq!(again.answered(count + 30 + 29), None);
     assert_eq!(again.answered(count + 60), Some(3));
     assert_eq!(wait(&mut again).unwrap().record.k, 3);

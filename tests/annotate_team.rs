@@ -4,7 +4,6 @@
 
 use std::collections::{HashMap, HashSet};
 use std::io::{BufRead, BufReader};
-use std::path::Path;
 use std::process::{Command, Stdio};
 
 use serde_json::{json, Value};
@@ -17,7 +16,7 @@ mod annotate;
 use annotate::{generate, raw, Annotate, BIN};
 #[path = "common/team.rs"]
 mod team_api;
-use team_api::{answer, call, call_host, journal, next, pair};
+use team_api::{answer, call, call_host, journal, next, pair, team};
 
 /// Answer everything `name` is given (ticket by ticket, each answer's receipt its
 /// line, after the `before` lines already in the journal); the tickets answered.
@@ -41,12 +40,6 @@ fn answer_all(port: u16, name: &str, before: usize) -> Vec<u64> {
             "the receipt is the line"
         );
     }
-}
-
-fn team(ds: &Path, extra: &[&str]) -> Annotate {
-    let mut args = vec![ds.to_str().unwrap()];
-    args.extend_from_slice(extra);
-    Annotate::start(&args)
 }
 
 #[test]
@@ -302,13 +295,11 @@ fn personal_tokens_name_their_owners() {
     // A personal token is not a shared one: --token and --annotators together are
     // refused, as is a team file with --annotator.
     for extra in [["--token", "shared-secret"], ["--annotator", "carol"]] {
-        let out = Command::new(BIN)
-            .args(["annotate", ds.to_str().unwrap(), "--annotators", file])
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("cannot be used with"), "{err}");
+        fails(
+            mpeds()
+                .args(["annotate", ds.to_str().unwrap(), "--annotators", file])
+                .args(extra),
+            &["cannot be used with"],
+        );
     }
 }

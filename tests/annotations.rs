@@ -319,14 +319,7 @@ fn inspect_reports_the_journals_quality() {
     let line = std::fs::read_to_string(dir.join("annotations/alice.jsonl")).unwrap();
     assert!(!line.contains("gold"), "{line}");
 
-    let out = mpeds()
-        .arg("inspect")
-        .arg(&dir)
-        .arg("--json")
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json(&ok(mpeds().arg("inspect").arg(&dir).arg("--json")));
     let q = &v["journals"];
     let kappa = 0.27 / 0.57;
     let pair = &q["pairwise"][0];
@@ -354,12 +347,12 @@ fn inspect_reports_the_journals_quality() {
     assert!((a["kappa"].as_f64().unwrap() - kappa).abs() < 1e-12);
     assert_eq!(a["gold_accuracy"], serde_json::Value::Null, "no gold set");
     assert_eq!(q["team"]["pairs_rated_twice"], 10);
-    let text =
-        String::from_utf8(mpeds().arg("inspect").arg(&dir).output().unwrap().stdout).unwrap();
+    let text = ok(mpeds().arg("inspect").arg(&dir));
     assert!(text.contains("Fleiss' kappa"), "{text}");
     let row = text.lines().find(|l| l.starts_with("alice ")).unwrap();
+    let fields: Vec<&str> = row.split_whitespace().collect();
     assert!(
-        row.contains("0.474") && row.contains("70.0%") && row.contains("6.0"),
+        ["0.474", "70.0%", "6.0"].iter().all(|f| fields.contains(f)),
         "{row}"
     );
 
@@ -380,13 +373,7 @@ fn inspect_reports_the_journals_quality() {
         r#"{"seed":0,"margin":1.0,"pairs":[{"id":99,"a":25,"b":26,"better":"b"},{"id":98,"a":27,"b":28,"better":"a"}]}"#,
     )
     .unwrap();
-    let out = mpeds()
-        .arg("inspect")
-        .arg(&dir)
-        .arg("--json")
-        .output()
-        .unwrap();
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json(&ok(mpeds().arg("inspect").arg(&dir).arg("--json")));
     let b = &v["journals"]["annotators"][1];
     assert_eq!(
         (b["gold_answered"].as_u64(), b["gold_correct"].as_u64()),
@@ -493,14 +480,7 @@ fn merge_leaves_out_annotators_below_the_gold_bar_and_says_why() {
             "left out carol: answered 3 gold pairs, fewer than 5",
         ]
     );
-    let s: serde_json::Value = serde_json::from_str(
-        String::from_utf8(out.stdout)
-            .unwrap()
-            .lines()
-            .last()
-            .unwrap(),
-    )
-    .unwrap();
+    let s = json(&String::from_utf8(out.stdout).unwrap());
     assert_eq!(s["added"], 1, "alice's one new label, no gold: {s}");
     assert_eq!(s["left_out"][0]["annotator"], "bob");
     assert_eq!(s["left_out"][0]["gold_correct"], 2);

@@ -18,6 +18,9 @@ use serde_json::{json, Value};
 
 use mpeds::data::annotations::{journal_path, read_journal, Choice};
 
+mod common;
+use common::{mpeds, ok};
+
 #[path = "common/annotate.rs"]
 mod annotate;
 use annotate::{generate, http, raw, Annotate, BIN};
@@ -80,6 +83,10 @@ fn label_by_keyboard_survive_a_kill_and_resume() {
     shown.push(q.unwrap());
     browser.key("1");
     while lines() < 1 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the answer never reached the journal"
+        );
         std::thread::sleep(Duration::from_millis(2));
     }
     let t_stored = t0.elapsed();
@@ -144,16 +151,7 @@ fn label_by_keyboard_survive_a_kill_and_resume() {
     assert_eq!(shown, (0..6).collect::<Vec<u64>>());
 
     // Merged, the pairs hold exactly those answers (the skip is counted, not a row).
-    let out = Command::new(BIN)
-        .args(["annotate", "--merge"])
-        .arg(&ds)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(mpeds().args(["annotate", "--merge"]).arg(&ds));
     let merged = mpeds::data::Dataset::open(&ds).unwrap();
     assert_eq!(merged.manifest.annotators["alice"].skips, 1);
     let mut got = Vec::new();

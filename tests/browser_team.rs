@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use mpeds::annotate::{draw_queries, now_ms};
-use mpeds::data::annotations::{journal_path, read_journal, Answer, Choice, Journal};
+use mpeds::data::annotations::{Answer, Choice, Journal};
 use mpeds::data::gold::GoldSet;
 use mpeds::data::label::true_returns;
 use mpeds::data::Dataset;
@@ -23,14 +23,19 @@ mod browser;
 use browser::{browser_tools, Browser};
 #[path = "common/team.rs"]
 mod team_api;
-use team_api::next;
+use team_api::{journal, next, pair};
 
 /// Both people answer (by key) until both pages are done; the tickets each saw.
 fn label_together(people: &[(&Browser, &str)]) -> Vec<Vec<u64>> {
     let mut shown = vec![Vec::new(); people.len()];
     let mut last: Vec<Option<u64>> = vec![None; people.len()];
     let mut done = vec![false; people.len()];
+    let deadline = Instant::now() + Duration::from_secs(120);
     while done.iter().any(|d| !d) {
+        assert!(
+            Instant::now() < deadline,
+            "the pages never got done: {shown:?}"
+        );
         for (i, (browser, key)) in people.iter().enumerate() {
             if done[i] {
                 continue;
@@ -57,9 +62,9 @@ fn two_annotators_through_the_name_page() {
     let alice = Browser::start(&chromium, &chromedriver);
     let bob = Browser::start(&chromium, &chromedriver);
     let pairs_of = |ds: &Path, who: &str| -> Vec<(u32, u32)> {
-        let (rows, _) = read_journal(&journal_path(ds, who)).unwrap();
+        let rows = journal(ds, who);
         assert!(rows.iter().all(|r| r.annotator == who));
-        rows.iter().map(|r| (r.a.min(r.b), r.a.max(r.b))).collect()
+        rows.iter().map(pair).collect()
     };
     for overlap in [1usize, 2] {
         let tmp = tempfile::tempdir().unwrap();

@@ -182,6 +182,45 @@ use select::{key, needs_ensemble};
 // ================================================================================
 
 /// The dataset's labelled pairs as unordered keys of episode positions.
+fn positions(ids: &[u32]) -> HashMap<u32, u32> {
+    ids.iter()
+        .enumerate()
+        .map(|(i, &id)| (id, i as u32))
+        .collect()
+}
+
+/// The pairs not to ask, as unordered episode positions: the labelled ones (unless
+/// `include_labelled`) and `extra` (episode ids).
+fn excluded(
+    ds: &Dataset,
+    position: &HashMap<u32, u32>,
+    include_labelled: bool,
+    extra: &[(u32, u32)],
+) -> Result<HashSet<(u32, u32)>, DataError> {
+    let mut exclude = if ds.has_pairs() && !include_labelled {
+        labelled_pairs(ds, position)?
+    } else {
+        HashSet::new()
+    };
+    for &(a, b) in extra {
+        if let (Some(&i), Some(&j)) = (position.get(&a), position.get(&b)) {
+            exclude.insert(key(i, j));
+        }
+    }
+    Ok(exclude)
+}
+
+/// How many pairs `query_dataset` could still choose from: neither labelled nor in
+/// `exclude` (episode ids).
+pub fn unasked_pairs(ds: &Dataset, exclude: &[(u32, u32)]) -> Result<u128, DataError> {
+    let ids = ds.episode_ids()?;
+    let position = positions(&ids);
+    Ok(select::available(
+        ids.len(),
+        &excluded(ds, &position, false, exclude)?,
+    ))
+}
+
 fn labelled_pairs(
     ds: &Dataset,
     position: &HashMap<u32, u32>,
@@ -300,21 +339,8 @@ pub fn query_dataset(
             DataError::new(ds.path(EPISODES_FILE), "queries need at least 2 episodes").into(),
         );
     }
-    let position: HashMap<u32, u32> = ids
-        .iter()
-        .enumerate()
-        .map(|(i, &id)| (id, i as u32))
-        .collect();
-    let mut exclude = if ds.has_pairs() && !cfg.include_labelled {
-        labelled_pairs(ds, &position)?
-    } else {
-        HashSet::new()
-    };
-    for &(a, b) in &cfg.exclude {
-        if let (Some(&i), Some(&j)) = (position.get(&a), position.get(&b)) {
-            exclude.insert(key(i, j));
-        }
-    }
+    let position = positions(&ids);
+    let exclude = excluded(ds, &position, cfg.include_labelled, &cfg.exclude)?;
     let pool =
         candidate_pool(ids.len(), cfg.pool(), &exclude, cfg.seed).map_err(QueryError::Config)?;
 

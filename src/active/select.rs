@@ -9,7 +9,17 @@ use crate::rng::Rng;
 
 /// The unordered key of a pair.
 pub(super) fn key(a: u32, b: u32) -> (u32, u32) {
-    (a.min(b), a.max(b))
+    crate::prefs::unordered(a, b)
+}
+
+/// How many pairs of distinct episodes (of `episodes`) are not in `exclude`.
+pub fn available(episodes: usize, exclude: &HashSet<(u32, u32)>) -> u128 {
+    let all = episodes as u128 * episodes.saturating_sub(1) as u128 / 2;
+    let excluded = exclude
+        .iter()
+        .filter(|&&(a, b)| a != b && (b as usize) < episodes)
+        .count() as u128;
+    all - excluded.min(all)
 }
 
 /// `size` distinct unordered pairs of distinct indices in `0..episodes`, none in
@@ -20,12 +30,7 @@ pub fn candidate_pool(
     exclude: &HashSet<(u32, u32)>,
     seed: u64,
 ) -> Result<Vec<(u32, u32)>, String> {
-    let all = episodes as u128 * episodes.saturating_sub(1) as u128 / 2;
-    let excluded = exclude
-        .iter()
-        .filter(|&&(a, b)| a != b && (b as usize) < episodes)
-        .count() as u128;
-    let available = all - excluded.min(all);
+    let available = available(episodes, exclude);
     if (size as u128) > available {
         return Err(format!(
             "--pool {size} is more than the {available} unlabelled pairs of distinct episodes"

@@ -41,7 +41,7 @@ pub struct Item {
 
 impl Item {
     fn pair(&self) -> (u32, u32) {
-        (self.a.min(self.b), self.a.max(self.b))
+        crate::prefs::unordered(self.a, self.b)
     }
 }
 
@@ -76,12 +76,6 @@ pub struct Reservation {
     item: usize,
 }
 
-impl Reservation {
-    pub fn item(&self) -> usize {
-        self.item
-    }
-}
-
 #[derive(Default)]
 struct Person {
     /// Unordered pairs answered or being stored.
@@ -110,12 +104,9 @@ impl Person {
     }
 }
 
-/// splitmix64's finaliser: a well-spread hash of a u64.
-fn mix(x: u64) -> u64 {
-    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+/// A well-spread hash of a u64: one SplitMix64 step from it.
+pub(crate) fn mix(mut x: u64) -> u64 {
+    crate::rng::splitmix64(&mut x)
 }
 
 /// A name's hash (FNV-1a, then mixed): stable across runs and builds.
@@ -252,18 +243,6 @@ impl Assigner {
         self.append(items)
     }
 
-    /// Refills as a restart rebuilds them, once every stored answer is recorded:
-    /// `items` appended, and the pairs before them that have no answer retired.
-    pub fn rebuild_refill(&mut self, items: &[Item]) -> usize {
-        let chosen: HashSet<(u32, u32)> = items.iter().map(Item::pair).collect();
-        for i in 0..self.items.len() {
-            if self.listed(i) && !chosen.contains(&self.items[i].pair()) && self.answered[i] == 0 {
-                self.retired[i] = true;
-            }
-        }
-        self.append(items)
-    }
-
     fn append(&mut self, items: &[Item]) -> usize {
         let before = self.items.len();
         for it in items {
@@ -338,6 +317,7 @@ impl Assigner {
     }
 
     /// Answers stored for the item at `i`.
+    #[cfg(test)]
     pub fn answered(&self, i: usize) -> u32 {
         self.answered[i]
     }
@@ -413,7 +393,7 @@ impl Assigner {
     /// pair (a, b), and it counts towards that pair's K when it is in the list.
     pub fn record(&mut self, name: &str, a: u32, b: u32) {
         let p = self.person(name);
-        let pair = (a.min(b), a.max(b));
+        let pair = crate::prefs::unordered(a, b);
         if self.people[p].seen.insert(pair) {
             if let Some(&i) = self.by_pair.get(&pair) {
                 self.answered[i] += 1;

@@ -27,6 +27,11 @@ pub fn is_loopback_host(host: &str) -> bool {
         || name.parse::<IpAddr>().is_ok_and(|ip| ip.is_loopback())
 }
 
+/// Whether `token` has at least `min` characters, all printable, none a space.
+pub fn strong_enough(token: &str, min: usize) -> bool {
+    token.len() >= min && token.bytes().all(|b| b.is_ascii_graphic())
+}
+
 /// `--annotators FILE`: one `name<TAB>token` per line (`#` starts a comment line,
 /// blank lines are skipped), in file order. Names are annotator names, tokens at
 /// least [`MIN_PERSONAL_TOKEN`] printable characters without spaces; a name or a
@@ -46,7 +51,7 @@ pub fn read_annotators(path: &Path) -> Result<Vec<(String, String)>, DataError> 
             return Err(bad("expected NAME<TAB>TOKEN".into()));
         };
         check_annotator(name).map_err(bad)?;
-        if token.len() < MIN_PERSONAL_TOKEN || !token.bytes().all(|b| b.is_ascii_graphic()) {
+        if !strong_enough(token, MIN_PERSONAL_TOKEN) {
             return Err(bad(format!(
                 "{name}'s token must be at least {MIN_PERSONAL_TOKEN} printable characters without spaces"
             )));

@@ -22,16 +22,11 @@ pub struct Frames {
 }
 
 impl Frames {
-    /// The `wanted` episodes of `ds`; their actions too when `foreign` (the page has
-    /// no scene to draw them from).
-    pub fn load(
-        ds: &Dataset,
-        spec: &EnvSpec,
-        wanted: &HashSet<u32>,
-        foreign: bool,
-    ) -> Result<Frames> {
+    /// The `wanted` episodes of `ds`; their actions too for a foreign spec (the page
+    /// has no scene to draw them from).
+    pub fn load(ds: &Dataset, spec: &EnvSpec, wanted: &HashSet<u32>) -> Result<Frames> {
         let obs = load_obs(ds, spec, wanted)?;
-        let actions = if foreign {
+        let actions = if spec.kind.is_none() {
             load_actions(ds, wanted)?
         } else {
             HashMap::new()

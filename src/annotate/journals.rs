@@ -35,11 +35,6 @@ impl Held {
         j.1 += 1;
         Ok(j.1)
     }
-
-    pub fn path(&self) -> PathBuf {
-        let j = self.journal.lock().unwrap_or_else(|e| e.into_inner());
-        j.0.path().to_path_buf()
-    }
 }
 
 /// Why a person's journal cannot be had.
@@ -51,6 +46,28 @@ pub enum GetError {
     /// The disk, or a name that is not a file name.
     #[error(transparent)]
     Data(#[from] DataError),
+}
+
+/// `name`'s journal in `dataset`, locked for this process (one server per annotator
+/// and dataset: two would ask the same pairs and both append them; the lock goes with
+/// the process, however it ends) and then opened. The lock comes first because
+/// opening drops a cut last line, and another server's answer being written must not
+/// look like one.
+pub fn open_locked(dataset: &Path, name: &str) -> std::result::Result<(File, Journal), GetError> {
+    check_annotator(name).map_err(|e| DataError::new(dataset, e))?;
+    let path = journal_path(dataset, name);
+    let parent = path.parent().expect("a journal has a directory");
+    std::fs::create_dir_all(parent).at(parent)?;
+    let lock = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .at(&path)?;
+    try_lock(&lock, &path, || {
+        format!("another `mpeds annotate` is labelling as {name} (one server per annotator)")
+    })
+    .map_err(GetError::Held)?;
+    Ok((lock, Journal::open(dataset, name)?))
 }
 
 pub struct Journals {
@@ -98,20 +115,8 @@ impl Journals {
         if let Some(h) = open.get(name) {
             return Ok(h.clone());
         }
-        check_annotator(name).map_err(|e| DataError::new(&self.dataset, e))?;
-        // Locked before Journal::open, which drops a cut last line: another server's
-        // answer being written must not look like one.
-        let path = journal_path(&self.dataset, name);
-        let lock = OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .at(&path)?;
-        try_lock(&lock, &path, || {
-            format!("another `mpeds annotate` is labelling as {name} (one server per annotator)")
-        })
-        .map_err(GetError::Held)?;
-        let journal = Journal::open(&self.dataset, name)?;
+        let (lock, journal) = open_locked(&self.dataset, name)?;
+        let path = journal.path().to_path_buf();
         // Opening dropped a cut last line: every line left ends in a newline.
         let lines = std::fs::read(&path)
             .at(&path)?

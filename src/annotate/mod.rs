@@ -51,7 +51,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
-use crate::data::annotations::{check_annotator, journal_path, journals, read_journal, Journal};
+use crate::data::annotations::{read_journal, read_journals, Journal};
 use crate::data::{DataError, Dataset};
 use crate::env::{EnvSpec, Scenario};
 use crate::rng::Rng;
@@ -125,7 +125,7 @@ pub struct ActiveConfig {
     /// `reward train --max-updates` (default: the env's).
     pub max_updates: Option<u64>,
     /// Whose labels rounds train on (`--min-gold`, `--min-gold-answers`).
-    pub min_gold: Option<(f64, u64)>,
+    pub min_gold: Option<crate::data::annotations::MinGold>,
     /// The first pairs come from this model's disagreement, not a uniform draw.
     pub reward_model: Option<PathBuf>,
 }
@@ -252,7 +252,7 @@ impl Server {
         if cfg
             .token
             .as_deref()
-            .is_some_and(|t| t.len() < 8 || !t.bytes().all(|b| b.is_ascii_graphic()))
+            .is_some_and(|t| !auth::strong_enough(t, 8))
         {
             return Err(Error::Setup(
                 "--token must be at least 8 printable characters without spaces".into(),
@@ -287,15 +287,40 @@ impl Server {
                 cfg.host
             )));
         }
-        let ds = Dataset::open(&cfg.dir)?;
-        let spec = ds.spec().clone();
-        let scenario = spec.kind.map(|k| k.scenario());
-        let ids = ds.episode_ids()?;
         if cfg.annotator.is_some() && (cfg.gold.is_some() || cfg.active.is_some()) {
             return Err(Error::Setup(
                 "--gold and --active are for a team: leave out --annotator".into(),
             ));
         }
+        // Every flag is checked before anything is written (gold.json, round 0).
+        if let Some(g) = &cfg.gold {
+            if !(g.share > 0.0 && g.share <= 0.5) {
+                return Err(Error::Setup(format!(
+                    "--gold {}: the share of gold pairs must be above 0 and at most 0.5",
+                    g.share
+                )));
+            }
+        }
+        if let Some(a) = &cfg.active {
+            if a.ensemble < 2 {
+                return Err(Error::Setup(
+                    "--active asks where an ensemble disagrees: give --ensemble 2 or more".into(),
+                ));
+            }
+            if let Some(bar) = a.min_gold {
+                bar.check().map_err(Error::Setup)?;
+                // Without gold in the queues nobody new would ever reach the bar.
+                if cfg.gold.is_none() {
+                    return Err(Error::Setup(
+                        "--min-gold scores annotators on gold pairs: give --gold SHARE too".into(),
+                    ));
+                }
+            }
+        }
+        let ds = Dataset::open(&cfg.dir)?;
+        let spec = ds.spec().clone();
+        let scenario = spec.kind.map(|k| k.scenario());
+        let ids = ds.episode_ids()?;
         let first_model = cfg.active.as_ref().and_then(|a| a.reward_model.as_deref());
         let mut queries = match (&cfg.queries, first_model) {
             (Queries::Drawn { pairs, seed }, Some(model)) => {
@@ -314,7 +339,7 @@ impl Server {
                 // A pair is asked once per person: a file's second copy of a pair
                 // (under another id) would never fill up.
                 let mut pairs = HashSet::new();
-                queries.retain(|q| pairs.insert((q.a.min(q.b), q.a.max(q.b))));
+                queries.retain(|q| pairs.insert(crate::prefs::unordered(q.a, q.b)));
                 let seed = match cfg.queries {
                     Queries::Drawn { seed, .. } => seed,
                     Queries::File(_) => 0,
@@ -345,29 +370,6 @@ impl Server {
                         .saturating_sub(1)
                         .max(1),
                 });
-                if let Some(a) = &active {
-                    if a.rounds.ensemble < 2 {
-                        return Err(Error::Setup(
-                            "--active asks where an ensemble disagrees: give --ensemble 2 or more"
-                                .into(),
-                        ));
-                    }
-                    // Found now, not in every round.
-                    if let Some((accuracy, _)) = a.rounds.min_gold {
-                        if !(0.0..=1.0).contains(&accuracy) {
-                            return Err(Error::Setup(format!(
-                                "--min-gold must be within 0 and 1, not {accuracy}"
-                            )));
-                        }
-                        // Without gold in the queues nobody new would ever reach the bar.
-                        if gold.is_none() {
-                            return Err(Error::Setup(
-                                "--min-gold scores annotators on gold pairs: give --gold SHARE too"
-                                    .into(),
-                            ));
-                        }
-                    }
-                }
                 let t = team::Team::open(
                     &cfg.dir,
                     team::Setup {
@@ -397,7 +399,7 @@ impl Server {
                 .chain(shown_too)
                 .collect()
         };
-        let frames = Frames::load(&ds, &spec, &wanted, scenario.is_none())?;
+        let frames = Frames::load(&ds, &spec, &wanted)?;
         let listener = TcpListener::bind(&addrs[..]).map_err(|e| {
             Error::Setup(format!("cannot listen on {}:{}: {e}", cfg.host, cfg.port))
         })?;
@@ -482,32 +484,9 @@ impl Server {
 
 /// Single mode: `name`'s journal, locked, and which queries it has answered.
 fn open_single(dir: &std::path::Path, name: &str, queries: &[Query]) -> Result<Single> {
-    check_annotator(name).map_err(|e| DataError::new(dir, e))?;
-    let path = journal_path(dir, name);
-    let parent = path.parent().expect("journal has a parent");
-    std::fs::create_dir_all(parent).map_err(|e| DataError::new(parent, e))?;
-    // One server per annotator and dataset: two would ask the same pairs and both
-    // append them. The lock goes with the process, however it ends. It is taken
-    // before Journal::open, which drops a cut last line: the answer another server
-    // is writing must not look like one.
-    let lock = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&path)
-        .map_err(|e| DataError::new(&path, e))?;
-    match lock.try_lock() {
-        Ok(()) => {}
-        Err(std::fs::TryLockError::WouldBlock) => {
-            return Err(Error::Data(DataError::new(
-                &path,
-                format!(
-                    "another `mpeds annotate` is labelling as {name} (one server per annotator)"
-                ),
-            )))
-        }
-        Err(std::fs::TryLockError::Error(e)) => return Err(Error::Data(DataError::new(&path, e))),
-    }
-    let journal = Journal::open(dir, name)?;
+    let (lock, journal) = journals::open_locked(dir, name).map_err(|e| match e {
+        journals::GetError::Held(e) | journals::GetError::Data(e) => Error::Data(e),
+    })?;
     // Opening dropped a cut last line, so everything left is a whole answer.
     let (answers, _) = read_journal(journal.path())?;
     let given: HashSet<(u32, u32, u32)> = answers.iter().map(|a| (a.query, a.a, a.b)).collect();
@@ -520,22 +499,6 @@ fn open_single(dir: &std::path::Path, name: &str, queries: &[Query]) -> Result<S
         progress: Mutex::new(Progress { journal, done }),
         _lock: lock,
     })
-}
-
-/// Every answer in `dir`'s journals, with the journal's name (the file stem, which
-/// merge insists equals the annotator field).
-fn all_answers(dir: &std::path::Path) -> Result<Vec<(String, crate::data::annotations::Answer)>> {
-    let mut out = Vec::new();
-    for path in journals(dir)? {
-        let name = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().to_string())
-            .unwrap_or_default();
-        // A cut last line is skipped here; the journal's first use drops it.
-        let (answers, _) = read_journal(&path)?;
-        out.extend(answers.into_iter().map(|a| (name.clone(), a)));
-    }
-    Ok(out)
 }
 
 /// The first pairs of an active session from `model`'s disagreement (`--reward-model`),
@@ -582,12 +545,6 @@ fn gold_set(
     queries: &[Query],
 ) -> Result<crate::data::gold::GoldSet> {
     use crate::data::gold::{pick, GoldSet};
-    if !(g.share > 0.0 && g.share <= 0.5) {
-        return Err(Error::Setup(format!(
-            "--gold {}: the share of gold pairs must be above 0 and at most 0.5",
-            g.share
-        )));
-    }
     if let Some(set) = GoldSet::read(&ds.dir)? {
         if set.seed == seed && set.margin == g.margin && set.pairs.len() == g.pairs {
             return Ok(set);
@@ -603,8 +560,8 @@ fn gold_set(
         )));
     }
     let mut exclude: HashSet<(u32, u32)> = queries.iter().map(|q| (q.a, q.b)).collect();
-    for (_, a) in all_answers(&ds.dir)? {
-        exclude.insert((a.a, a.b));
+    for (_, answers) in read_journals(&ds.dir)? {
+        exclude.extend(answers.iter().map(|a| (a.a, a.b)));
     }
     let set = pick(ds, g.pairs, g.margin, &exclude, seed)?;
     set.write(&ds.dir)?;

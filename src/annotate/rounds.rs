@@ -68,7 +68,7 @@ pub struct RoundConfig {
     /// The reward model's update budget (`reward train --max-updates`).
     pub max_updates: u64,
     /// Whose labels a round trains on (`--merge --min-gold`).
-    pub min_gold: Option<(f64, u64)>,
+    pub min_gold: Option<MinGold>,
 }
 
 /// round.json.
@@ -193,32 +193,10 @@ fn asked(data: &Path) -> Result<Vec<(u32, u32)>, DataError> {
     Ok(pairs)
 }
 
-/// The distinct unordered pairs of `asked` and of the dataset's labelled pairs.
-fn taken_pairs(ds: &Dataset, asked: &[(u32, u32)]) -> Result<u64, DataError> {
-    use arrow::array::AsArray;
-    use arrow::datatypes::UInt32Type;
-    let key = |a: u32, b: u32| (a.min(b), a.max(b));
-    let mut all: std::collections::HashSet<(u32, u32)> =
-        asked.iter().map(|&(a, b)| key(a, b)).collect();
-    if ds.has_pairs() {
-        for b in ds.read_all(PAIRS_FILE)? {
-            let col = |name| {
-                b.column_by_name(name)
-                    .expect("a canonical column")
-                    .as_primitive::<UInt32Type>()
-                    .clone()
-            };
-            let (a, bb) = (col(crate::data::schema::A), col(crate::data::schema::B));
-            all.extend((0..b.num_rows()).map(|r| key(a.value(r), bb.value(r))));
-        }
-    }
-    Ok(all.len() as u64)
-}
-
 /// Removes the rows of `names` from the round's pairs.parquet: a left-out annotator's
 /// labels from an earlier merge of the served dataset, which the round must not
-/// train on either.
-fn drop_rows_of(ds: &Dataset, names: &[&str]) -> Result<(), DataError> {
+/// train on either. The rows left.
+fn drop_rows_of(ds: &Dataset, names: &[&str]) -> Result<u64, DataError> {
     use arrow::array::{Array, AsArray, BooleanArray};
     let mut kept = Vec::new();
     for b in ds.read_all(PAIRS_FILE)? {
@@ -238,7 +216,8 @@ fn drop_rows_of(ds: &Dataset, names: &[&str]) -> Result<(), DataError> {
     let mut m = ds.manifest.clone();
     m.counts.pairs = Some(written);
     m.record_table(&ds.dir, PAIRS_FILE, written)?;
-    m.write(&ds.path(crate::data::MANIFEST_FILE))
+    m.write(&ds.path(crate::data::MANIFEST_FILE))?;
+    Ok(written)
 }
 
 /// Builds round k of the session on `dataset`, started when `started_at` answers
@@ -263,24 +242,20 @@ pub fn run_round(
     let data = tmp.join("data");
     let journals = snapshot(dataset, &data)?;
     let args = vec![format!("annotate --active (round {k})")];
-    let min_gold = cfg
-        .min_gold
-        .map(|(accuracy, answers)| MinGold { accuracy, answers });
-    let merged = merge(&Dataset::open(&data)?, &args, min_gold)?;
+    let merged = merge(&Dataset::open(&data)?, &args, cfg.min_gold)?;
+    let mut pairs_total = merged.total_rows;
     if !merged.left_out.is_empty() {
         let names: Vec<&str> = merged
             .left_out
             .iter()
             .map(|o| o.annotator.as_str())
             .collect();
-        drop_rows_of(&Dataset::open(&data)?, &names)?;
+        pairs_total = drop_rows_of(&Dataset::open(&data)?, &names)?;
     }
     let ds = Dataset::open(&data)?;
     let exclude = asked(&data)?;
     // Candidates are drawn among the pairs nobody was asked or labelled.
-    let episodes = ds.episode_ids()?.len() as u64;
-    let taken = taken_pairs(&ds, &exclude)?;
-    let room = (episodes * episodes.saturating_sub(1) / 2).saturating_sub(taken) as usize;
+    let room = crate::active::unasked_pairs(&ds, &exclude)?.min(usize::MAX as u128) as usize;
     let n = cfg.pairs.min(room).max(1);
     let pool = n.saturating_mul(10).min(room).max(n);
 
@@ -313,7 +288,7 @@ pub fn run_round(
         config: cfg.clone(),
         started_at,
         labels: merged.added + merged.already_merged,
-        pairs_total: merged.total_rows,
+        pairs_total,
         journals,
         queries: q.queries,
         model_sha256: sha256_file(&model_dir.join("model.safetensors"))?,
@@ -352,7 +327,8 @@ pub fn round_queries(dataset: &Path, k: u32) -> Result<Vec<Query>, RoundError> {
 pub struct Runner {
     start: std::sync::mpsc::Sender<(u32, u64)>,
     done: std::sync::mpsc::Receiver<Result<Round, String>>,
-    training: Option<u32>,
+    /// The round training and since when.
+    training: Option<(u32, Instant)>,
     next: u32,
     every: u64,
     /// The answer count the last round started at.
@@ -363,15 +339,15 @@ pub struct Runner {
 }
 
 impl Runner {
-    /// A runner for `dataset`'s session, continuing after its completed rounds (a
+    /// A runner for `dataset`'s session, continuing after `done_rounds` (its completed rounds: a
     /// restart resumes at the next k, due `every` answers after the last one started).
     pub fn spawn(
         dataset: PathBuf,
+        done_rounds: &[RoundRecord],
         cfg: RoundConfig,
         every: u64,
         threads: usize,
     ) -> Result<Runner, RoundError> {
-        let done_rounds = completed(&dataset)?;
         let dataset_path = dataset.clone();
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
@@ -433,14 +409,24 @@ impl Runner {
         }
         let k = self.next;
         self.start.send((k, answers)).ok()?;
-        self.training = Some(k);
+        self.training = Some((k, Instant::now()));
         self.last_at = answers;
         Some(k)
     }
 
     /// The round being trained, if any.
     pub fn training(&self) -> Option<u32> {
-        self.training
+        self.training.map(|(k, _)| k)
+    }
+
+    /// How long the round being trained has been at it.
+    pub fn training_for(&self) -> Option<f64> {
+        self.training.map(|(_, t)| t.elapsed().as_secs_f64())
+    }
+
+    /// Answers between rounds.
+    pub fn every(&self) -> u64 {
+        self.every
     }
 
     /// A round that finished since the last call (its record, or why it failed).
@@ -453,7 +439,7 @@ impl Runner {
                 Err("the rounds' thread has stopped".to_string())
             }
         };
-        let k = self.training.take();
+        let k = self.training.take().map(|(k, _)| k);
         // A round renamed into place is done even if taking it in failed: its k is
         // never built again (a restart reads it back).
         if r.is_ok() || k.is_some_and(|k| round_dir(&self.dataset, k).exists()) {

@@ -17,7 +17,7 @@ use std::convert::Infallible;
 use std::pin::Pin;
 use std::sync::Arc;
 use std::task::{Context, Poll};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use http_body_util::{BodyExt, Full, Limited};
 use hyper::body::{Body, Bytes, Incoming};
@@ -127,7 +127,7 @@ impl Response {
         // The page is the only document: nothing may load from elsewhere, nothing is
         // cached (answers and progress change), nothing is sniffed or framed.
         for (name, value) in SECURITY_HEADERS {
-            h.insert(*name, HeaderValue::from_static(*value));
+            h.insert(*name, HeaderValue::from_static(value));
         }
         if self.close {
             h.insert(CONNECTION, HeaderValue::from_static("close"));
@@ -361,10 +361,9 @@ async fn read(req: hyper::Request<Incoming>) -> Result<Request, Response> {
         headers.push((name.as_str().to_string(), value.trim().to_string()));
     }
     let query = match parts.uri.query() {
-        Some(q) => parse_query(q).map_err(|why| bad(why))?,
+        Some(q) => parse_query(q).map_err(bad)?,
         None => Vec::new(),
     };
-    let started = Instant::now();
     let body = match tokio::time::timeout(REQUEST_DEADLINE, Limited::new(body, MAX_BODY).collect())
         .await
     {
@@ -373,7 +372,7 @@ async fn read(req: hyper::Request<Incoming>) -> Result<Request, Response> {
         Err(_) => {
             return Err(Response::error(
                 408,
-                &format!("the body took over {} s", started.elapsed().as_secs()),
+                &format!("the body took over {} s", REQUEST_DEADLINE.as_secs()),
             )
             .closing())
         }

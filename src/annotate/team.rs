@@ -14,16 +14,16 @@ use std::time::Instant;
 
 use serde_json::{json, Value};
 
-use super::assign::{Assigner, Item, Next, Refusal};
+use super::assign::{mix, Assigner, Item, Next, Refusal};
 use super::journals::{GetError, Journals};
 use super::rounds::{self, RoundConfig, Runner};
 use super::server::{Request, Response};
-use super::{all_answers, clock_ms, now_ms, App, Query, Result};
-use crate::data::annotations::{check_annotator, Answer, Choice, ANNOTATIONS_DIR};
+use super::{clock_ms, now_ms, App, Query, Result};
+use crate::data::annotations::{check_annotator, read_journals, Answer, Choice, ANNOTATIONS_DIR};
 use crate::data::gold::GoldSet;
 use crate::data::quality::QualityReport;
 use crate::data::{atomic_write, DataError};
-use crate::rng::Rng;
+use crate::prefs::unordered;
 
 /// How long the page waits before asking again when every pair left is held by
 /// someone else.
@@ -57,13 +57,15 @@ pub struct Team {
     dataset: PathBuf,
     overlap: usize,
     gold_share: Option<(usize, f64)>,
+    /// The gold set the status page judges by: the session's, or one on disk.
+    gold: Option<GoldSet>,
     journals: Journals,
     /// Short critical sections only: the journal's fsync happens outside it.
     state: Mutex<State>,
     /// The assigner's clock (leases): monotonic, unlike the wall clock.
     start: Instant,
     /// The status page's reading of the journals, kept until an answer comes in.
-    quality: Mutex<Option<(u64, Quality)>>,
+    quality: Mutex<Option<(u64, std::sync::Arc<Quality>)>>,
 }
 
 struct State {
@@ -76,13 +78,10 @@ struct State {
 
 struct Rounds {
     runner: Runner,
-    every: u64,
     done: Vec<Value>,
     error: Option<String>,
-    since: Option<Instant>,
 }
 
-#[derive(Clone)]
 struct Quality {
     report: QualityReport,
     /// Every answer's time (gold included), and each person's last.
@@ -123,10 +122,9 @@ fn ticket_key(dataset: &Path) -> Result<u64> {
 /// (resolved by list order, which a restart may change) is a one in 10⁸ event even
 /// for 100,000 pairs.
 fn ticket(key: u64, it: &Item, attempt: u64) -> u64 {
-    let (a, b) = (it.a.min(it.b) as u64, it.a.max(it.b) as u64);
-    let mut h = Rng::new(key ^ (a << 32 | b)).next_u64();
-    h = Rng::new(h ^ (it.gold as u64) ^ attempt.wrapping_mul(0x9e37_79b9)).next_u64();
-    h >> 11
+    let (a, b) = unordered(it.a, it.b);
+    let h = mix(key ^ ((a as u64) << 32 | b as u64));
+    mix(h ^ (it.gold as u64) ^ attempt.wrapping_mul(0x9e37_79b9)) >> 11
 }
 
 fn round_items(k: u32, queries: &[Query]) -> Vec<Item> {
@@ -152,10 +150,10 @@ impl State {
     /// Tickets for the items that have none yet.
     fn retick(&mut self) {
         let items = self.assigner.items();
-        for i in self.tickets.len()..items.len() {
-            // A clash (one in two billion per pair) takes the next attempt.
+        for (i, item) in items.iter().enumerate().skip(self.tickets.len()) {
+            // A clash (one in 2⁵³ per pair of pairs) takes the next attempt.
             let t = (0..)
-                .map(|n| ticket(self.key, &items[i], n))
+                .map(|n| ticket(self.key, item, n))
                 .find(|t| !self.by_ticket.contains_key(t))
                 .expect("a free ticket");
             self.tickets.push(t);
@@ -169,8 +167,8 @@ impl State {
         let Some(r) = self.rounds.as_mut() else {
             return;
         };
+        let mut refilled = false;
         while let Some(done) = r.runner.finished() {
-            let seconds = r.since.take().map_or(0.0, |t| t.elapsed().as_secs_f64());
             match done {
                 Ok(round) => {
                     let rec = &round.record;
@@ -178,11 +176,12 @@ impl State {
                         .assigner
                         .refill(&round_items(rec.k, &round.queries), now);
                     eprintln!(
-                        "round {}: trained on {} labels in {seconds:.0} s; {added} new pairs asked",
-                        rec.k, rec.labels
+                        "round {}: trained on {} labels in {:.0} s; {added} new pairs asked",
+                        rec.k, rec.labels, rec.seconds
                     );
                     r.done.push(round_json(rec, added));
                     r.error = None;
+                    refilled = true;
                 }
                 Err(e) => {
                     eprintln!("a round failed: {e}");
@@ -190,18 +189,28 @@ impl State {
                 }
             }
         }
-        self.retick();
+        // New items: their tickets.
+        if refilled {
+            self.retick();
+        }
     }
 
-    /// Starts the next round when it is due.
-    fn count(&mut self) {
+    /// Starts the next round when it is due (`early`: now, if answers came in since
+    /// the last); whether one is training.
+    fn count(&mut self, early: bool) -> bool {
         let answers = self.assigner.total_answered();
-        if let Some(r) = self.rounds.as_mut() {
-            if let Some(k) = r.runner.answered(answers) {
-                eprintln!("round {k}: training on the labels of {answers} answers");
-                r.since = Some(Instant::now());
-            }
+        let Some(r) = self.rounds.as_mut() else {
+            return false;
+        };
+        let started = if early {
+            r.runner.start_early(answers)
+        } else {
+            r.runner.answered(answers)
+        };
+        if let Some(k) = started {
+            eprintln!("round {k}: training on the labels of {answers} answers");
         }
+        r.runner.training().is_some()
     }
 }
 
@@ -211,16 +220,8 @@ impl Team {
     /// after a SIGKILL, resumes each queue.
     pub fn open(dir: &Path, setup: Setup) -> Result<Team> {
         let journals = Journals::open(dir)?;
-        let mut items: Vec<Item> = setup
-            .queries
-            .iter()
-            .map(|q| Item {
-                id: q.id,
-                a: q.a,
-                b: q.b,
-                gold: false,
-            })
-            .collect();
+        // The first list is round 0: its ids are the queries' own.
+        let mut items = round_items(0, setup.queries);
         if let Some((gold, _)) = setup.gold {
             items.extend(gold.pairs.iter().map(|g| Item {
                 id: g.id,
@@ -233,30 +234,33 @@ impl Team {
         let key = ticket_key(dir)?;
         let mut assigner = Assigner::new(items, setup.overlap, setup.lease_ms)
             .with_gold_share(share)
-            .with_secret(Rng::new(key ^ 1).next_u64());
-        for (name, a) in all_answers(dir)? {
-            assigner.record(&name, a.a, a.b);
+            .with_secret(mix(key ^ 1));
+        for (name, answers) in read_journals(dir)? {
+            for a in answers {
+                assigner.record(&name, a.a, a.b);
+            }
         }
         let rounds = match setup.active {
             None => None,
             Some(active) => {
+                let records = rounds::completed(dir)?;
                 let mut done = Vec::new();
-                for rec in rounds::completed(dir)? {
+                for rec in &records {
                     let queries = rounds::round_queries(dir, rec.k)?;
-                    let added = assigner.rebuild_refill(&round_items(rec.k, &queries));
-                    done.push(round_json(&rec, added));
+                    // Before anyone asks: no leases, nothing being stored.
+                    let added = assigner.refill(&round_items(rec.k, &queries), 0);
+                    done.push(round_json(rec, added));
                 }
                 Some(Rounds {
                     runner: Runner::spawn(
                         dir.to_path_buf(),
+                        &records,
                         active.rounds,
                         active.every,
                         active.threads,
                     )?,
-                    every: active.every,
                     done,
                     error: None,
-                    since: None,
                 })
             }
         };
@@ -269,11 +273,15 @@ impl Team {
         };
         state.retick();
         // A restart past a round's due count starts it now.
-        state.count();
+        state.count(false);
         Ok(Team {
             dataset: dir.to_path_buf(),
             overlap: setup.overlap,
             gold_share: setup.gold.map(|(g, f)| (g.pairs.len(), f)),
+            gold: match setup.gold {
+                Some((g, _)) => Some(g.clone()),
+                None => GoldSet::read(dir)?,
+            },
             journals,
             state: Mutex::new(state),
             start: Instant::now(),
@@ -352,26 +360,16 @@ pub(super) fn next(app: &App, team: &Team, name: &str) -> Response {
     let progress = Team::progress(&st, name);
     let i = match step {
         Next::Ask(i) => i,
-        Next::Wait => {
+        // In the active loop the list is not done while a round can refill it: one
+        // training, or one started now on the answers since the last.
+        Next::Done if !st.count(true) => {
+            return Response::json(200, &json!({ "done": true, "progress": progress }));
+        }
+        Next::Wait | Next::Done => {
             return Response::json(
                 200,
                 &json!({ "done": false, "wait_ms": WAIT_MS, "progress": progress }),
             )
-        }
-        Next::Done => {
-            // In the active loop the list is not done while a round can refill it:
-            // one training, or one started now on the answers since the last.
-            let answers = st.assigner.total_answered();
-            if let Some(r) = st.rounds.as_mut() {
-                if r.runner.training().is_some() || r.runner.start_early(answers).is_some() {
-                    r.since.get_or_insert_with(Instant::now);
-                    return Response::json(
-                        200,
-                        &json!({ "done": false, "wait_ms": WAIT_MS, "progress": progress }),
-                    );
-                }
-            }
-            return Response::json(200, &json!({ "done": true, "progress": progress }));
         }
     };
     let it = st.assigner.items()[i];
@@ -455,7 +453,7 @@ pub(super) fn answer(team: &Team, name: &str, req: &Request) -> Response {
     match stored {
         Ok(line) => {
             st.assigner.commit(reservation);
-            st.count();
+            st.count(false);
             let progress = Team::progress(&st, name);
             Response::json(
                 200,
@@ -471,21 +469,14 @@ pub(super) fn answer(team: &Team, name: &str, req: &Request) -> Response {
 
 impl Team {
     /// The journals read for the status page: again only when answers came in.
-    fn quality(&self, answers: u64) -> Result<Quality> {
+    fn quality(&self, answers: u64) -> Result<std::sync::Arc<Quality>> {
         let mut cache = self.quality.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((n, q)) = cache.as_ref() {
             if *n == answers {
                 return Ok(q.clone());
             }
         }
-        let mut by: Vec<(String, Vec<Answer>)> = Vec::new();
-        for (name, a) in all_answers(&self.dataset)? {
-            match by.last_mut() {
-                Some((last, list)) if *last == name => list.push(a),
-                _ => by.push((name, vec![a])),
-            }
-        }
-        let gold = GoldSet::read(&self.dataset)?;
+        let by = read_journals(&self.dataset)?;
         let times: Vec<i64> = by
             .iter()
             .flat_map(|(_, l)| l.iter().map(|a| a.answered_at_ms))
@@ -495,10 +486,11 @@ impl Team {
             .filter_map(|(n, l)| Some((n.clone(), l.iter().map(|a| a.answered_at_ms).max()?)))
             .collect();
         let q = Quality {
-            report: QualityReport::of_answers(&by, gold.as_ref()),
+            report: QualityReport::of_answers(&by, self.gold.as_ref()),
             times,
             last,
         };
+        let q = std::sync::Arc::new(q);
         *cache = Some((answers, q.clone()));
         Ok(q)
     }
@@ -514,9 +506,9 @@ pub(super) fn status(team: &Team, personal: bool) -> Response {
     let counts = st.assigner.counts(now);
     let rounds = st.rounds.as_ref().map(|r| {
         json!({
-            "every": r.every,
+            "every": r.runner.every(),
             "training": r.runner.training(),
-            "training_for_s": r.since.map(|t| t.elapsed().as_secs_f64()),
+            "training_for_s": r.runner.training_for(),
             "completed": r.done,
             "error": r.error,
         })

@@ -237,7 +237,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ensemble: args.ensemble,
             round_pairs: args.round_pairs.map(|m| m as usize),
             max_updates: args.max_updates,
-            min_gold: args.min_gold.map(|a| (a, args.min_gold_answers)),
+            min_gold: args.min_gold.map(|accuracy| MinGold {
+                accuracy,
+                answers: args.min_gold_answers,
+            }),
             reward_model: args.reward_model.clone(),
         }),
     })?;

@@ -235,12 +235,26 @@ pub struct MergeSummary {
 
 /// The bar an annotator's gold answers must clear for their labels to be merged
 /// (`annotate --merge --min-gold`).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MinGold {
     /// Gold accuracy at least this (0–1).
     pub accuracy: f64,
     /// Decided gold answers at least this many: fewer say too little of a person.
     pub answers: u64,
+}
+
+impl MinGold {
+    /// Why the bar makes no sense, if it does not.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if (0.0..=1.0).contains(&self.accuracy) {
+            Ok(())
+        } else {
+            Err(format!(
+                "--min-gold must be within 0 and 1, not {}",
+                self.accuracy
+            ))
+        }
+    }
 }
 
 /// The default of [`MinGold::answers`].
@@ -256,6 +270,21 @@ pub struct LeftOut {
     /// Labels of theirs that an earlier merge had already added (a merge only appends:
     /// they stay in pairs.parquet).
     pub already_merged: u64,
+}
+
+/// Every journal of `dataset` with its annotator (the file stem, which merge insists
+/// equals each line's annotator), in [`journals`]' order; a cut last line is skipped.
+pub fn read_journals(dataset: &Path) -> Result<Vec<(String, Vec<Answer>)>> {
+    journals(dataset)?
+        .iter()
+        .map(|path| {
+            let name = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default();
+            Ok((name, read_journal(path)?.0))
+        })
+        .collect()
 }
 
 /// The lock file a merge holds while it rewrites pairs.parquet and the manifest.
@@ -282,19 +311,14 @@ pub fn merge_lock(dataset: &Path) -> Result<std::fs::File> {
 /// The annotators below `bar` on the dataset's gold set, by name, with why.
 fn below_the_bar(ds: &Dataset, bar: MinGold) -> Result<BTreeMap<String, LeftOut>> {
     let gold_path = super::gold::GoldSet::path(&ds.dir);
-    if !(0.0..=1.0).contains(&bar.accuracy) {
-        return Err(DataError::new(
-            &gold_path,
-            format!("--min-gold must be within 0 and 1, not {}", bar.accuracy),
-        ));
-    }
-    if super::gold::GoldSet::read(&ds.dir)?.is_none() {
+    bar.check().map_err(|e| DataError::new(&gold_path, e))?;
+    let Some(gold) = super::gold::GoldSet::read(&ds.dir)? else {
         return Err(DataError::new(
             &gold_path,
             "--min-gold scores annotators on gold pairs, and this dataset has no gold set",
         ));
-    }
-    let report = super::quality::QualityReport::of_dataset(&ds.dir)?.unwrap_or_default();
+    };
+    let report = super::quality::QualityReport::of_answers(&read_journals(&ds.dir)?, Some(&gold));
     let mut out = BTreeMap::new();
     for q in report.annotators {
         // An empty journal (someone who opened the page and left) has nothing to

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::annotations::{Choice, ANNOTATIONS_DIR};
 use super::label::true_returns;
 use super::{atomic_write, DataError, Dataset, Result};
-use crate::prefs::{normalize, Normalize};
+use crate::prefs::{normalize, unordered, Normalize};
 use crate::rng::Rng;
 
 /// The gold set's file in a dataset's annotations directory.
@@ -87,7 +87,7 @@ impl GoldSet {
     pub fn get(&self, a: u32, b: u32) -> Option<&GoldPair> {
         self.pairs
             .iter()
-            .find(|p| (p.a, p.b) == (a, b) || (p.a, p.b) == (b, a))
+            .find(|p| unordered(p.a, p.b) == unordered(a, b))
     }
 
     /// The dataset's gold set, `None` when it has none.
@@ -123,10 +123,6 @@ impl GoldSet {
         let text = serde_json::to_string_pretty(self).expect("a gold set serialises");
         atomic_write(&path, format!("{text}\n").as_bytes())
     }
-}
-
-fn unordered(a: u32, b: u32) -> (u32, u32) {
-    (a.min(b), a.max(b))
 }
 
 /// `n` gold pairs of `dataset`: uniform draws of distinct episodes whose z-scored true
@@ -226,8 +222,9 @@ mod tests {
     fn gold_pairs_differ_clearly_and_say_which_side_is_better() {
         let (ids, r) = returns(60);
         let z = normalize(&r, Normalize::Zscore);
-        let exclude: HashSet<(u32, u32)> = [(101, 100), (105, 140)].into();
-        let pairs = pick_from(&ids, &r, 40, 1.0, &exclude, 7).unwrap();
+        // Given in either order, kept as unordered pairs.
+        let exclude: HashSet<(u32, u32)> = [(100, 101), (105, 140)].into();
+        let pairs = pick_from(&ids, &r, 40, 1.0, &[(101, 100), (105, 140)].into(), 7).unwrap();
         assert_eq!(pairs.len(), 40);
         let index = |id: u32| (id - 100) as usize;
         let mut seen = HashSet::new();
@@ -236,7 +233,7 @@ mod tests {
             let (i, j) = (index(p.a), index(p.b));
             assert!((z[i] - z[j]).abs() >= 1.0, "{p:?}");
             assert!(seen.insert(unordered(p.a, p.b)), "a pair twice: {p:?}");
-            assert!(!exclude.contains(&unordered(p.a, p.b)) && !exclude.contains(&(p.b, p.a)));
+            assert!(!exclude.contains(&unordered(p.a, p.b)), "{p:?}");
             let better = if r[i] > r[j] { p.a } else { p.b };
             assert_eq!(p.correct(p.a, p.b, Choice::A), Some(better == p.a));
             // the same answer shown the other way round
@@ -249,6 +246,12 @@ mod tests {
         assert!(pairs.iter().any(|p| p.better == Better::B));
         assert_eq!(pick_from(&ids, &r, 40, 1.0, &exclude, 7).unwrap(), pairs);
         assert_ne!(pick_from(&ids, &r, 40, 1.0, &exclude, 8).unwrap(), pairs);
+        // Where the exclusion decides: of three clear pairs two are excluded (one
+        // given the other way round), so the third is the only pick.
+        let few: HashSet<(u32, u32)> = [(1, 0), (1, 2)].into();
+        let only = pick_from(&[0, 1, 2], &[-1.0, 0.0, 1.0], 1, 1.0, &few, 3).unwrap();
+        assert_eq!(unordered(only[0].a, only[0].b), (0, 2));
+        assert!(pick_from(&[0, 1, 2], &[-1.0, 0.0, 1.0], 2, 1.0, &few, 3).is_err());
     }
 
     #[test]

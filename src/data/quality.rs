@@ -17,10 +17,11 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::annotations::{journals, read_journal, Answer, Choice};
+use super::annotations::{read_journals, Answer, Choice};
 use super::gold::GoldSet;
 use super::Result;
-use crate::stats::{cohen_kappa, fleiss_kappa};
+use crate::prefs::unordered;
+use crate::stats::{cohen_kappa, fleiss_kappa, median};
 
 /// Two annotators need this many shared pairs for their κ to enter each one's
 /// mean κ (fewer: too noisy to rank a person by; the pairwise row still shows it).
@@ -86,37 +87,12 @@ fn category(a: &Answer) -> Option<usize> {
     }
 }
 
-fn unordered(a: &Answer) -> (u32, u32) {
-    (a.a.min(a.b), a.a.max(a.b))
-}
-
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    Some(if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        (v[m - 1] + v[m]) / 2.0
-    })
-}
-
 impl QualityReport {
     /// The report of a dataset's journals and gold set; None without journals.
     pub fn of_dataset(dataset: &Path) -> Result<Option<QualityReport>> {
-        let paths = journals(dataset)?;
-        if paths.is_empty() {
+        let by = read_journals(dataset)?;
+        if by.is_empty() {
             return Ok(None);
-        }
-        let mut by: Vec<(String, Vec<Answer>)> = Vec::new();
-        for path in &paths {
-            let name = path
-                .file_stem()
-                .map(|s| s.to_string_lossy().to_string())
-                .unwrap_or_default();
-            by.push((name, read_journal(path)?.0));
         }
         let gold = GoldSet::read(dataset)?;
         Ok(Some(QualityReport::of_answers(&by, gold.as_ref())))
@@ -148,7 +124,7 @@ impl QualityReport {
                         .and_then(|g| g.correct(a.a, a.b, a.choice));
                     row.gold_correct += (right == Some(true)) as u64;
                 } else {
-                    mine.insert(unordered(a), c);
+                    mine.insert(unordered(a.a, a.b), c);
                 }
             }
             row.median_answer_ms = median(times);
@@ -378,7 +354,5 @@ mod tests {
         assert_eq!(r.annotators[0].agreement, Some(0.5));
         assert_eq!(r.annotators[2].agreement, None);
         assert_eq!(r.annotators[2].skip_rate, 1.0);
-        assert_eq!(median(vec![4.0, 1.0, 3.0, 2.0]), Some(2.5));
-        assert_eq!(median(vec![]), None);
     }
 }

@@ -6,7 +6,14 @@ use std::path::Path;
 use mpeds::data::annotations::{journal_path, read_journal, Answer};
 use serde_json::{json, Value};
 
-use crate::annotate::raw;
+use crate::annotate::{raw, Annotate};
+
+/// A team server on `ds` with `extra` flags, on any free port.
+pub fn team(ds: &Path, extra: &[&str]) -> Annotate {
+    let mut args = vec![ds.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    Annotate::start(&args)
+}
 
 /// A request as a team page sends it: the name header and/or a token.
 pub fn call(

@@ -119,7 +119,6 @@ fn gold_pairs_are_a_share_of_each_persons_pairs_and_never_bound_by_k() {
     }
     // Each gets 20 of the list's pairs with K = 1, and two or three gold ones ten
     // pairs apart, the first among their first ten (round(0.1 · n + shift)).
-    let mut firsts = Vec::new();
     let mut golds = 0;
     for mine in &seq {
         let at: Vec<usize> = mine
@@ -136,7 +135,6 @@ fn gold_pairs_are_a_share_of_each_persons_pairs_and_never_bound_by_k() {
             (1..=10).contains(&at[0]) && (9..=11).contains(&(at[1] - at[0])),
             "{at:?}"
         );
-        firsts.push(at[0]);
         golds += at.len() as u64;
     }
     assert_eq!(s.total_answered(), 40, "gold is not the list's");
@@ -177,7 +175,6 @@ fn gold_pairs_are_a_share_of_each_persons_pairs_and_never_bound_by_k() {
         assert_eq!(s.progress("a"), (n, total), "after answer {n} ({i})");
     }
     assert_eq!(n, total);
-    let _ = firsts;
 
     // A gold pair on show when the server restarted (its hold forgotten) is
     // still taken from the person it is due to, and from nobody else.
@@ -250,7 +247,7 @@ fn a_refill_retires_the_pairs_nobody_started() {
     // A restart rebuilds the same list from the answers.
     let mut t = Assigner::new(items(6), 2, 1_000);
     t.record("a", 0, 1);
-    assert_eq!(t.rebuild_refill(&fresh), 3);
+    assert_eq!(t.refill(&fresh, 0), 3);
     assert_eq!(t.counts(0).retired, 5, "1 had no answer, only a lease");
     assert_eq!(t.next("d", 0), Next::Ask(0));
     assert_eq!(t.next("e", 0), Next::Ask(6));
